@@ -1,0 +1,25 @@
+//! `secv-schemas`: the types that cross a boundary of secv — vehicle files, scenario files and tire
+//! tables today, wire messages and key expressions as the daemon grows.
+//!
+//! Every loader refuses what cannot be right and says where: the file, the key and the reason.
+//!
+//! ```no_run
+//! use std::path::Path;
+//! use secv_schemas::scenario::ScenarioFile;
+//!
+//! let scenario = ScenarioFile::load(Path::new("scenarios/dlc-1kmh.toml"))?;
+//! let vehicle = scenario.load_vehicle()?;
+//! println!("{} on mu {}", vehicle.name, scenario.road.mu);
+//! # Ok::<(), secv_schemas::LoadError>(())
+//! ```
+#![deny(missing_docs)]
+
+mod error;
+pub mod scenario;
+pub mod tire_table;
+pub mod vehicle;
+
+pub use error::{LoadError, Problem};
+
+/// Version of the file formats and wire messages; bumped on any incompatible change.
+pub const SCHEMA_VERSION: u16 = 1;

@@ -1,0 +1,253 @@
+//! Scenario files (`scenarios/*.toml`): which vehicle, on which road, doing which manoeuvre, driven how.
+//!
+//! Keys and ranges are those of CONTRACT.md. Unknown keys are refused, and every refusal names the
+//! file, the key and the reason.
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use crate::error::{Checker, LoadError, parse_toml, read_toml};
+use crate::vehicle::VehicleFile;
+
+/// A whole scenario file.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioFile {
+    /// Vehicle file, relative to the scenario's folder or absolute.
+    pub vehicle: PathBuf,
+    /// Length of the run, s.
+    pub duration_s: f64,
+    /// The road.
+    #[serde(default)]
+    pub road: RoadSection,
+    /// What the vehicle is asked to do.
+    pub maneuver: Maneuver,
+    /// The built-in driver.
+    pub driver: DriverSection,
+    /// How the steering-wheel angle is turned into wheel angles.
+    #[serde(default)]
+    pub steering: SteeringModeSection,
+    /// The scenario file itself.
+    #[serde(skip)]
+    pub path: PathBuf,
+}
+
+/// The road: flat, with one friction coefficient.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RoadSection {
+    /// Tire-road friction coefficient (default 0.8, as in the seed's tests).
+    #[serde(default = "default_mu")]
+    pub mu: f64,
+}
+
+fn default_mu() -> f64 {
+    0.8
+}
+
+impl Default for RoadSection {
+    fn default() -> Self {
+        RoadSection { mu: default_mu() }
+    }
+}
+
+/// Left or right.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Direction {
+    /// Counter-clockwise seen from above.
+    Left,
+    /// Clockwise seen from above.
+    Right,
+}
+
+impl Direction {
+    /// +1 for left, −1 for right.
+    pub fn sign(self) -> f64 {
+        match self {
+            Direction::Left => 1.0,
+            Direction::Right => -1.0,
+        }
+    }
+}
+
+/// The manoeuvre, chosen by `maneuver.kind`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum Maneuver {
+    /// Drive straight along +x for `length_m`.
+    Straight {
+        /// Length of the straight, m.
+        length_m: f64,
+    },
+    /// Drive a circle of `radius_m` starting at the origin heading +x.
+    ConstantRadius {
+        /// Radius of the path, m.
+        radius_m: f64,
+        /// Which way the circle turns.
+        direction: Direction,
+    },
+    /// Drive straight, then hold the steering wheel at `steering_wheel_deg` from `at_s` on (open loop).
+    StepSteer {
+        /// Steering-wheel angle, deg (positive turns left).
+        steering_wheel_deg: f64,
+        /// Time of the step, s.
+        at_s: f64,
+    },
+}
+
+/// Steering modes of the eight-wheel-steer SECV.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum SteeringMode {
+    /// Multi-axle Ackermann on axles 1-2, axles 3-4 fixed (the seed's conventional mode).
+    #[default]
+    FrontTwoAxle,
+    /// All eight wheels, front and rear counter-steering about the middle of the wheelbase.
+    AllWheelCounter,
+    /// All eight wheels at the same angle: the vehicle translates sideways without yawing.
+    Crab,
+    /// Axles 1, 2 and 4 steer about the line of the fixed third axle.
+    FixedThirdAxle,
+    /// Only the fourth axle steers, about the centroid of axles 1-3.
+    FourthAxle,
+}
+
+/// `[steering]` of a scenario.
+#[derive(Debug, Clone, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct SteeringModeSection {
+    /// Steering mode (default `front-two-axle`).
+    #[serde(default)]
+    pub mode: SteeringMode,
+}
+
+/// `[driver]`: the built-in driver and the seed's powertrain controller.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DriverSection {
+    /// Target speed for the PD(+I) speed controller, km/h.
+    pub speed_kmh: Option<f64>,
+    /// Open-loop throttle, 0..1 of the motors' maximum current (used when no speed is set).
+    pub throttle: Option<f64>,
+    /// Proportional gain of the speed controller, A of mean motor current per m/s of error.
+    #[serde(default = "default_kp")]
+    pub speed_kp_a_per_mps: f64,
+    /// Integral gain, A per m of accumulated speed error; 0 gives the seed's pure PD.
+    #[serde(default = "default_ki")]
+    pub speed_ki_a_per_m: f64,
+    /// Derivative gain, A per m/s² of error rate.
+    #[serde(default = "default_kd")]
+    pub speed_kd_a_per_mps2: f64,
+    /// Largest rate at which the speed target moves toward `speed_kmh`, m/s² (a driver does not
+    /// ask for full speed at once).
+    #[serde(default = "default_ramp")]
+    pub speed_ramp_mps2: f64,
+    /// Preview time of the path follower, s.
+    #[serde(default = "default_preview_s")]
+    pub preview_time_s: f64,
+    /// Shortest preview distance of the path follower, m.
+    #[serde(default = "default_preview_min_m")]
+    pub preview_min_m: f64,
+}
+
+fn default_kp() -> f64 {
+    40.0
+}
+fn default_ki() -> f64 {
+    200.0
+}
+fn default_kd() -> f64 {
+    0.0
+}
+fn default_ramp() -> f64 {
+    0.5
+}
+fn default_preview_s() -> f64 {
+    1.2
+}
+fn default_preview_min_m() -> f64 {
+    0.6
+}
+
+impl ScenarioFile {
+    /// Reads and checks a scenario file (not yet its vehicle file).
+    pub fn load(path: &Path) -> Result<Self, LoadError> {
+        let mut s: ScenarioFile = read_toml(path)?;
+        s.path = path.to_path_buf();
+        s.check()?;
+        Ok(s)
+    }
+
+    /// Parses and checks scenario text as if it had been read from `path` (relative vehicle
+    /// paths resolve against `path`'s folder).
+    pub fn parse(path: &Path, text: &str) -> Result<Self, LoadError> {
+        let mut s: ScenarioFile = parse_toml(path, text)?;
+        s.path = path.to_path_buf();
+        s.check()?;
+        Ok(s)
+    }
+
+    /// The vehicle file's path, resolved against the scenario's folder.
+    pub fn vehicle_path(&self) -> PathBuf {
+        if self.vehicle.is_absolute() {
+            self.vehicle.clone()
+        } else {
+            self.path
+                .parent()
+                .unwrap_or(Path::new("."))
+                .join(&self.vehicle)
+        }
+    }
+
+    /// Reads the vehicle file this scenario names.
+    pub fn load_vehicle(&self) -> Result<VehicleFile, LoadError> {
+        VehicleFile::load(&self.vehicle_path())
+    }
+
+    /// Checks ranges and that the driver is told either a speed or a throttle.
+    pub fn check(&self) -> Result<(), LoadError> {
+        let mut c = Checker::new(&self.path);
+        c.within("duration_s", self.duration_s, 0.001, 86_400.0);
+        c.within("road.mu", self.road.mu, 0.05, 2.0);
+        match &self.maneuver {
+            Maneuver::Straight { length_m } => c.positive("maneuver.length_m", *length_m),
+            Maneuver::ConstantRadius { radius_m, .. } => {
+                c.within("maneuver.radius_m", *radius_m, 0.5, 10_000.0)
+            }
+            Maneuver::StepSteer {
+                steering_wheel_deg,
+                at_s,
+            } => {
+                c.within(
+                    "maneuver.steering_wheel_deg",
+                    *steering_wheel_deg,
+                    -720.0,
+                    720.0,
+                );
+                c.within("maneuver.at_s", *at_s, 0.0, self.duration_s);
+            }
+        }
+        let d = &self.driver;
+        match (d.speed_kmh, d.throttle) {
+            (Some(v), None) => c.within("driver.speed_kmh", v, -20.0, 100.0),
+            (None, Some(t)) => c.within("driver.throttle", t, 0.0, 1.0),
+            (Some(_), Some(_)) => c.fail(
+                "driver.throttle",
+                "give driver.speed_kmh or driver.throttle, not both".into(),
+            ),
+            (None, None) => c.fail(
+                "driver.speed_kmh",
+                "missing: give driver.speed_kmh or driver.throttle".into(),
+            ),
+        }
+        c.non_negative("driver.speed_kp_a_per_mps", d.speed_kp_a_per_mps);
+        c.non_negative("driver.speed_ki_a_per_m", d.speed_ki_a_per_m);
+        c.non_negative("driver.speed_kd_a_per_mps2", d.speed_kd_a_per_mps2);
+        c.within("driver.speed_ramp_mps2", d.speed_ramp_mps2, 0.01, 20.0);
+        c.within("driver.preview_time_s", d.preview_time_s, 0.01, 10.0);
+        c.within("driver.preview_min_m", d.preview_min_m, 0.01, 100.0);
+        c.finish()
+    }
+}

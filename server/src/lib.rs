@@ -1,0 +1,10 @@
+//! `secv-server`: the SECV vehicle model and the programs around it.
+//!
+//! [`model`] is the vehicle, a pure function of state, parameters and inputs. [`sim`] builds a
+//! model from a scenario and drives it with the scenario's built-in driver; [`csv`] writes its
+//! signals. The binary `secv-server` puts these behind the command line of CONTRACT.md.
+
+pub mod check;
+pub mod csv;
+pub mod model;
+pub mod sim;

@@ -1,0 +1,10 @@
+//! The vehicle model: pure, no I/O, no clock, no allocation inside a step, cannot fail.
+
+pub mod motor;
+pub mod params;
+pub mod steering;
+pub mod tire;
+pub mod vehicle;
+
+pub use params::Params;
+pub use vehicle::{Drive, Health, Inputs, Outputs, State, Vehicle};

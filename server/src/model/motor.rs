@@ -1,0 +1,166 @@
+//! The DC motor of Table 2 and the torque(current, speed) table the seed drives it through.
+//!
+//! A brushed DC motor is fixed by four numbers, which Table 2 gives: from the no-load current
+//! `I0` and the peak efficiency `ηmax = (1 − sqrt(I0/Is))²` follows the stall current `Is`; from
+//! the supply voltage `U` then the terminal resistance `R = U / Is`; from the no-load speed `ω0`
+//! the torque constant `k = (U − R·I0) / ω0`. The motor's output torque is `k·(I − I0)` (the
+//! no-load current is its friction), and the driver can push a current only as far as the supply
+//! voltage allows against the back-EMF: `(−U − k·ω)/R ≤ I ≤ (U − k·ω)/R`.
+//!
+//! The seed reads torque from a table of current against speed that includes negative currents;
+//! [`MotorTable`] is that table, generated from these equations at start-up and interpolated
+//! bilinearly on each step.
+
+use secv_schemas::vehicle::MotorSection;
+
+const RPM: f64 = std::f64::consts::PI / 30.0;
+
+/// The motor's electrical and mechanical constants, in SI.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DcMotor {
+    /// Supply voltage limit, V.
+    pub voltage_v: f64,
+    /// Terminal resistance, Ω.
+    pub resistance_ohm: f64,
+    /// Torque constant (and back-EMF constant), N·m/A = V·s/rad.
+    pub torque_constant_nm_per_a: f64,
+    /// No-load (friction) current, A.
+    pub no_load_current_a: f64,
+    /// Stall current at the supply voltage, A.
+    pub stall_current_a: f64,
+    /// No-load speed, rad/s.
+    pub no_load_speed_radps: f64,
+    /// Largest current the driver delivers, A.
+    pub max_current_a: f64,
+    /// Rotor inertia, kg·m².
+    pub rotor_inertia_kgm2: f64,
+}
+
+/// Motor speed below which friction fades in linearly, rad/s; keeps the model smooth at standstill.
+const FRICTION_SPEED_RADPS: f64 = 2.0;
+
+impl DcMotor {
+    /// Derives the motor from its datasheet values.
+    pub fn from_datasheet(m: &MotorSection) -> Self {
+        let x = 1.0 - m.max_efficiency.sqrt();
+        let stall_current_a = m.no_load_current_a / (x * x);
+        let resistance_ohm = m.nominal_voltage_v / stall_current_a;
+        let no_load_speed_radps = m.no_load_speed_rpm * RPM;
+        let torque_constant_nm_per_a =
+            (m.nominal_voltage_v - resistance_ohm * m.no_load_current_a) / no_load_speed_radps;
+        DcMotor {
+            voltage_v: m.nominal_voltage_v,
+            resistance_ohm,
+            torque_constant_nm_per_a,
+            no_load_current_a: m.no_load_current_a,
+            stall_current_a,
+            no_load_speed_radps,
+            max_current_a: m.max_current_a,
+            rotor_inertia_kgm2: m.rotor_inertia_kgm2,
+        }
+    }
+
+    /// The current that flows for a command at a motor speed: the command limited by the driver's
+    /// maximum and by the voltage left over after the back-EMF.
+    pub fn current_a(&self, command_a: f64, speed_radps: f64) -> f64 {
+        let emf = self.torque_constant_nm_per_a * speed_radps;
+        let hi = ((self.voltage_v - emf) / self.resistance_ohm).min(self.max_current_a);
+        let lo = ((-self.voltage_v - emf) / self.resistance_ohm).max(-self.max_current_a);
+        // Past the no-load speed both limits cross zero together; keep the window non-empty.
+        if lo > hi {
+            0.5 * (lo + hi)
+        } else {
+            command_a.clamp(lo, hi)
+        }
+    }
+
+    /// Output shaft torque for a current at a speed: electromagnetic torque less friction, N·m.
+    pub fn torque_nm(&self, current_a: f64, speed_radps: f64) -> f64 {
+        self.torque_constant_nm_per_a * current_a - self.friction_nm(speed_radps)
+    }
+
+    /// Friction torque, the no-load current's share, faded in over the first few rad/s, N·m.
+    pub fn friction_nm(&self, speed_radps: f64) -> f64 {
+        self.torque_constant_nm_per_a
+            * self.no_load_current_a
+            * (speed_radps / FRICTION_SPEED_RADPS).clamp(-1.0, 1.0)
+    }
+
+    /// Output torque for a commanded current, after the current limits.
+    pub fn torque_for_command_nm(&self, command_a: f64, speed_radps: f64) -> f64 {
+        self.torque_nm(self.current_a(command_a, speed_radps), speed_radps)
+    }
+
+    /// The current that gives a shaft torque at a speed, before the limits.
+    pub fn current_for_torque_a(&self, torque_nm: f64, speed_radps: f64) -> f64 {
+        let friction =
+            self.no_load_current_a * (speed_radps / FRICTION_SPEED_RADPS).clamp(-1.0, 1.0);
+        torque_nm / self.torque_constant_nm_per_a + friction
+    }
+}
+
+/// The torque(current, speed) table of the seed: rows of commanded current, columns of motor speed.
+///
+/// The table holds the electromagnetic torque, with the current and voltage limits folded in;
+/// friction, which changes sign within a few rad/s, is added from [`DcMotor::friction_nm`] so
+/// that the table's 50 rad/s spacing does not smear it into a viscous drag.
+#[derive(Debug, Clone)]
+pub struct MotorTable {
+    motor: DcMotor,
+    currents_a: Vec<f64>,
+    speeds_radps: Vec<f64>,
+    torques_nm: Vec<f64>,
+}
+
+impl MotorTable {
+    /// Tabulates the motor's torque for commands from −max to +max current and speeds from −2 to
+    /// +2 times the no-load speed, with the voltage limit folded in.
+    pub fn generate(motor: &DcMotor, current_points: usize, speed_points: usize) -> Self {
+        let lin = |lo: f64, hi: f64, n: usize| -> Vec<f64> {
+            (0..n)
+                .map(|i| lo + (hi - lo) * i as f64 / (n - 1) as f64)
+                .collect()
+        };
+        let currents_a = lin(
+            -motor.max_current_a,
+            motor.max_current_a,
+            current_points.max(2),
+        );
+        let w = 2.0 * motor.no_load_speed_radps;
+        let speeds_radps = lin(-w, w, speed_points.max(2));
+        let mut torques_nm = Vec::with_capacity(currents_a.len() * speeds_radps.len());
+        for &i in &currents_a {
+            for &s in &speeds_radps {
+                torques_nm.push(motor.torque_constant_nm_per_a * motor.current_a(i, s));
+            }
+        }
+        MotorTable {
+            motor: *motor,
+            currents_a,
+            speeds_radps,
+            torques_nm,
+        }
+    }
+
+    /// Torque for a command at a speed, interpolated; commands and speeds beyond the table are
+    /// held at its edge.
+    pub fn torque_nm(&self, command_a: f64, speed_radps: f64) -> f64 {
+        let (i, fi) = bracket(&self.currents_a, command_a);
+        let (j, fj) = bracket(&self.speeds_radps, speed_radps);
+        let n = self.speeds_radps.len();
+        let t = |r: usize, c: usize| self.torques_nm[r * n + c];
+        let a = t(i, j) + (t(i, j + 1) - t(i, j)) * fj;
+        let b = t(i + 1, j) + (t(i + 1, j + 1) - t(i + 1, j)) * fj;
+        a + (b - a) * fi - self.motor.friction_nm(speed_radps)
+    }
+}
+
+/// Index of the cell of an evenly spaced axis that holds `x`, and the fraction across it.
+fn bracket(axis: &[f64], x: f64) -> (usize, f64) {
+    let n = axis.len();
+    let lo = axis[0];
+    let step = (axis[n - 1] - lo) / (n - 1) as f64;
+    let u = ((x - lo) / step).clamp(0.0, (n - 1) as f64);
+    let i = (u.floor() as usize).min(n - 2);
+    (i, u - i as f64)
+}

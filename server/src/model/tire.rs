@@ -1,0 +1,349 @@
+//! Tire forces: a Magic Formula sized for the scaled tire, or TruckSim-style tables, both combined
+//! over longitudinal and lateral slip; and the transient slip states that feed them.
+//!
+//! # Slip at low speed
+//!
+//! The textbook slip ratio `(ω·r − Vx)/|Vx|` divides by the speed and makes a 1 ms explicit step
+//! unstable as the vehicle stops or starts; clamping the divisor lets a vehicle at rest creep
+//! away. secv uses the tread-deflection form of the first-order relaxation-length model (Pacejka,
+//! *Tire and Vehicle Dynamics*, §7; the same idea as Bernard and Clover's low-speed tire model):
+//! each tire carries a longitudinal and a lateral deflection `u` with
+//!
+//! `du/dt = Vs − |Vx|·u/σ`
+//!
+//! where `Vs` is the sliding velocity of the contact patch and `σ` the relaxation length. The slip
+//! seen by the force law is `u/σ` plus a carcass-damping term `τ·(du/dt)/σ`. At speed this relaxes
+//! to the usual slip in a distance σ; at standstill it becomes a damped spring of stiffness
+//! `C/σ`, so a parked vehicle stands still instead of drifting, and nothing is ever divided by
+//! the speed. The deflection is bounded at the slip of full sliding so a spinning wheel at rest
+//! cannot wind it up without end.
+
+use secv_schemas::tire_table::TireTable;
+use secv_schemas::vehicle::{MagicFormulaSection, TireTableSection};
+
+/// Largest transient slip ratio the deflection state may reach (full sliding).
+pub const MAX_SLIP_RATIO: f64 = 1.0;
+/// Largest tangent of the transient slip angle the deflection state may reach (45 deg).
+pub const MAX_TAN_SLIP_ANGLE: f64 = 1.0;
+
+/// Forces and moment at one contact patch, in the wheel's ground frame (x along the wheel's
+/// heading, y to its left).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct TireForces {
+    /// Longitudinal force, N.
+    pub fx_n: f64,
+    /// Lateral force, N.
+    pub fy_n: f64,
+    /// Aligning moment about the vertical, N·m.
+    pub mz_nm: f64,
+}
+
+/// The horizontal force law of a tire.
+#[derive(Debug, Clone)]
+pub enum TireModel {
+    /// Magic Formula.
+    MagicFormula(MagicFormula),
+    /// Tables of force against slip at several loads (boxed: it is the larger variant).
+    Table(Box<TableTire>),
+}
+
+impl TireModel {
+    /// Forces for a slip ratio (positive when driving), the tangent of the slip angle (positive
+    /// when the tire is pushed to its left, so that positive slip gives positive Fy), a load and a
+    /// road friction.
+    ///
+    /// Combined slip: each slip is normalised by the slip at which its pure curve peaks; the pure
+    /// curves are read at the length of the normalised slip vector and the result is shared
+    /// between x and y in the vector's direction. Both forces thus saturate together, on a friction
+    /// ellipse, as a tire does.
+    pub fn forces(&self, slip_ratio: f64, tan_slip_angle: f64, fz_n: f64, mu: f64) -> TireForces {
+        if fz_n <= 0.0 {
+            return TireForces::default();
+        }
+        let (kp, ap) = self.peak_slips(fz_n, mu);
+        let sx = slip_ratio / kp;
+        let sy = tan_slip_angle / ap;
+        let s = sx.hypot(sy);
+        let (fx_n, fy_n) = if s < 1e-12 {
+            (0.0, 0.0)
+        } else {
+            let fx0 = self.pure_x(s * kp, fz_n, mu);
+            let fy0 = self.pure_y((s * ap).atan(), fz_n, mu);
+            (fx0 * sx / s, fy0 * sy / s)
+        };
+        let mz_nm = self.aligning_nm(tan_slip_angle.atan(), fz_n, mu, fy_n);
+        TireForces { fx_n, fy_n, mz_nm }
+    }
+
+    /// Small-slip stiffnesses at a load: (dFx/dκ in N, dFy/dα in N/rad).
+    pub fn stiffnesses(&self, fz_n: f64, mu: f64) -> (f64, f64) {
+        let h = 1e-5;
+        (self.pure_x(h, fz_n, mu) / h, self.pure_y(h, fz_n, mu) / h)
+    }
+
+    fn peak_slips(&self, fz_n: f64, mu: f64) -> (f64, f64) {
+        match self {
+            TireModel::MagicFormula(m) => m.peak_slips(fz_n, mu),
+            TireModel::Table(t) => (t.peak_slip_ratio, t.peak_slip_angle_rad.tan()),
+        }
+    }
+
+    fn pure_x(&self, kappa: f64, fz_n: f64, mu: f64) -> f64 {
+        match self {
+            TireModel::MagicFormula(m) => m.pure_x(kappa, fz_n, mu),
+            TireModel::Table(t) => t.lookup(&t.fx, kappa, fz_n) * mu / t.measured_mu,
+        }
+    }
+
+    fn pure_y(&self, alpha_rad: f64, fz_n: f64, mu: f64) -> f64 {
+        match self {
+            TireModel::MagicFormula(m) => m.pure_y(alpha_rad, fz_n, mu),
+            TireModel::Table(t) => {
+                t.lookup(&t.fy, alpha_rad.to_degrees(), fz_n) * mu / t.measured_mu
+            }
+        }
+    }
+
+    fn aligning_nm(&self, alpha_rad: f64, fz_n: f64, mu: f64, fy_n: f64) -> f64 {
+        match self {
+            TireModel::MagicFormula(m) => -m.trail_m(alpha_rad) * fy_n,
+            TireModel::Table(t) => match &t.mz {
+                Some(tab) => t.lookup(tab, alpha_rad.to_degrees(), fz_n) * mu / t.measured_mu,
+                None => 0.0,
+            },
+        }
+    }
+}
+
+/// Pacejka's Magic Formula `D·sin(C·atan(B·x − E·(B·x − atan(B·x))))` for each direction, with
+/// the peak `D = mu·peak_friction·Fz·(1 − load_sensitivity·dfz)` and `B` set by the slip
+/// stiffness, which grows in proportion to load.
+#[derive(Debug, Clone)]
+pub struct MagicFormula {
+    c: MagicFormulaSection,
+    fz0_n: f64,
+    /// `B·x` at the peak of the longitudinal curve.
+    bx_peak_x: f64,
+    /// `B·x` at the peak of the lateral curve.
+    bx_peak_y: f64,
+}
+
+impl MagicFormula {
+    /// Builds the formula from its coefficients and the nominal load.
+    pub fn new(c: &MagicFormulaSection, nominal_load_n: f64) -> Self {
+        MagicFormula {
+            c: c.clone(),
+            fz0_n: nominal_load_n,
+            bx_peak_x: peak_argument(c.shape_x, c.curvature_x),
+            bx_peak_y: peak_argument(c.shape_y, c.curvature_y),
+        }
+    }
+
+    fn peak_n(&self, fz_n: f64, mu: f64) -> f64 {
+        let dfz = (fz_n - self.fz0_n) / self.fz0_n;
+        mu * self.c.peak_friction * fz_n * (1.0 - self.c.load_sensitivity * dfz).max(0.1)
+    }
+
+    fn b_x(&self, fz_n: f64) -> f64 {
+        // B·C·D is the slip stiffness; on mu 1 so that a slippery road lowers the peak, not the
+        // small-slip stiffness (a tire's stiffness comes from its carcass, not from the road).
+        let d = self.peak_n(fz_n, 1.0);
+        self.c.slip_stiffness_per_load * fz_n / (self.c.shape_x * d)
+    }
+
+    fn b_y(&self, fz_n: f64) -> f64 {
+        let d = self.peak_n(fz_n, 1.0);
+        self.cornering_stiffness_n_per_rad(fz_n) / (self.c.shape_y * d)
+    }
+
+    /// Cornering stiffness, degressive with load: `k·Fz0·sin(2·atan(Fz/(2·Fz0)))/sin(2·atan(1/2))`.
+    pub fn cornering_stiffness_n_per_rad(&self, fz_n: f64) -> f64 {
+        let shape = |f: f64| (2.0 * (f / (2.0 * self.fz0_n)).atan()).sin();
+        self.c.cornering_stiffness_per_load_per_rad * self.fz0_n * shape(fz_n) / shape(self.fz0_n)
+    }
+
+    /// Slip ratio and tangent of slip angle at the peaks of the pure curves. The peak value scales
+    /// with mu while the stiffness does not, so B goes as 1/mu and the peak slips as mu.
+    fn peak_slips(&self, fz_n: f64, mu: f64) -> (f64, f64) {
+        let mu = mu.max(1e-3);
+        (
+            self.bx_peak_x * mu / self.b_x(fz_n),
+            (self.bx_peak_y * mu / self.b_y(fz_n)).tan(),
+        )
+    }
+
+    fn pure_x(&self, kappa: f64, fz_n: f64, mu: f64) -> f64 {
+        let b = self.b_x(fz_n) / mu.max(1e-3);
+        mf(
+            b * kappa,
+            self.c.shape_x,
+            self.peak_n(fz_n, mu),
+            self.c.curvature_x,
+        )
+    }
+
+    fn pure_y(&self, alpha_rad: f64, fz_n: f64, mu: f64) -> f64 {
+        let b = self.b_y(fz_n) / mu.max(1e-3);
+        mf(
+            b * alpha_rad,
+            self.c.shape_y,
+            self.peak_n(fz_n, mu),
+            self.c.curvature_y,
+        )
+    }
+
+    fn trail_m(&self, alpha_rad: f64) -> f64 {
+        let a0 = self.c.trail_zero_slip_angle_deg.to_radians();
+        self.c.pneumatic_trail_mm * 1e-3 * (1.0 - alpha_rad.abs() / a0).max(0.0)
+    }
+}
+
+fn mf(bx: f64, c: f64, d: f64, e: f64) -> f64 {
+    d * (c * (bx - e * (bx - bx.atan())).atan()).sin()
+}
+
+/// The `B·x` at which the Magic Formula peaks: where `B·x − E·(B·x − atan(B·x)) = tan(π/(2C))`.
+fn peak_argument(c: f64, e: f64) -> f64 {
+    let target = (std::f64::consts::FRAC_PI_2 / c).tan();
+    let g = |x: f64| x - e * (x - x.atan()) - target;
+    // g is increasing for E < 1; bisect on a wide bracket.
+    let (mut lo, mut hi) = (0.0_f64, 1e3_f64);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if g(mid) > 0.0 { hi = mid } else { lo = mid }
+    }
+    0.5 * (lo + hi)
+}
+
+/// Tire forces read from tables, interpolated in slip and load.
+#[derive(Debug, Clone)]
+pub struct TableTire {
+    fx: TireTable,
+    fy: TireTable,
+    mz: Option<TireTable>,
+    measured_mu: f64,
+    peak_slip_ratio: f64,
+    peak_slip_angle_rad: f64,
+}
+
+impl TableTire {
+    /// Builds the tire from loaded tables; the peak slips are read off the load column nearest
+    /// the nominal load.
+    pub fn new(
+        fx: TireTable,
+        fy: TireTable,
+        mz: Option<TireTable>,
+        s: &TireTableSection,
+        nominal_load_n: f64,
+    ) -> Self {
+        let peak = |t: &TireTable| -> f64 {
+            let col = nearest(&t.loads_n, nominal_load_n);
+            let n = t.loads_n.len();
+            let mut best = (f64::MIN, 0.0);
+            for (r, slip) in t.slips.iter().enumerate() {
+                let v = t.values[r * n + col];
+                if *slip > 0.0 && v > best.0 {
+                    best = (v, *slip);
+                }
+            }
+            best.1.max(1e-3)
+        };
+        let peak_slip_ratio = peak(&fx);
+        let peak_slip_angle_rad = peak(&fy).to_radians();
+        TableTire {
+            fx,
+            fy,
+            mz,
+            measured_mu: s.measured_mu,
+            peak_slip_ratio,
+            peak_slip_angle_rad,
+        }
+    }
+
+    /// Bilinear in slip and load; slip beyond the table holds its edge; loads outside it scale the
+    /// nearest column in proportion to load, so that the force vanishes with the load.
+    fn lookup(&self, t: &TireTable, slip: f64, fz_n: f64) -> f64 {
+        let n = t.loads_n.len();
+        let (r, fr) = bracket(&t.slips, slip);
+        let at = |c: usize| {
+            let a = t.values[r * n + c];
+            let b = t.values[(r + 1) * n + c];
+            a + (b - a) * fr
+        };
+        let first = t.loads_n[0];
+        let last = t.loads_n[n - 1];
+        if fz_n <= first || n == 1 {
+            let c = if fz_n <= first { 0 } else { n - 1 };
+            return at(c) * fz_n / t.loads_n[c];
+        }
+        if fz_n >= last {
+            return at(n - 1) * fz_n / last;
+        }
+        let (c, fc) = bracket(&t.loads_n, fz_n);
+        at(c) + (at(c + 1) - at(c)) * fc
+    }
+}
+
+fn nearest(axis: &[f64], x: f64) -> usize {
+    let mut best = 0;
+    for (i, v) in axis.iter().enumerate() {
+        if (v - x).abs() < (axis[best] - x).abs() {
+            best = i;
+        }
+    }
+    best
+}
+
+/// Cell of a sorted (not necessarily even) axis that holds `x`, and the fraction across it;
+/// outside the axis the edge cell with the fraction clamped.
+fn bracket(axis: &[f64], x: f64) -> (usize, f64) {
+    let n = axis.len();
+    if n < 2 {
+        return (0, 0.0);
+    }
+    // Binary search: no allocation, O(log n).
+    let (mut lo, mut hi) = (0usize, n - 1);
+    while hi - lo > 1 {
+        let mid = (lo + hi) / 2;
+        if axis[mid] <= x { lo = mid } else { hi = mid }
+    }
+    let f = ((x - axis[lo]) / (axis[lo + 1] - axis[lo])).clamp(0.0, 1.0);
+    (lo, if f.is_nan() { 0.0 } else { f })
+}
+
+/// Tabulates a Magic Formula tire in the CSV table format, for users who want a starting table
+/// and for checking that the table tire reproduces the formula.
+pub fn tabulate(mf: &MagicFormula, loads_n: &[f64], mu: f64) -> (TireTable, TireTable, TireTable) {
+    let slips: Vec<f64> = (-40..=40).map(|i| i as f64 * 0.025).collect();
+    let angles: Vec<f64> = (-40..=40).map(|i| i as f64 * 0.5).collect();
+    let fill = |xs: &[f64], f: &dyn Fn(f64, f64) -> f64| {
+        let mut v = Vec::with_capacity(xs.len() * loads_n.len());
+        for x in xs {
+            for fz in loads_n {
+                v.push(f(*x, *fz));
+            }
+        }
+        v
+    };
+    let fx = TireTable {
+        slip_name: "slip_ratio".into(),
+        slips: slips.clone(),
+        loads_n: loads_n.to_vec(),
+        values: fill(&slips, &|k, fz| mf.pure_x(k, fz, mu)),
+    };
+    let fy = TireTable {
+        slip_name: "slip_angle_deg".into(),
+        slips: angles.clone(),
+        loads_n: loads_n.to_vec(),
+        values: fill(&angles, &|a, fz| mf.pure_y(a.to_radians(), fz, mu)),
+    };
+    let mz = TireTable {
+        slip_name: "slip_angle_deg".into(),
+        slips: angles.clone(),
+        loads_n: loads_n.to_vec(),
+        values: fill(&angles, &|a, fz| {
+            -mf.trail_m(a.to_radians()) * mf.pure_y(a.to_radians(), fz, mu)
+        }),
+    };
+    (fx, fy, mz)
+}

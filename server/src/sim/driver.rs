@@ -1,0 +1,245 @@
+//! The driver side of the vehicle: the seed's powertrain controller (speed PD, or open-loop
+//! throttle, split equally over the eight motors), and the built-in driver that follows a
+//! scenario's path with preview.
+
+use secv_schemas::scenario::{DriverSection, SteeringMode};
+use secv_schemas::vehicle::WHEELS;
+
+use super::path::Path;
+use crate::model::{Drive, Inputs, Vehicle};
+
+/// What a driver asks of the vehicle: a speed (or throttle), a steering-wheel angle, a mode.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DriverCommand {
+    /// Speed demand.
+    pub speed: SpeedDemand,
+    /// Steering-wheel angle, rad (positive turns left).
+    pub steering_wheel_rad: f64,
+    /// Steering mode.
+    pub mode: SteeringMode,
+}
+
+/// Speed demand of a driver.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SpeedDemand {
+    /// Target speed for the speed controller, m/s.
+    TargetMps(f64),
+    /// Open-loop throttle, 0..1 of the maximum motor current (negative brakes).
+    Throttle(f64),
+}
+
+/// Gains of the seed's speed controller, with an optional integral term.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SpeedGains {
+    /// A per m/s.
+    pub kp_a_per_mps: f64,
+    /// A per m.
+    pub ki_a_per_m: f64,
+    /// A per m/s².
+    pub kd_a_per_mps2: f64,
+}
+
+impl SpeedGains {
+    /// The gains a scenario's `[driver]` gives.
+    pub fn from_scenario(d: &DriverSection) -> Self {
+        SpeedGains {
+            kp_a_per_mps: d.speed_kp_a_per_mps,
+            ki_a_per_m: d.speed_ki_a_per_m,
+            kd_a_per_mps2: d.speed_kd_a_per_mps2,
+        }
+    }
+}
+
+/// The onboard powertrain controller: turns a driver command into motor currents and actuator
+/// angles. As in the seed, one mean current goes to all eight motors.
+#[derive(Debug, Clone)]
+pub struct Powertrain {
+    gains: SpeedGains,
+    integral_m: f64,
+    last_error_mps: Option<f64>,
+}
+
+impl Powertrain {
+    /// A controller at rest.
+    pub fn new(gains: SpeedGains) -> Self {
+        Powertrain {
+            gains,
+            integral_m: 0.0,
+            last_error_mps: None,
+        }
+    }
+
+    /// Mean motor current for a speed demand at the vehicle's speed, A, within ±max current.
+    pub fn mean_current_a(
+        &mut self,
+        demand: SpeedDemand,
+        speed_mps: f64,
+        max_a: f64,
+        dt_s: f64,
+    ) -> f64 {
+        match demand {
+            SpeedDemand::Throttle(t) => {
+                self.integral_m = 0.0;
+                self.last_error_mps = None;
+                t.clamp(-1.0, 1.0) * max_a
+            }
+            SpeedDemand::TargetMps(target) => {
+                let g = self.gains;
+                let e = target - speed_mps;
+                let de = self.last_error_mps.map_or(0.0, |l| (e - l) / dt_s);
+                self.last_error_mps = Some(e);
+                let unclamped =
+                    g.kp_a_per_mps * e + g.ki_a_per_m * self.integral_m + g.kd_a_per_mps2 * de;
+                // Anti-windup: integrate only while the output is not pushed further into its limit.
+                let saturated = unclamped.abs() >= max_a && unclamped.signum() == e.signum();
+                if !saturated {
+                    self.integral_m += e * dt_s;
+                }
+                unclamped.clamp(-max_a, max_a)
+            }
+        }
+    }
+
+    /// Model inputs for a driver command: the mean current on every motor, the steering geometry's
+    /// angles on every actuator.
+    pub fn inputs(&mut self, cmd: &DriverCommand, vehicle: &Vehicle, dt_s: f64) -> Inputs {
+        let p = vehicle.params();
+        let i = self.mean_current_a(cmd.speed, vehicle.speed_mps(), p.max_current_a(), dt_s);
+        Inputs {
+            drive: [Drive::CurrentA(i); WHEELS],
+            steer_rad: p.steering.wheel_angles(cmd.mode, cmd.steering_wheel_rad),
+        }
+    }
+}
+
+/// How the built-in driver steers.
+#[derive(Debug, Clone)]
+pub enum Steer {
+    /// Follow a path with preview; stop at the end of an open path.
+    Follow(Path),
+    /// Follow a path until `at_s`, then hold a steering-wheel angle (open loop).
+    StepAfter {
+        /// Path before the step.
+        path: Path,
+        /// Time of the step, s.
+        at_s: f64,
+        /// Steering-wheel angle after it, rad.
+        steering_wheel_rad: f64,
+    },
+}
+
+/// The scenario's built-in driver.
+#[derive(Debug, Clone)]
+pub struct Driver {
+    steer: Steer,
+    mode: SteeringMode,
+    speed: SpeedDemand,
+    ramp_mps2: f64,
+    ramped_target_mps: f64,
+    preview_time_s: f64,
+    preview_min_m: f64,
+    nearest_hint: Option<usize>,
+    end_m: Option<f64>,
+    finished: bool,
+}
+
+/// Segments searched either side of the last nearest point.
+const SEARCH_WINDOW: usize = 40;
+
+impl Driver {
+    /// A driver for a scenario's `[driver]` section, steering as given, in a mode; it stops once
+    /// it has come `end_m` along its path, when that is given.
+    pub fn new(d: &DriverSection, steer: Steer, mode: SteeringMode, end_m: Option<f64>) -> Self {
+        let speed = match (d.speed_kmh, d.throttle) {
+            (Some(v), _) => SpeedDemand::TargetMps(v / 3.6),
+            (None, Some(t)) => SpeedDemand::Throttle(t),
+            (None, None) => SpeedDemand::Throttle(0.0),
+        };
+        Driver {
+            steer,
+            mode,
+            speed,
+            ramp_mps2: d.speed_ramp_mps2,
+            ramped_target_mps: 0.0,
+            preview_time_s: d.preview_time_s,
+            preview_min_m: d.preview_min_m,
+            nearest_hint: None,
+            end_m,
+            finished: false,
+        }
+    }
+
+    /// Whether the driver has reached the end of its path and is stopping.
+    pub fn finished(&self) -> bool {
+        self.finished
+    }
+
+    /// The path the driver follows.
+    pub fn path(&self) -> &Path {
+        match &self.steer {
+            Steer::Follow(p) | Steer::StepAfter { path: p, .. } => p,
+        }
+    }
+
+    /// The driver's command at time `t_s` for the vehicle as it is.
+    pub fn command(&mut self, t_s: f64, vehicle: &Vehicle, dt_s: f64) -> DriverCommand {
+        let steering_wheel_rad = match &self.steer {
+            Steer::StepAfter {
+                at_s,
+                steering_wheel_rad,
+                ..
+            } if t_s >= *at_s => *steering_wheel_rad,
+            _ => self.follow(vehicle),
+        };
+        let speed = match self.speed {
+            _ if self.finished => SpeedDemand::TargetMps(0.0),
+            SpeedDemand::TargetMps(v) => {
+                let step = self.ramp_mps2 * dt_s;
+                self.ramped_target_mps += (v - self.ramped_target_mps).clamp(-step, step);
+                SpeedDemand::TargetMps(self.ramped_target_mps)
+            }
+            t @ SpeedDemand::Throttle(_) => t,
+        };
+        DriverCommand {
+            speed,
+            steering_wheel_rad,
+            mode: self.mode,
+        }
+    }
+
+    /// Pure pursuit from the steering reference point (the turn-centre line of the mode, on the
+    /// centre line): the curvature of the arc, tangent to the heading, that reaches the point one
+    /// preview distance ahead on the path.
+    fn follow(&mut self, vehicle: &Vehicle) -> f64 {
+        let p = vehicle.params();
+        let s = vehicle.state();
+        let yaw = s.attitude_rad.z;
+        let (sy, cy) = yaw.sin_cos();
+        let layout = p.steering.layout(self.mode);
+        let ref_x = if self.mode == SteeringMode::Crab {
+            0.0
+        } else {
+            layout.centre_x_m
+        };
+        let pos = [s.position_m.x + cy * ref_x, s.position_m.y + sy * ref_x];
+        let path = self.path();
+        let (seg, s_m) = path.nearest(pos, self.nearest_hint, SEARCH_WINDOW);
+        let preview = (self.preview_time_s * vehicle.speed_mps().abs()).max(self.preview_min_m);
+        let target = path.at(s_m + preview);
+        self.nearest_hint = Some(seg);
+        if self.end_m.is_some_and(|end| s_m >= end) {
+            self.finished = true;
+        }
+        let dx = target[0] - pos[0];
+        let dy = target[1] - pos[1];
+        let lx = cy * dx + sy * dy;
+        let ly = -sy * dx + cy * dy;
+        let d2 = (lx * lx + ly * ly).max(1e-6);
+        let curvature = 2.0 * ly / d2;
+        if self.mode == SteeringMode::Crab {
+            // Crab steering cannot yaw: point the wheels (and so the velocity) at the target.
+            return p.steering.gear_ratio * ly.atan2(lx.max(1e-3));
+        }
+        p.steering.steering_wheel_for(self.mode, curvature)
+    }
+}

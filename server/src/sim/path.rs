@@ -1,0 +1,153 @@
+//! Reference paths as polylines, and the nearest-point search the path follower runs each tick
+//! without allocating.
+
+/// A polyline path with its cumulative arc length.
+#[derive(Debug, Clone)]
+pub struct Path {
+    points: Vec<[f64; 2]>,
+    arc_m: Vec<f64>,
+    closed: bool,
+}
+
+impl Path {
+    /// A path through `points` (at least two, distinct neighbours); `closed` joins the last
+    /// point back to the first.
+    pub fn new(mut points: Vec<[f64; 2]>, closed: bool) -> Self {
+        if points.len() < 2 {
+            points = vec![[0.0, 0.0], [1.0, 0.0]];
+        }
+        if closed {
+            let first = points[0];
+            points.push(first);
+        }
+        let mut arc_m = Vec::with_capacity(points.len());
+        let mut s = 0.0;
+        arc_m.push(0.0);
+        for i in 1..points.len() {
+            s += dist(points[i - 1], points[i]);
+            arc_m.push(s);
+        }
+        Path {
+            points,
+            arc_m,
+            closed,
+        }
+    }
+
+    /// A straight line along +x from `from_m` to `to_m`, every `step_m`.
+    pub fn straight(from_m: f64, to_m: f64, step_m: f64) -> Self {
+        let n = ((to_m - from_m) / step_m).ceil().max(1.0) as usize;
+        Path::new(
+            (0..=n)
+                .map(|i| [from_m + (to_m - from_m) * i as f64 / n as f64, 0.0])
+                .collect(),
+            false,
+        )
+    }
+
+    /// A closed circle of `radius_m` through the origin, tangent to +x there, turning left for
+    /// `sign` = +1 and right for −1.
+    pub fn circle(radius_m: f64, sign: f64, step_m: f64) -> Self {
+        let n = ((std::f64::consts::TAU * radius_m / step_m).ceil() as usize).max(16);
+        let pts = (0..n)
+            .map(|i| {
+                let th = std::f64::consts::TAU * i as f64 / n as f64;
+                [radius_m * th.sin(), sign * radius_m * (1.0 - th.cos())]
+            })
+            .collect();
+        Path::new(pts, true)
+    }
+
+    /// Total length, m.
+    pub fn length_m(&self) -> f64 {
+        self.arc_m[self.arc_m.len() - 1]
+    }
+
+    /// Whether the path closes on itself.
+    pub fn is_closed(&self) -> bool {
+        self.closed
+    }
+
+    /// The points, for drawing.
+    pub fn points(&self) -> &[[f64; 2]] {
+        &self.points
+    }
+
+    /// Nearest point to `p`, searching segments within `window` of segment `hint`
+    /// (everywhere when `hint` is `None`): returns the segment index and the arc length there.
+    pub fn nearest(&self, p: [f64; 2], hint: Option<usize>, window: usize) -> (usize, f64) {
+        let segs = self.points.len() - 1;
+        let (lo, hi) = match hint {
+            None => (0, segs),
+            Some(h) => (h.saturating_sub(window), (h + window + 1).min(segs)),
+        };
+        let mut best = (f64::INFINITY, 0usize, 0.0);
+        let mut visit = |i: usize| {
+            let (a, b) = (self.points[i], self.points[i + 1]);
+            let d = [b[0] - a[0], b[1] - a[1]];
+            let len2 = d[0] * d[0] + d[1] * d[1];
+            let t = if len2 > 0.0 {
+                (((p[0] - a[0]) * d[0] + (p[1] - a[1]) * d[1]) / len2).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let q = [a[0] + t * d[0], a[1] + t * d[1]];
+            let dd = dist(p, q);
+            if dd < best.0 {
+                best = (
+                    dd,
+                    i,
+                    self.arc_m[i] + t * (self.arc_m[i + 1] - self.arc_m[i]),
+                );
+            }
+        };
+        for i in lo..hi {
+            visit(i);
+        }
+        // A closed path's window wraps around its seam.
+        if let (true, Some(h)) = (self.closed, hint) {
+            if h < window {
+                for i in segs.saturating_sub(window - h)..segs {
+                    visit(i);
+                }
+            }
+            if h + window + 1 > segs {
+                for i in 0..(h + window + 1 - segs).min(segs) {
+                    visit(i);
+                }
+            }
+        }
+        (best.1, best.2)
+    }
+
+    /// The point at arc length `s_m` (wrapped on a closed path, held at the ends of an open one).
+    pub fn at(&self, s_m: f64) -> [f64; 2] {
+        let len = self.length_m();
+        let s = if self.closed {
+            s_m.rem_euclid(len)
+        } else {
+            s_m.clamp(0.0, len)
+        };
+        let (mut lo, mut hi) = (0usize, self.arc_m.len() - 1);
+        while hi - lo > 1 {
+            let mid = (lo + hi) / 2;
+            if self.arc_m[mid] <= s {
+                lo = mid
+            } else {
+                hi = mid
+            }
+        }
+        let span = self.arc_m[hi] - self.arc_m[lo];
+        let t = if span > 0.0 {
+            (s - self.arc_m[lo]) / span
+        } else {
+            0.0
+        };
+        let (a, b) = (self.points[lo], self.points[hi]);
+        [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])]
+    }
+}
+
+fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
+    (a[0] - b[0]).hypot(a[1] - b[1])
+}
