@@ -296,3 +296,40 @@ fn same_inputs_give_identical_states() {
     let mut b = Vehicle::settled(params("secv.toml"), 0.8, c.substeps, c.dt_s(), c.settle_s);
     assert_eq!(drive(&mut a), drive(&mut b));
 }
+
+#[test]
+fn a_table_tire_made_from_the_formula_drives_like_the_formula() {
+    use secv_server::model::tire::{TireModel, tabulate};
+    let p = params("secv-corrected.toml");
+    let TireModel::MagicFormula(mf) = &p.tire else {
+        panic!("the corrected vehicle uses the Magic Formula")
+    };
+    let (fx, fy, mz) = tabulate(mf, &[10.0, 25.0, 45.0, 70.0, 100.0], 1.0);
+    let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("table-tire");
+    std::fs::create_dir_all(&dir).unwrap();
+    for (name, t) in [("fx.csv", &fx), ("fy.csv", &fy), ("mz.csv", &mz)] {
+        std::fs::write(dir.join(name), t.to_csv()).unwrap();
+    }
+    let text =
+        std::fs::read_to_string(common::scenarios_dir().join("vehicles/secv-corrected.toml"))
+            .unwrap();
+    let text = text.replace("kind = \"magic-formula\"", "kind = \"table\"")
+        + "\n[tire.table]\nfx_csv = \"fx.csv\"\nfy_csv = \"fy.csv\"\nmz_csv = \"mz.csv\"\nmeasured_mu = 1.0\n";
+    std::fs::write(dir.join("vehicle.toml"), text).unwrap();
+    let run_with = |vehicle: &str| {
+        run(&scenario(&format!(
+            "vehicle = \"{vehicle}\"\nduration_s = 6.0\n[maneuver]\nkind = \"step-steer\"\nsteering_wheel_deg = 150.0\nat_s = 3.0\n[driver]\nspeed_kmh = 6.0\n"
+        )))
+    };
+    let formula = run_with("vehicles/secv-corrected.toml");
+    let table = run_with(dir.join("vehicle.toml").to_str().unwrap());
+    let r_formula = mean(&formula, 5.0, 6.0, |s| s.yaw_rate_radps);
+    let r_table = mean(&table, 5.0, 6.0, |s| s.yaw_rate_radps);
+    assert!(r_formula > 0.1, "the step steer hardly turned: {r_formula}");
+    let err = (r_table - r_formula).abs() / r_formula;
+    assert!(
+        err < 0.02,
+        "table tire yaw rate {r_table:.4} against formula {r_formula:.4} ({:.2} %)",
+        err * 100.0
+    );
+}

@@ -124,15 +124,16 @@ impl Params {
         let yaw_unsprung: f64 = (0..WHEELS)
             .map(|w| unsprung_kg[w] * (wheel_x_m[w].powi(2) + wheel_y_m[w].powi(2)))
             .sum();
-        let tire = match (v.tire.kind, &v.tire.magic_formula, tables, &v.tire.table) {
-            (TireKind::MagicFormula, Some(mf), _, _) => {
-                TireModel::MagicFormula(MagicFormula::new(mf, v.tire.nominal_load_n))
-            }
-            (TireKind::Table, _, Some(t), Some(sec)) => {
-                TireModel::Table(Box::new(TableTire::new(t.fx, t.fy, t.mz, sec, v.tire.nominal_load_n)))
-            }
-            _ => return Err(format!("{}: tire tables are not loaded", v.path.display())),
-        };
+        let tire =
+            match (v.tire.kind, &v.tire.magic_formula, tables, &v.tire.table) {
+                (TireKind::MagicFormula, Some(mf), _, _) => {
+                    TireModel::MagicFormula(MagicFormula::new(mf, v.tire.nominal_load_n))
+                }
+                (TireKind::Table, _, Some(t), Some(sec)) => TireModel::Table(Box::new(
+                    TableTire::new(t.fx, t.fy, t.mz, sec, v.tire.nominal_load_n),
+                )),
+                _ => return Err(format!("{}: tire tables are not loaded", v.path.display())),
+            };
         let motor = DcMotor::from_datasheet(&v.motor);
         let motor_table = MotorTable::generate(
             &motor,

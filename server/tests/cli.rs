@@ -1,0 +1,166 @@
+//! The `secv-server` command line as a user meets it: exit codes, error lines, CSV files.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn secv(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_secv-server"))
+        .args(args)
+        .current_dir(repo())
+        .output()
+        .unwrap()
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("cli");
+    std::fs::create_dir_all(&d).unwrap();
+    d.join(name)
+}
+
+/// Runs the command and checks its exit code and that stdout (or stderr) holds each of `needles`.
+fn check(args: &[&str], code: i32, stdout_has: &[&str], stderr_has: &[&str]) -> Output {
+    let out = secv(args);
+    let (so, se) = (
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr),
+    );
+    assert_eq!(
+        out.status.code(),
+        Some(code),
+        "{args:?}\nstdout: {so}\nstderr: {se}"
+    );
+    for n in stdout_has {
+        assert!(so.contains(n), "{args:?}: stdout lacks {n:?}:\n{so}");
+    }
+    for n in stderr_has {
+        assert!(se.contains(n), "{args:?}: stderr lacks {n:?}:\n{se}");
+    }
+    out
+}
+
+#[test]
+fn params_check_flags_the_seed_inertias_and_passes_the_corrected_file() {
+    check(
+        &["params", "check", "scenarios/vehicles/secv.toml"],
+        1,
+        &[
+            "mass.roll_inertia_kgm2",
+            "mass.pitch_inertia_kgm2",
+            "mass.yaw_inertia_kgm2",
+            "IMPOSSIBLE",
+            "sum 361.8",
+            "wheel hop",
+        ],
+        &[],
+    );
+    check(
+        &["params", "check", "scenarios/vehicles/secv-corrected.toml"],
+        0,
+        &["no implausible values", "plausible"],
+        &[],
+    );
+}
+
+#[test]
+fn params_check_refuses_a_file_that_is_no_vehicle_with_exit_2() {
+    let text = std::fs::read_to_string(repo().join("scenarios/vehicles/secv.toml")).unwrap();
+    let bad = tmp("negative-mass.toml");
+    std::fs::write(&bad, text.replace("sprung_kg = 29.94", "sprung_kg = -1.0")).unwrap();
+    let out = check(
+        &["params", "check", bad.to_str().unwrap()],
+        2,
+        &[],
+        &["negative-mass.toml", "mass.sprung_kg"],
+    );
+    assert_eq!(
+        String::from_utf8_lossy(&out.stderr).trim().lines().count(),
+        1,
+        "more than one error line"
+    );
+}
+
+#[test]
+fn run_writes_the_contract_columns_and_repeats_byte_for_byte() {
+    let (a, b) = (tmp("a.csv"), tmp("b.csv"));
+    for f in [&a, &b] {
+        check(
+            &[
+                "run",
+                "scenarios/step-steer.toml",
+                "--csv",
+                f.to_str().unwrap(),
+            ],
+            0,
+            &["simulated"],
+            &[],
+        );
+    }
+    let (ta, tb) = (std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+    assert!(ta == tb, "two runs of the same scenario differ");
+    let text = String::from_utf8(ta).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let mut want: Vec<String> =
+        "t_s,x_m,y_m,z_m,roll_rad,pitch_rad,yaw_rad,vx_mps,vy_mps,yaw_rate_radps,ax_mps2,ay_mps2"
+            .split(',')
+            .map(String::from)
+            .collect();
+    for w in ["1l", "1r", "2l", "2r", "3l", "3r", "4l", "4r"] {
+        for s in [
+            "steer_W_rad",
+            "omega_W_radps",
+            "fx_W_n",
+            "fy_W_n",
+            "fz_W_n",
+            "current_W_a",
+            "torque_W_nm",
+        ] {
+            want.push(s.replace('W', w));
+        }
+    }
+    assert_eq!(
+        header[..want.len()],
+        want.iter().map(String::as_str).collect::<Vec<_>>()[..]
+    );
+    let rows = text.lines().count() - 1;
+    assert_eq!(rows, 8000, "one row per 1 ms tick of an 8 s scenario");
+}
+
+#[test]
+fn a_broken_scenario_ends_with_one_line_naming_file_and_key() {
+    let bad = tmp("broken.toml");
+    std::fs::write(&bad, "vehicle = \"x.toml\"\nduration_s = 5\n[maneuver]\nkind = \"straight\"\nlength_m = 5\n[driver]\nspeed_kmh = 500\n").unwrap();
+    let out = check(
+        &["run", bad.to_str().unwrap()],
+        2,
+        &[],
+        &["broken.toml", "driver.speed_kmh"],
+    );
+    assert_eq!(
+        String::from_utf8_lossy(&out.stderr).trim().lines().count(),
+        1
+    );
+    check(
+        &["run", "no/such/file.toml"],
+        2,
+        &[],
+        &["no/such/file.toml: cannot read"],
+    );
+    check(&["run", "--frobnicate"], 2, &[], &[]);
+}
+
+#[test]
+fn a_scenario_whose_vehicle_is_missing_names_the_vehicle_file() {
+    let bad = tmp("novehicle.toml");
+    std::fs::write(&bad, "vehicle = \"missing-vehicle.toml\"\nduration_s = 5\n[maneuver]\nkind = \"straight\"\nlength_m = 5\n[driver]\nspeed_kmh = 1\n").unwrap();
+    check(
+        &["run", bad.to_str().unwrap()],
+        2,
+        &[],
+        &["missing-vehicle.toml"],
+    );
+}
