@@ -15,9 +15,13 @@
 #![deny(missing_docs)]
 
 mod error;
+pub mod keys;
+pub mod measured;
+pub mod report;
 pub mod scenario;
 pub mod tire_table;
 pub mod vehicle;
+pub mod wire;
 
 pub use error::{LoadError, Problem};
 

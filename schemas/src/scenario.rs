@@ -28,9 +28,31 @@ pub struct ScenarioFile {
     /// How the steering-wheel angle is turned into wheel angles.
     #[serde(default)]
     pub steering: SteeringModeSection,
+    /// What the seed reports for this scenario, to validate against.
+    pub seed: Option<SeedReference>,
     /// The scenario file itself.
     #[serde(skip)]
     pub path: PathBuf,
+}
+
+/// The seed's reported results for a scenario (see `shared/reference/TARGETS.md`).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SeedReference {
+    /// Where the numbers come from.
+    pub source: String,
+    /// Simulated mean longitudinal speed, km/h.
+    pub sim_mean_speed_kmh: Option<f64>,
+    /// Simulated peak yaw rate, deg/s.
+    pub sim_peak_yaw_rate_deg_s: Option<f64>,
+    /// Simulated peak wheel angle of axle 1 left, deg.
+    pub sim_peak_wheel_angle_1l_deg: Option<f64>,
+    /// Measured mean longitudinal speed, km/h.
+    pub exp_mean_speed_kmh: Option<f64>,
+    /// Measured peak yaw rate, deg/s.
+    pub exp_peak_yaw_rate_deg_s: Option<f64>,
+    /// Measured peak wheel angle of axle 1 left, deg.
+    pub exp_peak_wheel_angle_1l_deg: Option<f64>,
 }
 
 /// The road: flat, with one friction coefficient.
@@ -95,6 +117,84 @@ pub enum Maneuver {
         /// Time of the step, s.
         at_s: f64,
     },
+    /// A double lane change through cones, closed loop (the driver follows the lanes).
+    DoubleLaneChange {
+        /// The layout the cones follow.
+        standard: DlcStandard,
+        /// Total course length, m (required for `iso3888-2-scaled`; 20.16 for the seed).
+        length_m: Option<f64>,
+        /// Lateral displacement of the side lane's centre line, m (required for
+        /// `iso3888-2-scaled`; 1.8 for the seed).
+        offset_m: Option<f64>,
+        /// Straight run-up before the first gate, m (default 4 m: the vehicle reaches its speed).
+        #[serde(default = "default_run_up")]
+        run_up_m: f64,
+    },
+    /// Weave through a line of cones, closed loop.
+    Slalom {
+        /// Distance between cones, m.
+        cone_spacing_m: f64,
+        /// Number of cones.
+        cones: u32,
+        /// Lateral amplitude of the reference path, m.
+        amplitude_m: f64,
+        /// Straight run-up before the first cone, m.
+        #[serde(default = "default_run_up")]
+        run_up_m: f64,
+    },
+    /// Drive straight, then ramp the steering wheel to `steering_wheel_deg` and hold (open loop).
+    JTurn {
+        /// Steering-wheel angle, deg (positive turns left).
+        steering_wheel_deg: f64,
+        /// Start of the ramp, s.
+        at_s: f64,
+        /// Steering-wheel rate of the ramp, deg/s.
+        rate_deg_s: f64,
+    },
+    /// NHTSA-style fishhook: ramp to `steering_wheel_deg`, hold `dwell_s`, ramp to the opposite
+    /// angle and hold (open loop).
+    Fishhook {
+        /// First steering-wheel angle, deg (positive turns left first).
+        steering_wheel_deg: f64,
+        /// Start of the first ramp, s.
+        at_s: f64,
+        /// Steering-wheel rate of the ramps, deg/s.
+        rate_deg_s: f64,
+        /// Hold at the first angle, s.
+        dwell_s: f64,
+    },
+    /// FMVSS 126 style sine with dwell: three quarters of a sine, a dwell at its second peak,
+    /// then the last quarter back to zero (open loop).
+    SineWithDwell {
+        /// Steering-wheel amplitude, deg (positive turns left first).
+        amplitude_deg: f64,
+        /// Frequency of the sine, Hz (0.7 in FMVSS 126).
+        frequency_hz: f64,
+        /// Dwell at the second peak, s (0.5 in FMVSS 126).
+        dwell_s: f64,
+        /// Start, s.
+        at_s: f64,
+    },
+}
+
+fn default_run_up() -> f64 {
+    4.0
+}
+
+/// Cone layouts of the double lane change.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DlcStandard {
+    /// ISO 3888-2's sections and lane widths, stretched to `length_m` and `offset_m` (the seed's
+    /// scaled course).
+    #[serde(rename = "iso3888-2-scaled")]
+    Iso3888_2Scaled,
+    /// ISO 3888-2 at full size (61 m).
+    #[serde(rename = "iso3888-2")]
+    Iso3888_2,
+    /// ISO 3888-1 at full size (110 m, 3.5 m offset).
+    #[serde(rename = "iso3888-1")]
+    Iso3888_1,
 }
 
 /// Steering modes of the eight-wheel-steer SECV.
@@ -226,6 +326,83 @@ impl ScenarioFile {
                     -720.0,
                     720.0,
                 );
+                c.within("maneuver.at_s", *at_s, 0.0, self.duration_s);
+            }
+            Maneuver::DoubleLaneChange {
+                standard,
+                length_m,
+                offset_m,
+                run_up_m,
+            } => {
+                match (standard, length_m, offset_m) {
+                    (DlcStandard::Iso3888_2Scaled, None, _) => c.fail(
+                        "maneuver.length_m",
+                        "missing: iso3888-2-scaled needs the course length".into(),
+                    ),
+                    (DlcStandard::Iso3888_2Scaled, _, None) => c.fail(
+                        "maneuver.offset_m",
+                        "missing: iso3888-2-scaled needs the lane offset".into(),
+                    ),
+                    _ => {}
+                }
+                if let Some(l) = length_m {
+                    c.within("maneuver.length_m", *l, 1.0, 1000.0);
+                }
+                if let Some(o) = offset_m {
+                    c.within("maneuver.offset_m", *o, 0.05, 50.0);
+                }
+                c.within("maneuver.run_up_m", *run_up_m, 0.0, 1000.0);
+            }
+            Maneuver::Slalom {
+                cone_spacing_m,
+                cones,
+                amplitude_m,
+                run_up_m,
+            } => {
+                c.within("maneuver.cone_spacing_m", *cone_spacing_m, 0.2, 100.0);
+                c.within("maneuver.cones", f64::from(*cones), 2.0, 200.0);
+                c.within("maneuver.amplitude_m", *amplitude_m, 0.0, 20.0);
+                c.within("maneuver.run_up_m", *run_up_m, 0.0, 1000.0);
+            }
+            Maneuver::JTurn {
+                steering_wheel_deg,
+                at_s,
+                rate_deg_s,
+            } => {
+                c.within(
+                    "maneuver.steering_wheel_deg",
+                    *steering_wheel_deg,
+                    -720.0,
+                    720.0,
+                );
+                c.within("maneuver.at_s", *at_s, 0.0, self.duration_s);
+                c.within("maneuver.rate_deg_s", *rate_deg_s, 1.0, 10_000.0);
+            }
+            Maneuver::Fishhook {
+                steering_wheel_deg,
+                at_s,
+                rate_deg_s,
+                dwell_s,
+            } => {
+                c.within(
+                    "maneuver.steering_wheel_deg",
+                    *steering_wheel_deg,
+                    -720.0,
+                    720.0,
+                );
+                c.within("maneuver.at_s", *at_s, 0.0, self.duration_s);
+                c.within("maneuver.rate_deg_s", *rate_deg_s, 1.0, 10_000.0);
+                c.within("maneuver.dwell_s", *dwell_s, 0.0, 60.0);
+            }
+            Maneuver::SineWithDwell {
+                amplitude_deg,
+                frequency_hz,
+                dwell_s,
+                at_s,
+            } => {
+                c.within("maneuver.amplitude_deg", *amplitude_deg, -720.0, 720.0);
+                c.within("maneuver.frequency_hz", *frequency_hz, 0.01, 20.0);
+                c.within("maneuver.dwell_s", *dwell_s, 0.0, 60.0);
                 c.within("maneuver.at_s", *at_s, 0.0, self.duration_s);
             }
         }

@@ -185,3 +185,40 @@ fn tire_tables_round_trip_and_bad_ones_name_the_line() {
     bad("slip_angle_deg,20\n", Some(1));
     bad("", None);
 }
+
+#[test]
+fn bad_measured_logs_name_the_line() {
+    use secv_schemas::measured::MeasuredLog;
+    let path = Path::new("log.csv");
+    let good = "t_s,speed_kmh,yaw_rate_degps,steer_1l_deg\n0.0,1.0,0.0,0.0\n0.1,1.0,0.5,1.0\n";
+    let log = MeasuredLog::parse(path, good).unwrap();
+    assert!((log.speed_mps[0] - 1.0 / 3.6).abs() < 1e-12);
+    assert!(log.steer_rad[0].is_some() && log.steer_rad[1].is_none());
+    let bad = |text: &str, line: Option<usize>, needle: &str| {
+        let e = MeasuredLog::parse(path, text).unwrap_err();
+        assert_eq!(e.problem().unwrap().line, line, "{e}");
+        assert!(e.to_string().contains(needle), "{e} lacks {needle:?}");
+    };
+    bad("t_s,yaw_rate_degps\n0,0\n", Some(1), "missing speed column");
+    bad(
+        "t_s,speed_mps,yaw_rate_radps\n0,1,0\n0.1,1,0\n0.05,1,0\n",
+        Some(4),
+        "time goes backwards",
+    );
+    bad(
+        "t_s,speed_mps,yaw_rate_radps\n0,1,0\n0.1,NaN,0\n",
+        Some(3),
+        "not a finite number",
+    );
+    bad(
+        "t_s,speed_mps,yaw_rate_radps\n0,1,0\n0.1,,0\n",
+        Some(3),
+        "speed_mps",
+    );
+    bad("", None, "empty file");
+    bad(
+        "t_s,speed_mps,yaw_rate_radps\n",
+        None,
+        "at least two data rows",
+    );
+}

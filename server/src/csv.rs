@@ -5,9 +5,8 @@
 
 use std::io::{self, Write};
 
-use secv_schemas::vehicle::{WHEEL_NAMES, WHEELS};
-
-use crate::sim::Sim;
+use secv_schemas::vehicle::WHEEL_NAMES;
+use secv_schemas::wire::StateMsg;
 
 /// The per-wheel signals, in column order, with their column-name stems.
 const WHEEL_SIGNALS: [&str; 7] = ["steer", "omega", "fx", "fy", "fz", "current", "torque"];
@@ -46,46 +45,35 @@ pub fn header() -> String {
     cols.join(",")
 }
 
-/// Writes the row of the simulation's current tick.
-pub fn write_row(out: &mut impl Write, sim: &Sim) -> io::Result<()> {
-    let v = sim.vehicle();
-    let s = v.state();
-    let o = v.outputs();
+/// Writes the row of one state message (the offline run and the daemon's recorder both write
+/// through here, so their files agree byte for byte).
+pub fn write_row(out: &mut impl Write, m: &StateMsg) -> io::Result<()> {
+    let t_s = m.sim_time_ns as f64 / 1e9;
     write!(
         out,
         "{},{},{},{},{},{},{},{},{},{},{},{}",
-        sim.time_s(),
-        s.position_m.x,
-        s.position_m.y,
-        s.position_m.z,
-        s.attitude_rad.x,
-        s.attitude_rad.y,
-        s.attitude_rad.z,
-        s.velocity_mps.x,
-        s.velocity_mps.y,
-        s.rate_radps.z,
-        o.accel_mps2[0],
-        o.accel_mps2[1]
+        t_s,
+        m.position_m[0],
+        m.position_m[1],
+        m.position_m[2],
+        m.attitude_rad[0],
+        m.attitude_rad[1],
+        m.attitude_rad[2],
+        m.velocity_mps[0],
+        m.velocity_mps[1],
+        m.rate_radps[2],
+        m.accel_mps2[0],
+        m.accel_mps2[1]
     )?;
-    for w in 0..WHEELS {
+    for w in &m.wheels {
         write!(
             out,
             ",{},{},{},{},{},{},{}",
-            s.steer_rad[w],
-            s.spin_radps[w],
-            o.fx_n[w],
-            o.fy_n[w],
-            o.fz_n[w],
-            o.current_a[w],
-            o.wheel_torque_nm[w]
+            w.steer_rad, w.spin_radps, w.fx_n, w.fy_n, w.fz_n, w.current_a, w.torque_nm
         )?;
     }
-    for w in 0..WHEELS {
-        write!(
-            out,
-            ",{},{},{}",
-            o.slip_ratio[w], o.slip_angle_rad[w], o.travel_m[w]
-        )?;
+    for w in &m.wheels {
+        write!(out, ",{},{},{}", w.slip_ratio, w.slip_angle_rad, w.travel_m)?;
     }
-    writeln!(out, ",{}", sim.last_command().steering_wheel_rad)
+    writeln!(out, ",{}", m.steering_wheel_rad)
 }

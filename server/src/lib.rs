@@ -2,9 +2,12 @@
 //!
 //! [`model`] is the vehicle, a pure function of state, parameters and inputs. [`sim`] builds a
 //! model from a scenario and drives it with the scenario's built-in driver; [`csv`] writes its
-//! signals. The binary `secv-server` puts these behind the command line of CONTRACT.md.
+//! signals; [`serve`] is the 1 kHz daemon and its Zenoh front. The binary `secv-server` puts these behind the command line of CONTRACT.md.
 
 pub mod check;
 pub mod csv;
 pub mod model;
+pub mod plot;
+pub mod serve;
 pub mod sim;
+pub mod validate;

@@ -7,6 +7,8 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 use secv_schemas::vehicle::VehicleFile;
+use secv_server::serve::rt::RtMode;
+use secv_server::serve::{ServeConfig, serve as serve_daemon};
 use secv_server::sim::{Sim, StepConfig, params_of};
 
 /// The SECV vehicle-dynamics simulator.
@@ -19,6 +21,8 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// The daemon: the model at a fixed rate, state and commands over Zenoh.
+    Serve(ServeArgs),
     /// Run a scenario offline, as fast as the CPU allows, with its built-in driver.
     Run {
         /// Scenario file.
@@ -27,11 +31,68 @@ enum Command {
         #[arg(long)]
         csv: Option<PathBuf>,
     },
+    /// Run a scenario and write a validation report against the seed and a measured log.
+    Validate {
+        /// Scenario file.
+        scenario: PathBuf,
+        /// A measured log to compare with (CSV: t_s, speed, yaw rate, wheel angles).
+        #[arg(long)]
+        measured: Option<PathBuf>,
+        /// Folder for report.md, metrics.json and the plots.
+        #[arg(long, default_value = "validation")]
+        out: PathBuf,
+    },
     /// Audit vehicle parameter files.
     Params {
         #[command(subcommand)]
         command: ParamsCommand,
     },
+}
+
+#[derive(clap::Args, Debug)]
+struct ServeArgs {
+    /// Scenario file.
+    #[arg(long, default_value = DEFAULT_SCENARIO)]
+    scenario: PathBuf,
+    /// Vehicle id: the `<id>` of `secv/<id>/...`.
+    #[arg(long, default_value = "secv")]
+    vehicle_id: String,
+    /// Tick rate, Hz.
+    #[arg(long, default_value_t = 1000.0)]
+    rate_hz: f64,
+    /// Clock: fixed rate against the wall clock, or advance only when told.
+    #[arg(long, value_enum, default_value = "realtime")]
+    clock: ClockArg,
+    /// Real-time scheduling (SCHED_FIFO, mlockall, CPU affinity).
+    #[arg(long, value_enum, default_value = "auto")]
+    rt: RtMode,
+    /// Zenoh endpoint to listen on.
+    #[arg(long, default_value = "tcp/127.0.0.1:7447")]
+    listen: String,
+    /// Zenoh configuration file (JSON5); `--listen` still applies.
+    #[arg(long)]
+    zenoh_config: Option<PathBuf>,
+    /// Record the run to a Rerun file.
+    #[arg(long)]
+    record: Option<PathBuf>,
+    /// Write one CSV row per tick here.
+    #[arg(long)]
+    csv: Option<PathBuf>,
+    /// Stop after this much simulated time, s.
+    #[arg(long)]
+    duration_s: Option<f64>,
+    /// Command watchdog, ms.
+    #[arg(long, default_value_t = 100.0)]
+    watchdog_ms: f64,
+    /// Spin this many µs before each deadline instead of sleeping (less jitter, more CPU).
+    #[arg(long, default_value_t = 0)]
+    spin_us: u64,
+}
+
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum ClockArg {
+    Realtime,
+    Lockstep,
 }
 
 #[derive(Subcommand, Debug)]
@@ -43,8 +104,9 @@ enum ParamsCommand {
     },
 }
 
-/// The scenario the program runs when given no arguments.
-const DEFAULT_SCENARIO: &str = "scenarios/dlc-1kmh.toml";
+/// The scenario the program serves when given no arguments (the repository's, wherever the
+/// program is started from).
+const DEFAULT_SCENARIO: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/dlc-1kmh.toml");
 
 fn main() -> ExitCode {
     tracing_subscriber::fmt()
@@ -63,10 +125,29 @@ fn main() -> ExitCode {
     };
     let result = match cli.command {
         Some(Command::Run { scenario, csv }) => run(&scenario, csv.as_deref()),
+        Some(Command::Validate {
+            scenario,
+            measured,
+            out,
+        }) => validate(&scenario, measured.as_deref(), &out),
         Some(Command::Params {
             command: ParamsCommand::Check { file },
         }) => check(&file),
-        None => run(Path::new(DEFAULT_SCENARIO), Some(Path::new("secv.csv"))),
+        Some(Command::Serve(a)) => serve(a),
+        None => serve(ServeArgs {
+            scenario: PathBuf::from(DEFAULT_SCENARIO),
+            vehicle_id: "secv".into(),
+            rate_hz: 1000.0,
+            clock: ClockArg::Realtime,
+            rt: RtMode::Auto,
+            listen: "tcp/127.0.0.1:7447".into(),
+            zenoh_config: None,
+            record: None,
+            csv: Some(PathBuf::from("secv.csv")),
+            duration_s: None,
+            watchdog_ms: 100.0,
+            spin_us: 0,
+        }),
     };
     match result {
         Ok(code) => code,
@@ -75,6 +156,33 @@ fn main() -> ExitCode {
             ExitCode::from(2)
         }
     }
+}
+
+fn serve(a: ServeArgs) -> anyhow::Result<ExitCode> {
+    if let Some(r) = &a.record {
+        anyhow::bail!(
+            "--record {}: Rerun recording is not built yet; use --csv",
+            r.display()
+        );
+    }
+    let cfg = ServeConfig {
+        scenario: a.scenario,
+        vehicle_id: a.vehicle_id,
+        rate_hz: a.rate_hz,
+        clock: match a.clock {
+            ClockArg::Realtime => secv_schemas::wire::ClockMode::Realtime,
+            ClockArg::Lockstep => secv_schemas::wire::ClockMode::Lockstep,
+        },
+        rt: a.rt,
+        listen: a.listen,
+        zenoh_config: a.zenoh_config,
+        csv: a.csv,
+        duration_s: a.duration_s,
+        watchdog_ms: a.watchdog_ms,
+        spin_us: a.spin_us,
+    };
+    serve_daemon(&cfg)?;
+    Ok(ExitCode::SUCCESS)
 }
 
 fn run(scenario: &Path, csv: Option<&Path>) -> anyhow::Result<ExitCode> {
@@ -96,7 +204,7 @@ fn run(scenario: &Path, csv: Option<&Path>) -> anyhow::Result<ExitCode> {
         sim.step();
         distance_m += sim.vehicle().speed_mps() * sim.config().dt_s();
         if let Some(w) = out.as_mut() {
-            secv_server::csv::write_row(w, &sim)?;
+            secv_server::csv::write_row(w, &sim.state_msg())?;
         }
     }
     if let Some(mut w) = out {
@@ -114,6 +222,26 @@ fn run(scenario: &Path, csv: Option<&Path>) -> anyhow::Result<ExitCode> {
         distance_m / sim.time_s().max(1e-9) * 3.6,
         health.nonfinite_inputs,
         health.nonfinite_steps
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+fn validate(scenario: &Path, measured: Option<&Path>, out: &Path) -> anyhow::Result<ExitCode> {
+    let s = secv_schemas::scenario::ScenarioFile::load(scenario)?;
+    let params = params_of(&s.load_vehicle()?)?;
+    let log = match measured {
+        Some(p) => Some((p, secv_schemas::measured::MeasuredLog::load(p)?)),
+        None => None,
+    };
+    let m = secv_server::validate::validate(&s, params, log, out)?;
+    println!(
+        "{}: mean speed {:.3} km/h, peak yaw rate {:.3} deg/s, peak wheel angle 1l {:.3} deg, cones struck {}; report in {}",
+        scenario.display(),
+        m.run.mean_speed_kmh,
+        m.run.peak_yaw_rate_deg_s,
+        m.run.peak_wheel_angle_1l_deg,
+        m.run.cones_struck,
+        out.join("report.md").display()
     );
     Ok(ExitCode::SUCCESS)
 }

@@ -115,17 +115,118 @@ impl Powertrain {
 /// How the built-in driver steers.
 #[derive(Debug, Clone)]
 pub enum Steer {
-    /// Follow a path with preview; stop at the end of an open path.
+    /// Follow a path with preview.
     Follow(Path),
-    /// Follow a path until `at_s`, then hold a steering-wheel angle (open loop).
-    StepAfter {
-        /// Path before the step.
+    /// Follow a path until an open-loop steering program starts, then play the program.
+    Program {
+        /// Path before the program starts.
         path: Path,
-        /// Time of the step, s.
-        at_s: f64,
-        /// Steering-wheel angle after it, rad.
-        steering_wheel_rad: f64,
+        /// The open-loop steering-wheel program.
+        program: SteerProgram,
     },
+}
+
+/// Open-loop steering-wheel programs of the standard manoeuvres.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SteerProgram {
+    /// A step to `angle_rad` at `at_s`.
+    Step {
+        /// Start, s.
+        at_s: f64,
+        /// Steering-wheel angle, rad.
+        angle_rad: f64,
+    },
+    /// A ramp at `rate_radps` from `at_s` to `angle_rad`, then hold (J-turn).
+    Ramp {
+        /// Start, s.
+        at_s: f64,
+        /// Final angle, rad.
+        angle_rad: f64,
+        /// Ramp rate, rad/s.
+        rate_radps: f64,
+    },
+    /// Ramp to `angle_rad`, hold `dwell_s`, ramp to `−angle_rad`, hold (fishhook).
+    Fishhook {
+        /// Start, s.
+        at_s: f64,
+        /// First angle, rad.
+        angle_rad: f64,
+        /// Ramp rate, rad/s.
+        rate_radps: f64,
+        /// Hold at the first angle, s.
+        dwell_s: f64,
+    },
+    /// Three quarters of a sine, a dwell at the second peak, the last quarter (FMVSS 126).
+    SineWithDwell {
+        /// Start, s.
+        at_s: f64,
+        /// Amplitude, rad.
+        amplitude_rad: f64,
+        /// Frequency, Hz.
+        frequency_hz: f64,
+        /// Dwell, s.
+        dwell_s: f64,
+    },
+}
+
+impl SteerProgram {
+    /// The steering-wheel angle at time `t_s`, or `None` before the program starts.
+    pub fn angle_rad(&self, t_s: f64) -> Option<f64> {
+        match *self {
+            SteerProgram::Step { at_s, angle_rad } => (t_s >= at_s).then_some(angle_rad),
+            SteerProgram::Ramp {
+                at_s,
+                angle_rad,
+                rate_radps,
+            } => (t_s >= at_s)
+                .then(|| angle_rad.signum() * (rate_radps * (t_s - at_s)).min(angle_rad.abs())),
+            SteerProgram::Fishhook {
+                at_s,
+                angle_rad,
+                rate_radps,
+                dwell_s,
+            } => {
+                if t_s < at_s {
+                    return None;
+                }
+                let a = angle_rad.abs();
+                let sign = angle_rad.signum();
+                let t = t_s - at_s;
+                let up = a / rate_radps;
+                let v = if t < up {
+                    rate_radps * t
+                } else if t < up + dwell_s {
+                    a
+                } else {
+                    (a - rate_radps * (t - up - dwell_s)).max(-a)
+                };
+                Some(sign * v)
+            }
+            SteerProgram::SineWithDwell {
+                at_s,
+                amplitude_rad,
+                frequency_hz,
+                dwell_s,
+            } => {
+                if t_s < at_s {
+                    return None;
+                }
+                let t = t_s - at_s;
+                let w = std::f64::consts::TAU * frequency_hz;
+                let three_quarters = 0.75 / frequency_hz;
+                let v = if t < three_quarters {
+                    (w * t).sin()
+                } else if t < three_quarters + dwell_s {
+                    -1.0
+                } else if t < 1.0 / frequency_hz + dwell_s {
+                    (w * (t - dwell_s)).sin()
+                } else {
+                    0.0
+                };
+                Some(amplitude_rad * v)
+            }
+        }
+    }
 }
 
 /// The scenario's built-in driver.
@@ -177,19 +278,19 @@ impl Driver {
     /// The path the driver follows.
     pub fn path(&self) -> &Path {
         match &self.steer {
-            Steer::Follow(p) | Steer::StepAfter { path: p, .. } => p,
+            Steer::Follow(p) | Steer::Program { path: p, .. } => p,
         }
     }
 
     /// The driver's command at time `t_s` for the vehicle as it is.
     pub fn command(&mut self, t_s: f64, vehicle: &Vehicle, dt_s: f64) -> DriverCommand {
-        let steering_wheel_rad = match &self.steer {
-            Steer::StepAfter {
-                at_s,
-                steering_wheel_rad,
-                ..
-            } if t_s >= *at_s => *steering_wheel_rad,
-            _ => self.follow(vehicle),
+        let programmed = match &self.steer {
+            Steer::Program { program, .. } => program.angle_rad(t_s),
+            Steer::Follow(_) => None,
+        };
+        let steering_wheel_rad = match programmed {
+            Some(a) => a,
+            None => self.follow(vehicle),
         };
         let speed = match self.speed {
             _ if self.finished => SpeedDemand::TargetMps(0.0),

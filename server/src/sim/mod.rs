@@ -2,14 +2,21 @@
 //! driver, stepped at a fixed rate. The same `Sim` serves the offline `run` and (later) the
 //! daemon's loop; it allocates only when it is built.
 
+pub mod arbiter;
+pub mod course;
 pub mod driver;
 pub mod path;
 
 use secv_schemas::scenario::{Maneuver, ScenarioFile};
 use secv_schemas::vehicle::VehicleFile;
 
+use secv_schemas::SCHEMA_VERSION;
+use secv_schemas::wire::{StateMsg, WheelState};
+
 use crate::model::{Inputs, Params, Vehicle};
-use driver::{Driver, DriverCommand, Powertrain, SpeedGains, Steer};
+use arbiter::{Arbiter, External, WatchdogChange};
+use course::Course;
+use driver::{Driver, DriverCommand, Powertrain, SpeedGains, Steer, SteerProgram};
 use path::Path;
 
 /// How a simulation is stepped.
@@ -51,6 +58,37 @@ pub struct Sim {
     last_command: DriverCommand,
     last_inputs: Inputs,
     duration_s: f64,
+    course: Option<Course>,
+    /// Time each cone was first struck, by cone index.
+    struck_s: Vec<Option<f64>>,
+    strikes: u32,
+    arbiter: Arbiter,
+}
+
+/// Cone strikes one tick can report.
+pub const MAX_STRIKES_PER_TICK: usize = 4;
+
+/// What happened during one tick, for the daemon's `event` key.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct StepEvents {
+    /// Cones first struck this tick (the first few, by index).
+    pub cones_hit: [Option<u32>; MAX_STRIKES_PER_TICK],
+    /// A watchdog change at the start of this tick.
+    pub watchdog: Option<WatchdogChange>,
+    /// The scenario's duration ran out with this tick.
+    pub scenario_end: bool,
+}
+
+/// Default command watchdog, s.
+pub const DEFAULT_WATCHDOG_S: f64 = 0.1;
+
+/// A cone strike: which cone, and when.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ConeStrike {
+    /// Index into the course's cones.
+    pub cone: usize,
+    /// Time of the first contact, s.
+    pub t_s: f64,
 }
 
 impl Sim {
@@ -65,10 +103,23 @@ impl Sim {
             config.settle_s,
         );
         let mode = scenario.steering.mode;
-        let (steer, end_m) = match &scenario.maneuver {
+        let width_m = vehicle.params().body_size_m[1];
+        let straight = || Path::straight(-1.0, 1000.0, PATH_STEP_M);
+        let program = |program: SteerProgram| {
+            (
+                Steer::Program {
+                    path: straight(),
+                    program,
+                },
+                None,
+                None,
+            )
+        };
+        let (steer, end_m, course) = match &scenario.maneuver {
             Maneuver::Straight { length_m } => (
                 Steer::Follow(Path::straight(-1.0, length_m + 20.0, PATH_STEP_M)),
                 Some(*length_m),
+                None,
             ),
             Maneuver::ConstantRadius {
                 radius_m,
@@ -76,18 +127,65 @@ impl Sim {
             } => (
                 Steer::Follow(Path::circle(*radius_m, direction.sign(), PATH_STEP_M)),
                 None,
+                None,
             ),
             Maneuver::StepSteer {
                 steering_wheel_deg,
                 at_s,
-            } => (
-                Steer::StepAfter {
-                    path: Path::straight(-1.0, 1000.0, PATH_STEP_M),
-                    at_s: *at_s,
-                    steering_wheel_rad: steering_wheel_deg.to_radians(),
-                },
-                None,
-            ),
+            } => program(SteerProgram::Step {
+                at_s: *at_s,
+                angle_rad: steering_wheel_deg.to_radians(),
+            }),
+            Maneuver::JTurn {
+                steering_wheel_deg,
+                at_s,
+                rate_deg_s,
+            } => program(SteerProgram::Ramp {
+                at_s: *at_s,
+                angle_rad: steering_wheel_deg.to_radians(),
+                rate_radps: rate_deg_s.to_radians(),
+            }),
+            Maneuver::Fishhook {
+                steering_wheel_deg,
+                at_s,
+                rate_deg_s,
+                dwell_s,
+            } => program(SteerProgram::Fishhook {
+                at_s: *at_s,
+                angle_rad: steering_wheel_deg.to_radians(),
+                rate_radps: rate_deg_s.to_radians(),
+                dwell_s: *dwell_s,
+            }),
+            Maneuver::SineWithDwell {
+                amplitude_deg,
+                frequency_hz,
+                dwell_s,
+                at_s,
+            } => program(SteerProgram::SineWithDwell {
+                at_s: *at_s,
+                amplitude_rad: amplitude_deg.to_radians(),
+                frequency_hz: *frequency_hz,
+                dwell_s: *dwell_s,
+            }),
+            Maneuver::DoubleLaneChange {
+                standard,
+                length_m,
+                offset_m,
+                run_up_m,
+            } => {
+                let c =
+                    course::double_lane_change(*standard, *length_m, *offset_m, *run_up_m, width_m);
+                (Steer::Follow(c.path.clone()), Some(c.end_m), Some(c))
+            }
+            Maneuver::Slalom {
+                cone_spacing_m,
+                cones,
+                amplitude_m,
+                run_up_m,
+            } => {
+                let c = course::slalom(*cone_spacing_m, *cones, *amplitude_m, *run_up_m);
+                (Steer::Follow(c.path.clone()), Some(c.end_m), Some(c))
+            }
         };
         let driver = Driver::new(&scenario.driver, steer, mode, end_m);
         let powertrain = Powertrain::new(SpeedGains::from_scenario(&scenario.driver));
@@ -105,7 +203,36 @@ impl Sim {
             last_command,
             last_inputs: Inputs::ZERO,
             duration_s: scenario.duration_s,
+            struck_s: vec![None; course.as_ref().map_or(0, |c| c.cones.len())],
+            course,
+            strikes: 0,
+            arbiter: Arbiter::new((DEFAULT_WATCHDOG_S * config.rate_hz).round() as u64),
         }
+    }
+
+    /// Sets the command watchdog, s (rounded to whole ticks).
+    pub fn set_watchdog_s(&mut self, watchdog_s: f64) {
+        self.arbiter = Arbiter::new((watchdog_s * self.config.rate_hz).round().max(1.0) as u64);
+    }
+
+    /// Takes a validated external command from controller `slot`, applied from the next tick on.
+    pub fn accept(&mut self, slot: usize, cmd: &External) -> Option<WatchdogChange> {
+        self.arbiter.accept(self.tick, slot, cmd)
+    }
+
+    /// Forgets controller `slot`'s commands (it left).
+    pub fn release(&mut self, slot: usize) {
+        self.arbiter.release(slot);
+    }
+
+    /// The command arbiter and watchdog.
+    pub fn arbiter(&self) -> &Arbiter {
+        &self.arbiter
+    }
+
+    /// Whether the scenario's duration has run out (the vehicle is then held at rest).
+    pub fn scenario_done(&self) -> bool {
+        self.tick >= self.duration_ticks()
     }
 
     /// Loads a scenario file and its vehicle and builds the simulation.
@@ -116,16 +243,108 @@ impl Sim {
         Ok(Sim::new(&scenario, params, config))
     }
 
-    /// Advances one tick with the built-in driver.
-    pub fn step(&mut self) {
+    /// Advances one tick: the built-in driver, or the external commands the arbiter holds.
+    pub fn step(&mut self) -> StepEvents {
         let dt = self.config.dt_s();
         let t = self.time_s();
-        let cmd = self.driver.command(t, &self.vehicle, dt);
-        let inputs = self.powertrain.inputs(&cmd, &self.vehicle, dt);
+        let mut events = StepEvents {
+            watchdog: self.arbiter.check(self.tick),
+            ..StepEvents::default()
+        };
+        let done = self.scenario_done();
+        let cmd = if done {
+            arbiter::stop_command(self.last_command.steering_wheel_rad, self.last_command.mode)
+        } else if self.arbiter.builtin_drives() {
+            self.driver.command(t, &self.vehicle, dt)
+        } else {
+            self.arbiter.driver_command(self.last_command.mode)
+        };
+        let mut inputs = self.powertrain.inputs(&cmd, &self.vehicle, dt);
+        if !done {
+            self.arbiter.compose(&mut inputs, self.vehicle.params());
+        }
         self.vehicle.step(&inputs, dt);
         self.last_command = cmd;
         self.last_inputs = inputs;
         self.tick += 1;
+        self.check_cones(&mut events);
+        events.scenario_end = self.tick == self.duration_ticks();
+        events
+    }
+
+    /// Marks every cone the body's footprint touches now (each counts once).
+    fn check_cones(&mut self, events: &mut StepEvents) {
+        let Some(course) = &self.course else { return };
+        let p = self.vehicle.params();
+        let s = self.vehicle.state();
+        let pose = [s.position_m.x, s.position_m.y, s.attitude_rad.z];
+        let [len, wid, _] = p.body_size_m;
+        let t = self.tick as f64 / self.config.rate_hz;
+        let mut reported = 0;
+        for (i, cone) in course.cones.iter().enumerate() {
+            if self.struck_s[i].is_none()
+                && course::footprint_hits(pose, p.body_front_x_m, len, wid, *cone)
+            {
+                self.struck_s[i] = Some(t);
+                self.strikes += 1;
+                if reported < MAX_STRIKES_PER_TICK {
+                    events.cones_hit[reported] = Some(i as u32);
+                    reported += 1;
+                }
+            }
+        }
+    }
+
+    /// The state message of the current tick (what `secv/<id>/state` carries).
+    pub fn state_msg(&self) -> StateMsg {
+        let v = &self.vehicle;
+        let s = v.state();
+        let o = v.outputs();
+        let period_ns = (1e9 / self.config.rate_hz).round() as u64;
+        StateMsg {
+            schema: SCHEMA_VERSION,
+            tick: self.tick,
+            sim_time_ns: self.tick * period_ns,
+            position_m: [s.position_m.x, s.position_m.y, s.position_m.z],
+            attitude_rad: [s.attitude_rad.x, s.attitude_rad.y, s.attitude_rad.z],
+            velocity_mps: [s.velocity_mps.x, s.velocity_mps.y, s.velocity_mps.z],
+            rate_radps: [s.rate_radps.x, s.rate_radps.y, s.rate_radps.z],
+            accel_mps2: o.accel_mps2,
+            wheels: std::array::from_fn(|w| WheelState {
+                steer_rad: s.steer_rad[w],
+                spin_radps: s.spin_radps[w],
+                slip_ratio: o.slip_ratio[w],
+                slip_angle_rad: o.slip_angle_rad[w],
+                fx_n: o.fx_n[w],
+                fy_n: o.fy_n[w],
+                fz_n: o.fz_n[w],
+                mz_nm: o.mz_nm[w],
+                current_a: o.current_a[w],
+                torque_nm: o.wheel_torque_nm[w],
+                travel_m: o.travel_m[w],
+            }),
+            steering_wheel_rad: self.last_command.steering_wheel_rad,
+            watchdog: self.arbiter.watchdog(),
+            scenario_done: self.scenario_done(),
+        }
+    }
+
+    /// The cone course, for manoeuvres that have one.
+    pub fn course(&self) -> Option<&Course> {
+        self.course.as_ref()
+    }
+
+    /// Cones struck so far, in cone order.
+    pub fn cone_strikes(&self) -> impl Iterator<Item = ConeStrike> + '_ {
+        self.struck_s
+            .iter()
+            .enumerate()
+            .filter_map(|(cone, t)| t.map(|t_s| ConeStrike { cone, t_s }))
+    }
+
+    /// Number of cones struck so far.
+    pub fn cones_struck(&self) -> u32 {
+        self.strikes
     }
 
     /// Ticks taken since t = 0.

@@ -1,0 +1,406 @@
+//! Wire messages: postcard-encoded, each starting with the schema version.
+//!
+//! Decoding checks the version before anything else, so a peer of another version gets a clear
+//! [`WireError::Version`] instead of a garbled message, and refuses trailing bytes.
+
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+
+use crate::SCHEMA_VERSION;
+use crate::vehicle::WHEELS;
+
+/// Why bytes did not decode.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum WireError {
+    /// Not a postcard message of the expected type.
+    #[error("does not decode: {0}")]
+    Decode(String),
+    /// A message of another schema version.
+    #[error("schema version {found}, expected {expected}")]
+    Version {
+        /// Version in the message.
+        found: u16,
+        /// Version of this build.
+        expected: u16,
+    },
+    /// Bytes left over after the message.
+    #[error("{0} trailing bytes after the message")]
+    Trailing(usize),
+}
+
+/// Encodes a message (its first field must be the schema version).
+pub fn encode<T: Serialize>(msg: &T) -> Vec<u8> {
+    // Serialising plain data into a Vec cannot fail; an empty payload would be refused by peers.
+    postcard::to_allocvec(msg).unwrap_or_default()
+}
+
+/// Decodes a message, checking the schema version first.
+pub fn decode<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, WireError> {
+    let (version, _) =
+        postcard::take_from_bytes::<u16>(bytes).map_err(|e| WireError::Decode(e.to_string()))?;
+    if version != SCHEMA_VERSION {
+        return Err(WireError::Version {
+            found: version,
+            expected: SCHEMA_VERSION,
+        });
+    }
+    let (msg, rest) =
+        postcard::take_from_bytes::<T>(bytes).map_err(|e| WireError::Decode(e.to_string()))?;
+    if !rest.is_empty() {
+        return Err(WireError::Trailing(rest.len()));
+    }
+    Ok(msg)
+}
+
+/// One wheel in a state message.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct WheelState {
+    /// Wheel angle, rad (left positive).
+    pub steer_rad: f64,
+    /// Spin rate, rad/s.
+    pub spin_radps: f64,
+    /// Transient slip ratio.
+    pub slip_ratio: f64,
+    /// Transient slip angle, rad.
+    pub slip_angle_rad: f64,
+    /// Tire longitudinal force, N (wheel frame).
+    pub fx_n: f64,
+    /// Tire lateral force, N (wheel frame).
+    pub fy_n: f64,
+    /// Tire load, N.
+    pub fz_n: f64,
+    /// Aligning moment, N·m.
+    pub mz_nm: f64,
+    /// Motor current, A.
+    pub current_a: f64,
+    /// Drive torque at the wheel, N·m.
+    pub torque_nm: f64,
+    /// Suspension travel from static (bump positive), m.
+    pub travel_m: f64,
+}
+
+/// Watchdog state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum Watchdog {
+    /// No command stream has started: the built-in driver drives.
+    #[default]
+    Idle,
+    /// Commands arrive in time.
+    Fed,
+    /// The command stream went silent: the vehicle is being brought to a stop.
+    Tripped,
+}
+
+/// `secv/<id>/state`: the full vehicle state of one tick.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StateMsg {
+    /// Schema version.
+    pub schema: u16,
+    /// Tick number since the scenario started.
+    pub tick: u64,
+    /// Simulated time, ns (tick × period).
+    pub sim_time_ns: u64,
+    /// Mass-centre position in the world, m.
+    pub position_m: [f64; 3],
+    /// Roll, pitch, yaw, rad.
+    pub attitude_rad: [f64; 3],
+    /// Body-frame velocity, m/s.
+    pub velocity_mps: [f64; 3],
+    /// Body angular velocity, rad/s.
+    pub rate_radps: [f64; 3],
+    /// Body-frame acceleration (gravity excluded), m/s².
+    pub accel_mps2: [f64; 3],
+    /// The eight wheels, in the order 1l 1r 2l 2r 3l 3r 4l 4r.
+    pub wheels: [WheelState; WHEELS],
+    /// Steering-wheel angle in force, rad.
+    pub steering_wheel_rad: f64,
+    /// Command watchdog.
+    pub watchdog: Watchdog,
+    /// Whether the scenario has ended (the vehicle is held at rest).
+    pub scenario_done: bool,
+}
+
+/// Steering modes on the wire.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum WireSteeringMode {
+    /// Axles 1-2, Ackermann.
+    FrontTwoAxle,
+    /// All wheels counter-steering.
+    AllWheelCounter,
+    /// All wheels parallel.
+    Crab,
+    /// Axles 1, 2, 4 about axle 3.
+    FixedThirdAxle,
+    /// Axle 4 only.
+    FourthAxle,
+}
+
+/// Speed demand of a driver command.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum SpeedCmd {
+    /// Target speed for the built-in speed controller, m/s.
+    TargetMps(f64),
+    /// Open-loop throttle, −1..1 of the maximum motor current.
+    Throttle(f64),
+}
+
+/// `secv/<id>/cmd/driver`: what a driver asks.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DriverCmd {
+    /// Schema version.
+    pub schema: u16,
+    /// Sender's name (its liveliness token's name).
+    pub controller: String,
+    /// The state tick this answers (lockstep), if any.
+    pub answers_tick: Option<u64>,
+    /// Speed demand.
+    pub speed: SpeedCmd,
+    /// Steering-wheel angle, rad (positive turns left).
+    pub steering_wheel_rad: f64,
+    /// Steering mode.
+    pub mode: WireSteeringMode,
+}
+
+/// How a wheel's drive command combines with the driver's.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Combine {
+    /// Added to the powertrain controller's current (torque vectoring).
+    Add,
+    /// Replaces it.
+    Override,
+}
+
+/// A wheel's drive command.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum WheelDrive {
+    /// Leave the wheel's drive alone.
+    None,
+    /// Motor current, A.
+    CurrentA(f64, Combine),
+    /// Torque at the wheel, N·m.
+    TorqueNm(f64, Combine),
+}
+
+/// One wheel of a wheels command.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct WheelCmd {
+    /// Drive.
+    pub drive: WheelDrive,
+    /// Wheel-angle override, rad.
+    pub steer_rad: Option<f64>,
+}
+
+impl WheelCmd {
+    /// A command that changes nothing.
+    pub const NONE: WheelCmd = WheelCmd {
+        drive: WheelDrive::None,
+        steer_rad: None,
+    };
+}
+
+/// `secv/<id>/cmd/wheels`: per-wheel drive and steering.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WheelsCmd {
+    /// Schema version.
+    pub schema: u16,
+    /// Sender's name.
+    pub controller: String,
+    /// The state tick this answers (lockstep), if any.
+    pub answers_tick: Option<u64>,
+    /// The eight wheels.
+    pub wheels: [WheelCmd; WHEELS],
+}
+
+/// Why an incoming message was rejected.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum RejectReason {
+    /// It did not decode.
+    Decode,
+    /// Another schema version.
+    Version,
+    /// A NaN or infinite value.
+    NonFinite,
+    /// A current beyond what the motor driver delivers.
+    CurrentRange,
+    /// A torque beyond what the motor can give.
+    TorqueRange,
+    /// A wheel or steering-wheel angle beyond the actuators.
+    SteerRange,
+    /// A speed or throttle out of range.
+    SpeedRange,
+    /// A controller name that cannot be used.
+    Name,
+}
+
+impl RejectReason {
+    /// Every reason, in the order of [`DiagMsg::rejected`].
+    pub const ALL: [RejectReason; 8] = [
+        RejectReason::Decode,
+        RejectReason::Version,
+        RejectReason::NonFinite,
+        RejectReason::CurrentRange,
+        RejectReason::TorqueRange,
+        RejectReason::SteerRange,
+        RejectReason::SpeedRange,
+        RejectReason::Name,
+    ];
+
+    /// Index into [`RejectReason::ALL`].
+    pub fn index(self) -> usize {
+        self as usize
+    }
+}
+
+/// Real-time scheduling status.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum RtStatus {
+    /// SCHED_FIFO and mlockall in force.
+    Fifo,
+    /// Refused (or not asked for): ordinary scheduling.
+    Normal,
+}
+
+/// `secv/<id>/diag` at 10 Hz: loop timing and rejections.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DiagMsg {
+    /// Schema version.
+    pub schema: u16,
+    /// Tick at the time of the report.
+    pub tick: u64,
+    /// Nominal period, ns.
+    pub period_ns: u64,
+    /// Tick-start lateness percentiles since start, ns: p50, p99, max.
+    pub lateness_p50_ns: u64,
+    /// See `lateness_p50_ns`.
+    pub lateness_p99_ns: u64,
+    /// See `lateness_p50_ns`.
+    pub lateness_max_ns: u64,
+    /// Ticks that started more than one period late.
+    pub overruns: u64,
+    /// Rejected messages by reason, in the order of [`RejectReason::ALL`].
+    pub rejected: [u64; 8],
+    /// Watchdog state.
+    pub watchdog: Watchdog,
+    /// Real-time status.
+    pub rt: RtStatus,
+    /// State messages dropped because the publisher fell behind.
+    pub state_dropped: u64,
+}
+
+/// What happened.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum EventKind {
+    /// A scenario started.
+    ScenarioStart {
+        /// Scenario file.
+        scenario: String,
+    },
+    /// The scenario's time ran out or its course was done.
+    ScenarioEnd,
+    /// The body touched a cone.
+    ConeHit {
+        /// Cone index.
+        cone: u32,
+    },
+    /// The command stream went silent: controlled stop.
+    WatchdogTrip,
+    /// Commands arrive again after a trip.
+    WatchdogRecovered,
+    /// A command was rejected (reported once per reason).
+    CommandRejected {
+        /// Why.
+        reason: RejectReason,
+    },
+    /// A controller announced itself.
+    ControllerJoined {
+        /// Its name.
+        name: String,
+        /// Whether it takes part in lockstep.
+        lockstep: bool,
+    },
+    /// A controller's token went away.
+    ControllerLeft {
+        /// Its name.
+        name: String,
+    },
+    /// The server was reset to the start of its scenario.
+    Reset,
+}
+
+/// `secv/<id>/event`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EventMsg {
+    /// Schema version.
+    pub schema: u16,
+    /// Tick at which it happened.
+    pub tick: u64,
+    /// What happened.
+    pub kind: EventKind,
+}
+
+/// Clock of the daemon.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ClockMode {
+    /// Fixed rate against the wall clock.
+    Realtime,
+    /// Advances only when told.
+    Lockstep,
+}
+
+/// Reply of `srv/info`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct InfoReply {
+    /// Schema version.
+    pub schema: u16,
+    /// Vehicle id.
+    pub vehicle_id: String,
+    /// Tick rate, Hz.
+    pub rate_hz: f64,
+    /// Clock.
+    pub clock: ClockMode,
+    /// Scenario in force.
+    pub scenario: String,
+    /// Current tick.
+    pub tick: u64,
+}
+
+/// Reply of `srv/params`: the vehicle file in force, as TOML text, and its name.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ParamsReply {
+    /// Schema version.
+    pub schema: u16,
+    /// Parameter set name.
+    pub name: String,
+    /// The vehicle file's text.
+    pub vehicle_toml: String,
+}
+
+/// Request of `srv/step`: advance `ticks` ticks (lockstep clock only).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct StepRequest {
+    /// Schema version.
+    pub schema: u16,
+    /// Ticks to advance.
+    pub ticks: u32,
+}
+
+/// Request of `srv/scenario`: load a scenario file (a path on the server's machine).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ScenarioRequest {
+    /// Schema version.
+    pub schema: u16,
+    /// Scenario file path.
+    pub path: String,
+}
+
+/// Reply of `srv/step`, `srv/reset` and `srv/scenario`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AckReply {
+    /// Schema version.
+    pub schema: u16,
+    /// Tick after the request was carried out.
+    pub tick: u64,
+    /// Error text when the request was refused.
+    pub error: Option<String>,
+}

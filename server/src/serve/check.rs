@@ -1,0 +1,167 @@
+//! Validation of incoming commands: a message is applied only if it decodes, carries this
+//! schema version, holds only finite numbers, and asks for nothing the hardware cannot do.
+
+use secv_schemas::keys;
+use secv_schemas::scenario::SteeringMode;
+use secv_schemas::wire::{
+    self, DriverCmd, RejectReason, SpeedCmd, WheelDrive, WheelsCmd, WireError, WireSteeringMode,
+};
+
+use crate::model::Params;
+use crate::sim::arbiter::External;
+use crate::sim::driver::{DriverCommand, SpeedDemand};
+
+/// What the hardware can do, from the vehicle's parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Limits {
+    /// Largest motor current the drive delivers, A.
+    pub current_a: f64,
+    /// Largest torque at the wheel (largest current through torque constant and gear), N·m.
+    pub wheel_torque_nm: f64,
+    /// Largest wheel angle of the actuators, rad.
+    pub wheel_angle_rad: f64,
+    /// Largest steering-wheel angle (wheel angle times the steering gear), rad.
+    pub steering_wheel_rad: f64,
+    /// Largest target speed (the motors' no-load speed at the wheel), m/s.
+    pub speed_mps: f64,
+}
+
+impl Limits {
+    /// The limits of a vehicle.
+    pub fn of(p: &Params) -> Self {
+        let angle = p
+            .actuators
+            .max_angle_rad
+            .min(p.steering.max_wheel_angle_rad);
+        Limits {
+            current_a: p.motor.max_current_a,
+            wheel_torque_nm: p.motor.max_current_a
+                * p.motor.torque_constant_nm_per_a
+                * p.gear_ratio,
+            wheel_angle_rad: p.actuators.max_angle_rad,
+            steering_wheel_rad: angle * p.steering.gear_ratio,
+            speed_mps: p.motor.no_load_speed_radps / p.gear_ratio * p.tire_radius_m,
+        }
+    }
+}
+
+/// The reject reason of a decoding failure.
+pub fn reason_of(e: &WireError) -> RejectReason {
+    match e {
+        WireError::Version { .. } => RejectReason::Version,
+        _ => RejectReason::Decode,
+    }
+}
+
+fn finite(x: f64) -> Result<f64, RejectReason> {
+    if x.is_finite() {
+        Ok(x)
+    } else {
+        Err(RejectReason::NonFinite)
+    }
+}
+
+fn within(x: f64, limit: f64, reason: RejectReason) -> Result<f64, RejectReason> {
+    let x = finite(x)?;
+    if x.abs() <= limit * (1.0 + 1e-9) {
+        Ok(x)
+    } else {
+        Err(reason)
+    }
+}
+
+/// The steering mode of a wire mode.
+pub fn mode_of(m: WireSteeringMode) -> SteeringMode {
+    match m {
+        WireSteeringMode::FrontTwoAxle => SteeringMode::FrontTwoAxle,
+        WireSteeringMode::AllWheelCounter => SteeringMode::AllWheelCounter,
+        WireSteeringMode::Crab => SteeringMode::Crab,
+        WireSteeringMode::FixedThirdAxle => SteeringMode::FixedThirdAxle,
+        WireSteeringMode::FourthAxle => SteeringMode::FourthAxle,
+    }
+}
+
+/// The wire mode of a steering mode.
+pub fn wire_mode(m: SteeringMode) -> WireSteeringMode {
+    match m {
+        SteeringMode::FrontTwoAxle => WireSteeringMode::FrontTwoAxle,
+        SteeringMode::AllWheelCounter => WireSteeringMode::AllWheelCounter,
+        SteeringMode::Crab => WireSteeringMode::Crab,
+        SteeringMode::FixedThirdAxle => WireSteeringMode::FixedThirdAxle,
+        SteeringMode::FourthAxle => WireSteeringMode::FourthAxle,
+    }
+}
+
+/// A checked command: who sent it, which tick it answers, what to apply.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Checked {
+    /// Sender.
+    pub controller: String,
+    /// Tick answered.
+    pub answers: Option<u64>,
+    /// The command.
+    pub cmd: External,
+}
+
+/// Decodes and checks a `cmd/driver` payload.
+pub fn driver(bytes: &[u8], lim: &Limits) -> Result<Checked, RejectReason> {
+    let m: DriverCmd = wire::decode(bytes).map_err(|e| reason_of(&e))?;
+    keys::check_controller_name(&m.controller).map_err(|_| RejectReason::Name)?;
+    let speed = match m.speed {
+        SpeedCmd::TargetMps(v) => {
+            SpeedDemand::TargetMps(within(v, lim.speed_mps, RejectReason::SpeedRange)?)
+        }
+        SpeedCmd::Throttle(t) => SpeedDemand::Throttle(within(t, 1.0, RejectReason::SpeedRange)?),
+    };
+    let sw = within(
+        m.steering_wheel_rad,
+        lim.steering_wheel_rad,
+        RejectReason::SteerRange,
+    )?;
+    Ok(Checked {
+        controller: m.controller,
+        answers: m.answers_tick,
+        cmd: External::Driver(DriverCommand {
+            speed,
+            steering_wheel_rad: sw,
+            mode: mode_of(m.mode),
+        }),
+    })
+}
+
+/// Decodes and checks a `cmd/wheels` payload.
+pub fn wheels(bytes: &[u8], lim: &Limits) -> Result<Checked, RejectReason> {
+    let m: WheelsCmd = wire::decode(bytes).map_err(|e| reason_of(&e))?;
+    keys::check_controller_name(&m.controller).map_err(|_| RejectReason::Name)?;
+    // Non-finite values first, so that a NaN is reported as such and not as out of range.
+    for w in &m.wheels {
+        match w.drive {
+            WheelDrive::None => {}
+            WheelDrive::CurrentA(x, _) | WheelDrive::TorqueNm(x, _) => {
+                finite(x)?;
+            }
+        }
+        if let Some(a) = w.steer_rad {
+            finite(a)?;
+        }
+    }
+    for w in &m.wheels {
+        match w.drive {
+            WheelDrive::None => {}
+            WheelDrive::CurrentA(i, _) => {
+                within(i, lim.current_a, RejectReason::CurrentRange)?;
+            }
+            WheelDrive::TorqueNm(t, _) => {
+                within(t, lim.wheel_torque_nm, RejectReason::TorqueRange)?;
+            }
+        }
+        if let Some(a) = w.steer_rad {
+            within(a, lim.wheel_angle_rad, RejectReason::SteerRange)?;
+        }
+    }
+    Ok(Checked {
+        controller: m.controller,
+        answers: m.answers_tick,
+        cmd: External::Wheels(m.wheels),
+    })
+}

@@ -1,0 +1,530 @@
+//! The Zenoh front of the daemon: subscribers that check commands and hand them to the tick,
+//! the state publisher, diag and events, the queryables and the liveliness tokens.
+//!
+//! Quality of service, chosen on purpose:
+//! - `state` is published `CongestionControl::Drop`, priority `DataHigh`, express: a state is
+//!   stale one tick later, so a slow subscriber must lose samples rather than push back on the
+//!   publisher (`Block` would let one slow viewer stall the stream for everybody), and express
+//!   skips batching, which would add up to a batch's worth of latency to every tick.
+//! - `diag` is `Drop` at `Data`: it is periodic and the next one supersedes it.
+//! - `event` is `Block` at `DataHigh`, not express: events are rare and each matters (a watchdog
+//!   trip, a rejected command), so they are queued rather than lost.
+//! - Replies of queryables carry the query's QoS.
+//!
+//! Commands are sent by `secv-client` with `Drop`, priority `RealTime`, express.
+
+use std::sync::atomic::Ordering;
+use std::sync::{Arc, Mutex, mpsc};
+use std::time::{Duration, Instant};
+
+use anyhow::anyhow;
+use secv_schemas::SCHEMA_VERSION;
+use secv_schemas::keys::{Service, VehicleId};
+use secv_schemas::wire::{
+    self, AckReply, ClockMode, DiagMsg, EventKind, EventMsg, InfoReply, ParamsReply, RejectReason,
+    RtStatus, ScenarioRequest, StepRequest,
+};
+use zenoh::Wait;
+use zenoh::qos::{CongestionControl, Priority};
+use zenoh::sample::SampleKind;
+
+use super::check::{self, Limits};
+use super::tick::{Inbound, Queues, Shared, TickEvent};
+use crate::sim::arbiter::MAX_CONTROLLERS;
+
+/// Boxes a Zenoh error into anyhow.
+pub fn zerr(e: zenoh::Error) -> anyhow::Error {
+    anyhow!("zenoh: {e}")
+}
+
+/// Controller names to slots, kept off the tick (the tick sees only slot numbers).
+#[derive(Default)]
+pub struct Registry {
+    slots: Mutex<Vec<Option<String>>>,
+}
+
+impl Registry {
+    /// A registry with [`MAX_CONTROLLERS`] free slots.
+    pub fn new() -> Self {
+        Registry {
+            slots: Mutex::new(vec![None; MAX_CONTROLLERS]),
+        }
+    }
+
+    /// The slot of a name, given one if it has none. `None` when all are taken.
+    pub fn slot(&self, name: &str) -> Option<u8> {
+        let mut s = self.slots.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some(i) = s.iter().position(|n| n.as_deref() == Some(name)) {
+            return Some(i as u8);
+        }
+        let free = s.iter().position(Option::is_none)?;
+        s[free] = Some(name.to_string());
+        Some(free as u8)
+    }
+
+    /// Frees a name's slot, returning it.
+    pub fn free(&self, name: &str) -> Option<u8> {
+        let mut s = self.slots.lock().unwrap_or_else(|p| p.into_inner());
+        let i = s.iter().position(|n| n.as_deref() == Some(name))?;
+        s[i] = None;
+        Some(i as u8)
+    }
+}
+
+/// Events raised off the tick (joins, leaves, rejections, resets).
+pub type EventSender = mpsc::Sender<EventKind>;
+
+/// What the callbacks share.
+pub struct Front {
+    /// Vehicle id.
+    pub id: VehicleId,
+    /// Queues into and out of the tick.
+    pub queues: Queues,
+    /// Counters.
+    pub shared: Arc<Shared>,
+    /// Controller slots.
+    pub registry: Registry,
+    /// Command limits (updated when a scenario with another vehicle is loaded).
+    pub limits: Mutex<Limits>,
+    /// Events from callbacks.
+    pub events: Mutex<EventSender>,
+    /// The tick thread, to wake in lockstep.
+    pub tick_thread: Mutex<Option<std::thread::Thread>>,
+}
+
+impl Front {
+    fn reject(&self, reason: RejectReason) {
+        self.shared.rejected[reason.index()].fetch_add(1, Ordering::Relaxed);
+    }
+
+    fn wake_tick(&self) {
+        if let Some(t) = self
+            .tick_thread
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .as_ref()
+        {
+            t.unpark();
+        }
+    }
+
+    /// Hands a message to the tick, counting it when the inbox is full.
+    pub fn push(&self, msg: Inbound) -> bool {
+        let ok = self.queues.inbox.push(msg).is_ok();
+        if !ok {
+            self.shared.inbox_dropped.fetch_add(1, Ordering::Relaxed);
+        }
+        self.wake_tick();
+        ok
+    }
+
+    /// Checks a command payload and hands it to the tick, or counts its rejection.
+    pub fn on_command(&self, bytes: &[u8], driver: bool) {
+        let lim = *self.limits.lock().unwrap_or_else(|p| p.into_inner());
+        let checked = if driver {
+            check::driver(bytes, &lim)
+        } else {
+            check::wheels(bytes, &lim)
+        };
+        match checked {
+            Ok(c) => match self.registry.slot(&c.controller) {
+                Some(slot) => {
+                    self.push(Inbound::Command {
+                        slot,
+                        answers: c.answers,
+                        cmd: c.cmd,
+                    });
+                }
+                None => self.reject(RejectReason::Name),
+            },
+            Err(reason) => self.reject(reason),
+        }
+    }
+
+    /// A liveliness sample under `alive/**`.
+    pub fn on_liveliness(&self, key: &str, put: bool) {
+        let Some((name, lockstep)) = self.id.controller_of(key) else {
+            return;
+        };
+        let send = |k: EventKind| {
+            let _ = self
+                .events
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .send(k);
+        };
+        if put {
+            match self.registry.slot(&name) {
+                Some(slot) => {
+                    tracing::info!(controller = %name, lockstep, slot, "controller joined");
+                    self.push(Inbound::Join { slot, lockstep });
+                    send(EventKind::ControllerJoined { name, lockstep });
+                }
+                None => tracing::warn!(controller = %name, "no free controller slot; ignored"),
+            }
+        } else if let Some(slot) = self.registry.free(&name) {
+            tracing::info!(controller = %name, slot, "controller left");
+            self.push(Inbound::Leave { slot });
+            send(EventKind::ControllerLeft { name });
+        }
+    }
+}
+
+/// The Zenoh configuration of the daemon: a peer listening on `listen`, multicast scouting off
+/// unless a configuration file says otherwise.
+pub fn server_config(
+    listen: &str,
+    file: Option<&std::path::Path>,
+) -> anyhow::Result<zenoh::Config> {
+    let mut c = match file {
+        Some(f) => zenoh::Config::from_file(f).map_err(|e| anyhow!("{}: {e}", f.display()))?,
+        None => {
+            let mut c = zenoh::Config::default();
+            c.insert_json5("scouting/multicast/enabled", "false")
+                .map_err(zerr)?;
+            c
+        }
+    };
+    c.insert_json5("listen/endpoints", &format!("[\"{listen}\"]"))
+        .map_err(|e| anyhow!("--listen {listen}: {e}"))?;
+    Ok(c)
+}
+
+/// Publishes states from the ring until the tick has finished and the ring is empty.
+pub fn publisher_loop(
+    session: &zenoh::Session,
+    key: &str,
+    queues: &Queues,
+    shared: &Shared,
+) -> anyhow::Result<()> {
+    let publisher = session
+        .declare_publisher(key.to_string())
+        .congestion_control(CongestionControl::Drop)
+        .priority(Priority::DataHigh)
+        .express(true)
+        .wait()
+        .map_err(zerr)?;
+    loop {
+        let mut any = false;
+        while let Some(m) = queues.states.pop() {
+            any = true;
+            if let Err(e) = publisher.put(wire::encode(&m)).wait() {
+                tracing::warn!("state publish failed: {e}");
+            }
+        }
+        if !any {
+            if shared.finished.load(Ordering::SeqCst) && queues.states.is_empty() {
+                break;
+            }
+            std::thread::park_timeout(Duration::from_millis(2));
+        }
+    }
+    Ok(())
+}
+
+/// Publishes `diag` every 100 ms and events as they come, until `shared.finished`.
+pub fn diag_loop(
+    session: &zenoh::Session,
+    id: &VehicleId,
+    queues: &Queues,
+    shared: &Shared,
+    events_rx: &mpsc::Receiver<EventKind>,
+    rt: RtStatus,
+    period_ns: u64,
+) -> anyhow::Result<()> {
+    let diag = session
+        .declare_publisher(id.diag())
+        .congestion_control(CongestionControl::Drop)
+        .priority(Priority::Data)
+        .wait()
+        .map_err(zerr)?;
+    let event = session
+        .declare_publisher(id.event())
+        .congestion_control(CongestionControl::Block)
+        .priority(Priority::DataHigh)
+        .wait()
+        .map_err(zerr)?;
+    let send_event = |tick: u64, kind: EventKind| {
+        tracing::info!(tick, ?kind, "event");
+        let msg = EventMsg {
+            schema: SCHEMA_VERSION,
+            tick,
+            kind,
+        };
+        if let Err(e) = event.put(wire::encode(&msg)).wait() {
+            tracing::warn!("event publish failed: {e}");
+        }
+    };
+    let mut reported = [false; 8];
+    let mut next_diag = Instant::now();
+    loop {
+        let done = shared.finished.load(Ordering::SeqCst);
+        while let Some(e) = queues.events.pop() {
+            match e {
+                TickEvent::Cone { tick, cone } => send_event(tick, EventKind::ConeHit { cone }),
+                TickEvent::Watchdog { tick, change } => send_event(
+                    tick,
+                    match change {
+                        crate::sim::arbiter::WatchdogChange::Tripped => EventKind::WatchdogTrip,
+                        crate::sim::arbiter::WatchdogChange::Recovered => {
+                            EventKind::WatchdogRecovered
+                        }
+                    },
+                ),
+                TickEvent::ScenarioEnd { tick } => send_event(tick, EventKind::ScenarioEnd),
+                TickEvent::Swapped => {
+                    send_event(shared.tick.load(Ordering::Relaxed), EventKind::Reset)
+                }
+            }
+        }
+        while let Ok(kind) = events_rx.try_recv() {
+            send_event(shared.tick.load(Ordering::Relaxed), kind);
+        }
+        let rejected: [u64; 8] =
+            std::array::from_fn(|i| shared.rejected[i].load(Ordering::Relaxed));
+        for (i, r) in RejectReason::ALL.iter().enumerate() {
+            if rejected[i] > 0 && !reported[i] {
+                reported[i] = true;
+                tracing::warn!(reason = ?r, "command rejected (reported once per reason; counts in diag)");
+                send_event(
+                    shared.tick.load(Ordering::Relaxed),
+                    EventKind::CommandRejected { reason: *r },
+                );
+            }
+        }
+        if Instant::now() >= next_diag || done {
+            next_diag += Duration::from_millis(100);
+            let p = shared.lateness.percentiles();
+            let msg = DiagMsg {
+                schema: SCHEMA_VERSION,
+                tick: shared.tick.load(Ordering::Relaxed),
+                period_ns,
+                lateness_p50_ns: p.p50_ns,
+                lateness_p99_ns: p.p99_ns,
+                lateness_max_ns: p.max_ns,
+                overruns: shared.overruns.load(Ordering::Relaxed),
+                rejected,
+                watchdog: shared.watchdog(),
+                rt,
+                state_dropped: shared.state_dropped.load(Ordering::Relaxed),
+            };
+            if let Err(e) = diag.put(wire::encode(&msg)).wait() {
+                tracing::warn!("diag publish failed: {e}");
+            }
+        }
+        if done {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    Ok(())
+}
+
+/// What the service thread needs to answer queries.
+pub struct Services {
+    /// Vehicle id.
+    pub id: VehicleId,
+    /// Tick rate, Hz.
+    pub rate_hz: f64,
+    /// Clock.
+    pub clock: ClockMode,
+    /// Scenario in force.
+    pub scenario: Mutex<std::path::PathBuf>,
+    /// Builds a simulation of a scenario (with the daemon's step configuration and watchdog).
+    pub build: Box<
+        dyn Fn(&std::path::Path) -> anyhow::Result<(Box<crate::sim::Sim>, String, Limits)>
+            + Send
+            + Sync,
+    >,
+    /// Vehicle file text and name in force.
+    pub params: Mutex<(String, String)>,
+}
+
+/// Answers queries until `shared.finished`.
+pub fn service_loop(
+    front: &Front,
+    services: &Services,
+    rx: &mpsc::Receiver<(Service, zenoh::query::Query)>,
+) {
+    while !front.shared.finished.load(Ordering::SeqCst) {
+        let Ok((service, query)) = rx.recv_timeout(Duration::from_millis(50)) else {
+            continue;
+        };
+        let payload = query
+            .payload()
+            .map(|p| p.to_bytes().into_owned())
+            .unwrap_or_default();
+        let reply = match service {
+            Service::Info => wire::encode(&InfoReply {
+                schema: SCHEMA_VERSION,
+                vehicle_id: services.id.to_string(),
+                rate_hz: services.rate_hz,
+                clock: services.clock,
+                scenario: services
+                    .scenario
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .display()
+                    .to_string(),
+                tick: front.shared.tick.load(Ordering::Relaxed),
+            }),
+            Service::Params => {
+                let (name, text) = services
+                    .params
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .clone();
+                wire::encode(&ParamsReply {
+                    schema: SCHEMA_VERSION,
+                    name,
+                    vehicle_toml: text,
+                })
+            }
+            Service::Step => wire::encode(&step(front, services, &payload)),
+            Service::Reset => {
+                let path = services
+                    .scenario
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .clone();
+                wire::encode(&swap(front, services, &path))
+            }
+            Service::Scenario => match wire::decode::<ScenarioRequest>(&payload) {
+                Ok(r) => wire::encode(&swap(front, services, std::path::Path::new(&r.path))),
+                Err(e) => wire::encode(&refused(front, format!("bad scenario request: {e}"))),
+            },
+        };
+        if let Err(e) = query.reply(query.key_expr().clone(), reply).wait() {
+            tracing::warn!("reply to {service} failed: {e}");
+        }
+    }
+}
+
+fn refused(front: &Front, error: String) -> AckReply {
+    AckReply {
+        schema: SCHEMA_VERSION,
+        tick: front.shared.tick.load(Ordering::Relaxed),
+        error: Some(error),
+    }
+}
+
+fn step(front: &Front, services: &Services, payload: &[u8]) -> AckReply {
+    if services.clock != ClockMode::Lockstep {
+        return refused(front, "srv/step needs --clock lockstep".into());
+    }
+    let req = match wire::decode::<StepRequest>(payload) {
+        Ok(r) => r,
+        Err(e) => return refused(front, format!("bad step request: {e}")),
+    };
+    let target = front.shared.tick.load(Ordering::Relaxed) + u64::from(req.ticks);
+    if !front.push(Inbound::Step(req.ticks)) {
+        return refused(front, "inbox full".into());
+    }
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while front.shared.tick.load(Ordering::Relaxed) < target {
+        if Instant::now() > deadline || front.shared.finished.load(Ordering::SeqCst) {
+            return refused(front, "step did not complete".into());
+        }
+        std::thread::sleep(Duration::from_micros(200));
+    }
+    AckReply {
+        schema: SCHEMA_VERSION,
+        tick: front.shared.tick.load(Ordering::Relaxed),
+        error: None,
+    }
+}
+
+fn swap(front: &Front, services: &Services, path: &std::path::Path) -> AckReply {
+    let (sim, vehicle_text, limits) = match (services.build)(path) {
+        Ok(x) => x,
+        Err(e) => return refused(front, format!("{e:#}")),
+    };
+    // Free what earlier swaps left behind before handing over a new one.
+    while front.queues.graveyard.pop().is_some() {}
+    let swaps = front.shared.swaps.load(Ordering::SeqCst);
+    if !front.push(Inbound::Swap(sim)) {
+        return refused(front, "inbox full".into());
+    }
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while front.shared.swaps.load(Ordering::SeqCst) == swaps {
+        if Instant::now() > deadline {
+            return refused(front, "the loop did not take the new scenario".into());
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    *services.scenario.lock().unwrap_or_else(|p| p.into_inner()) = path.to_path_buf();
+    *services.params.lock().unwrap_or_else(|p| p.into_inner()) =
+        (super::vehicle_name(&vehicle_text), vehicle_text);
+    *front.limits.lock().unwrap_or_else(|p| p.into_inner()) = limits;
+    AckReply {
+        schema: SCHEMA_VERSION,
+        tick: front.shared.tick.load(Ordering::Relaxed),
+        error: None,
+    }
+}
+
+/// Declares the queryables, forwarding each query to the service thread.
+pub fn declare_services(
+    session: &zenoh::Session,
+    id: &VehicleId,
+    tx: &mpsc::Sender<(Service, zenoh::query::Query)>,
+) -> anyhow::Result<Vec<zenoh::query::Queryable<()>>> {
+    let mut out = Vec::new();
+    for s in [
+        Service::Info,
+        Service::Params,
+        Service::Reset,
+        Service::Scenario,
+        Service::Step,
+    ] {
+        let tx = Mutex::new(tx.clone());
+        let q = session
+            .declare_queryable(id.srv(s))
+            .callback(move |query| {
+                let _ = tx
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .send((s, query));
+            })
+            .wait()
+            .map_err(zerr)?;
+        out.push(q);
+    }
+    Ok(out)
+}
+
+/// Declares the command subscribers and the liveliness subscriber.
+pub fn declare_inputs(
+    session: &zenoh::Session,
+    front: &Arc<Front>,
+) -> anyhow::Result<(
+    Vec<zenoh::pubsub::Subscriber<()>>,
+    zenoh::pubsub::Subscriber<()>,
+)> {
+    let mut subs = Vec::new();
+    for driver in [true, false] {
+        let f = front.clone();
+        let key = if driver {
+            front.id.cmd_driver()
+        } else {
+            front.id.cmd_wheels()
+        };
+        let s = session
+            .declare_subscriber(key)
+            .callback(move |sample| f.on_command(&sample.payload().to_bytes(), driver))
+            .wait()
+            .map_err(zerr)?;
+        subs.push(s);
+    }
+    let f = front.clone();
+    let alive = session
+        .liveliness()
+        .declare_subscriber(front.id.alive_all())
+        .history(true)
+        .callback(move |sample| {
+            f.on_liveliness(sample.key_expr().as_str(), sample.kind() == SampleKind::Put)
+        })
+        .wait()
+        .map_err(zerr)?;
+    Ok((subs, alive))
+}

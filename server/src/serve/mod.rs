@@ -1,0 +1,337 @@
+//! `secv-server serve`: the fixed-rate daemon.
+//!
+//! Threads, and what crosses between them:
+//!
+//! | thread | does | talks to the tick through |
+//! | --- | --- | --- |
+//! | `secv-tick` | the loop: drain inbox, model step, push state | — |
+//! | Zenoh's own | decode and check commands, liveliness | `inbox` (lock-free, bounded) |
+//! | `secv-pub` | encode and publish `state` | `states` ring (lock-free, bounded) |
+//! | `secv-rec` | CSV rows | `record` ring (lock-free, bounded) |
+//! | `secv-diag` | `diag` at 10 Hz, `event` | `events` ring, atomics |
+//! | `secv-srv` | queryables; builds new simulations | `inbox` (`Swap`), `graveyard` |
+//!
+//! The tick never allocates, locks, blocks or logs: see `tests/no_alloc.rs`.
+
+pub mod check;
+pub mod clock;
+pub mod front;
+pub mod rt;
+pub mod tick;
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::Ordering;
+use std::sync::{Arc, Mutex, mpsc};
+use std::time::Duration;
+
+use anyhow::{Context, anyhow};
+use secv_schemas::keys::VehicleId;
+use secv_schemas::scenario::ScenarioFile;
+use secv_schemas::wire::{ClockMode, EventKind, RtStatus};
+use zenoh::Wait;
+
+use crate::sim::{Sim, StepConfig, params_of};
+use check::Limits;
+use front::{Front, Registry, Services, zerr};
+use rt::RtMode;
+use tick::{Queues, Shared, TickCore};
+
+/// How the daemon runs.
+#[derive(Debug, Clone)]
+pub struct ServeConfig {
+    /// Scenario file.
+    pub scenario: PathBuf,
+    /// Vehicle id of the key space.
+    pub vehicle_id: String,
+    /// Tick rate, Hz.
+    pub rate_hz: f64,
+    /// Clock.
+    pub clock: ClockMode,
+    /// Real-time scheduling.
+    pub rt: RtMode,
+    /// Zenoh listen endpoint.
+    pub listen: String,
+    /// Zenoh configuration file.
+    pub zenoh_config: Option<PathBuf>,
+    /// CSV recording.
+    pub csv: Option<PathBuf>,
+    /// Stop after this much simulated time, s.
+    pub duration_s: Option<f64>,
+    /// Command watchdog, ms.
+    pub watchdog_ms: f64,
+    /// Spin this long before each deadline instead of sleeping, µs.
+    pub spin_us: u64,
+}
+
+impl ServeConfig {
+    /// The embedded defaults of CONTRACT.md for a scenario.
+    pub fn defaults(scenario: PathBuf) -> Self {
+        ServeConfig {
+            scenario,
+            vehicle_id: "secv".into(),
+            rate_hz: 1000.0,
+            clock: ClockMode::Realtime,
+            rt: RtMode::Auto,
+            listen: "tcp/127.0.0.1:7447".into(),
+            zenoh_config: None,
+            csv: None,
+            duration_s: None,
+            watchdog_ms: 100.0,
+            spin_us: 0,
+        }
+    }
+
+    fn step_config(&self) -> StepConfig {
+        StepConfig {
+            rate_hz: self.rate_hz,
+            ..StepConfig::SECV_1KHZ
+        }
+    }
+}
+
+/// Builds the simulation of a scenario for the daemon, with the vehicle file's text and the
+/// command limits of its vehicle.
+pub fn build_sim(
+    path: &Path,
+    config: StepConfig,
+    watchdog_s: f64,
+) -> anyhow::Result<(Box<Sim>, String, Limits)> {
+    let scenario = ScenarioFile::load(path)?;
+    let vehicle = scenario.load_vehicle()?;
+    let vpath = scenario.vehicle_path();
+    let text = std::fs::read_to_string(&vpath)
+        .with_context(|| format!("{}: cannot read", vpath.display()))?;
+    let params = params_of(&vehicle)?;
+    let limits = Limits::of(&params);
+    let mut sim = Box::new(Sim::new(&scenario, params, config));
+    sim.set_watchdog_s(watchdog_s);
+    Ok((sim, text, limits))
+}
+
+/// Runs the daemon until SIGINT/SIGTERM or the end of `duration_s`.
+pub fn serve(cfg: &ServeConfig) -> anyhow::Result<()> {
+    if !(cfg.rate_hz >= 10.0 && cfg.rate_hz <= 10_000.0) {
+        return Err(anyhow!("--rate-hz {}: must lie in 10..=10000", cfg.rate_hz));
+    }
+    if !(cfg.watchdog_ms.is_finite() && cfg.watchdog_ms > 0.0) {
+        return Err(anyhow!(
+            "--watchdog-ms {}: must be positive",
+            cfg.watchdog_ms
+        ));
+    }
+    let id = VehicleId::new(&cfg.vehicle_id).map_err(|e| anyhow!("--vehicle-id: {e}"))?;
+    let step_config = cfg.step_config();
+    let watchdog_s = cfg.watchdog_ms / 1000.0;
+    let (sim, vehicle_text, limits) = build_sim(&cfg.scenario, step_config, watchdog_s)?;
+    let period_ns = (1e9 / cfg.rate_hz).round() as u64;
+    let end_tick = cfg.duration_s.map(|d| (d * cfg.rate_hz).round() as u64);
+    let mut csv = match &cfg.csv {
+        Some(p) => {
+            let f = std::fs::File::create(p)
+                .with_context(|| format!("{}: cannot create", p.display()))?;
+            let mut w = std::io::BufWriter::new(f);
+            writeln!(w, "{}", crate::csv::header())?;
+            Some(w)
+        }
+        None => None,
+    };
+
+    rt::install_stop_signals();
+    let queues = Queues::new(csv.is_some());
+    let shared = Arc::new(Shared::new(period_ns));
+    let session = zenoh::open(front::server_config(
+        &cfg.listen,
+        cfg.zenoh_config.as_deref(),
+    )?)
+    .wait()
+    .map_err(zerr)?;
+    let (events_tx, events_rx) = mpsc::channel::<EventKind>();
+    let front = Arc::new(Front {
+        id: id.clone(),
+        queues: queues.clone(),
+        shared: shared.clone(),
+        registry: Registry::new(),
+        limits: Mutex::new(limits),
+        events: Mutex::new(events_tx.clone()),
+        tick_thread: Mutex::new(None),
+    });
+    let (srv_tx, srv_rx) = mpsc::channel();
+    let queryables = front::declare_services(&session, &id, &srv_tx)?;
+    let (subscribers, alive_sub) = front::declare_inputs(&session, &front)?;
+    let token = session
+        .liveliness()
+        .declare_token(id.alive_server())
+        .wait()
+        .map_err(zerr)?;
+
+    // Publisher first: the tick wakes it.
+    let publisher = {
+        let (s, q, sh, key) = (session.clone(), queues.clone(), shared.clone(), id.state());
+        std::thread::Builder::new()
+            .name("secv-pub".into())
+            .spawn(move || front::publisher_loop(&s, &key, &q, &sh))?
+    };
+    let recorder = match csv.take() {
+        Some(mut w) => {
+            let (q, sh) = (queues.clone(), shared.clone());
+            Some(std::thread::Builder::new().name("secv-rec".into()).spawn(
+                move || -> anyhow::Result<()> {
+                    record_loop(&mut w, &q, &sh)?;
+                    w.flush()?;
+                    Ok(())
+                },
+            )?)
+        }
+        None => None,
+    };
+
+    // The tick thread: real-time setup, then the loop.
+    let (rt_tx, rt_rx) = mpsc::channel::<Result<RtStatus, String>>();
+    let tick = {
+        let (q, sh) = (queues.clone(), shared.clone());
+        let wake = Some(publisher.thread().clone());
+        let (rt_mode, clock, spin_ns) = (cfg.rt, cfg.clock, cfg.spin_us * 1000);
+        std::thread::Builder::new()
+            .name("secv-tick".into())
+            .spawn(move || {
+                let status = match rt_mode {
+                    RtMode::Off => Ok(RtStatus::Normal),
+                    RtMode::On => rt::make_realtime(),
+                    RtMode::Auto => Ok(rt::make_realtime().unwrap_or_else(|why| {
+                        tracing::warn!(
+                            "real-time scheduling refused ({why}); running with ordinary scheduling"
+                        );
+                        RtStatus::Normal
+                    })),
+                };
+                let failed = status.is_err();
+                let _ = rt_tx.send(status);
+                if failed {
+                    sh.finished.store(true, Ordering::SeqCst);
+                    return;
+                }
+                let mut core = TickCore::new(sim, q, sh, wake);
+                core.set_end_tick(end_tick);
+                core.publish();
+                match clock {
+                    ClockMode::Realtime => core.run_realtime(period_ns, spin_ns),
+                    ClockMode::Lockstep => core.run_lockstep(200_000_000),
+                }
+            })?
+    };
+    *front.tick_thread.lock().unwrap_or_else(|p| p.into_inner()) = Some(tick.thread().clone());
+    let rt_status = rt_rx
+        .recv()
+        .map_err(|_| anyhow!("the tick thread did not start"))?;
+    let rt_status = match rt_status {
+        Ok(s) => s,
+        Err(why) => {
+            let _ = tick.join();
+            let _ = publisher.join();
+            return Err(anyhow!("--rt on: real-time scheduling refused: {why}"));
+        }
+    };
+    let _ = events_tx.send(EventKind::ScenarioStart {
+        scenario: cfg.scenario.display().to_string(),
+    });
+    tracing::info!(
+        vehicle = %id, listen = %cfg.listen, clock = ?cfg.clock, rt = ?rt_status, rate_hz = cfg.rate_hz,
+        scenario = %cfg.scenario.display(), "serving"
+    );
+
+    let diag = {
+        let (s, i, q, sh) = (session.clone(), id.clone(), queues.clone(), shared.clone());
+        std::thread::Builder::new()
+            .name("secv-diag".into())
+            .spawn(move || front::diag_loop(&s, &i, &q, &sh, &events_rx, rt_status, period_ns))?
+    };
+    let services = {
+        let f = front.clone();
+        let scenario = cfg.scenario.clone();
+        let svc = Services {
+            id: id.clone(),
+            rate_hz: cfg.rate_hz,
+            clock: cfg.clock,
+            scenario: Mutex::new(scenario),
+            build: Box::new(move |p: &Path| build_sim(p, step_config, watchdog_s)),
+            params: Mutex::new((vehicle_name(&vehicle_text), vehicle_text)),
+        };
+        std::thread::Builder::new()
+            .name("secv-srv".into())
+            .spawn(move || front::service_loop(&f, &svc, &srv_rx))?
+    };
+
+    while !shared.finished.load(Ordering::SeqCst) {
+        if rt::stop_requested() {
+            tracing::info!("stop requested; shutting down");
+            shared.stop.store(true, Ordering::SeqCst);
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let _ = tick.join();
+    let pub_result = publisher
+        .join()
+        .map_err(|_| anyhow!("publisher thread panicked"))?;
+    let rec_result = match recorder {
+        Some(r) => r.join().map_err(|_| anyhow!("recorder thread panicked"))?,
+        None => Ok(()),
+    };
+    let _ = diag.join();
+    let _ = services.join();
+    let p = shared.lateness.percentiles();
+    tracing::info!(
+        ticks = shared.tick.load(Ordering::Relaxed),
+        lateness_p50_us = p.p50_ns as f64 / 1e3,
+        lateness_p99_us = p.p99_ns as f64 / 1e3,
+        lateness_max_us = p.max_ns as f64 / 1e3,
+        overruns = shared.overruns.load(Ordering::Relaxed),
+        state_dropped = shared.state_dropped.load(Ordering::Relaxed),
+        record_dropped = shared.record_dropped.load(Ordering::Relaxed),
+        "stopped"
+    );
+    drop(subscribers);
+    drop(alive_sub);
+    drop(queryables);
+    token.undeclare().wait().map_err(zerr)?;
+    session.close().wait().map_err(zerr)?;
+    pub_result?;
+    rec_result
+}
+
+pub(crate) fn vehicle_name(text: &str) -> String {
+    text.lines()
+        .find_map(|l| {
+            l.trim()
+                .strip_prefix("name")
+                .and_then(|r| r.trim().strip_prefix('='))
+        })
+        .map(|n| n.trim().trim_matches('"').to_string())
+        .unwrap_or_default()
+}
+
+/// Writes CSV rows from the record ring until the tick has finished and the ring is empty;
+/// flushes at least once a second so that a killed daemon loses at most the last second.
+fn record_loop(w: &mut impl Write, queues: &Queues, shared: &Shared) -> anyhow::Result<()> {
+    let Some(ring) = &queues.record else {
+        return Ok(());
+    };
+    let mut last_flush = std::time::Instant::now();
+    loop {
+        let mut any = false;
+        while let Some(m) = ring.pop() {
+            any = true;
+            crate::csv::write_row(w, &m)?;
+        }
+        if last_flush.elapsed() >= Duration::from_secs(1) {
+            w.flush()?;
+            last_flush = std::time::Instant::now();
+        }
+        if !any {
+            if shared.finished.load(Ordering::SeqCst) && ring.is_empty() {
+                return Ok(());
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+}

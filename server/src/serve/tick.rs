@@ -1,0 +1,369 @@
+//! The tick: what the real-time thread does every period, and the loops around it.
+//!
+//! Everything the tick touches was allocated before the loop started: commands arrive through a
+//! bounded lock-free queue ([`Inbound`]), states leave through bounded lock-free rings, counters
+//! are atomics. A new simulation (reset, scenario load) is built by another thread and swapped
+//! in as a `Box`; the old one leaves through a queue so that it is freed elsewhere.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU8, AtomicU64, Ordering};
+use std::thread::Thread;
+
+use crossbeam_queue::ArrayQueue;
+use secv_schemas::wire::{StateMsg, Watchdog};
+
+use super::clock::{self, Histogram};
+use crate::sim::arbiter::{External, MAX_CONTROLLERS, WatchdogChange};
+use crate::sim::{MAX_STRIKES_PER_TICK, Sim};
+
+/// What other threads hand the tick.
+#[derive(Debug)]
+pub enum Inbound {
+    /// A validated command from controller `slot`, answering the state of tick `answers`.
+    Command {
+        /// Controller slot.
+        slot: u8,
+        /// Tick answered (lockstep).
+        answers: Option<u64>,
+        /// The command.
+        cmd: External,
+    },
+    /// A controller announced itself.
+    Join {
+        /// Controller slot.
+        slot: u8,
+        /// Whether the daemon waits for it in lockstep.
+        lockstep: bool,
+    },
+    /// A controller's token went away.
+    Leave {
+        /// Controller slot.
+        slot: u8,
+    },
+    /// Advance this many ticks (lockstep).
+    Step(u32),
+    /// Replace the simulation (reset or new scenario).
+    Swap(Box<Sim>),
+}
+
+/// Something the tick reports on `event`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum TickEvent {
+    /// A cone was struck.
+    Cone {
+        /// Tick.
+        tick: u64,
+        /// Cone index.
+        cone: u32,
+    },
+    /// The watchdog changed.
+    Watchdog {
+        /// Tick.
+        tick: u64,
+        /// Change.
+        change: WatchdogChange,
+    },
+    /// The scenario's time ran out.
+    ScenarioEnd {
+        /// Tick.
+        tick: u64,
+    },
+    /// A new simulation was swapped in.
+    Swapped,
+}
+
+/// Counters shared between the tick and the threads that report them.
+pub struct Shared {
+    /// Current tick.
+    pub tick: AtomicU64,
+    /// Simulations swapped in so far.
+    pub swaps: AtomicU64,
+    /// Tick-start lateness.
+    pub lateness: Histogram,
+    /// Ticks that started more than one period late.
+    pub overruns: AtomicU64,
+    /// Schedule slots skipped after overruns.
+    pub skipped: AtomicU64,
+    /// States the publisher ring had no room for.
+    pub state_dropped: AtomicU64,
+    /// States the recorder ring had no room for.
+    pub record_dropped: AtomicU64,
+    /// Events the event ring had no room for.
+    pub event_dropped: AtomicU64,
+    /// Rejected messages by reason.
+    pub rejected: [AtomicU64; 8],
+    /// Inbound messages the inbox had no room for.
+    pub inbox_dropped: AtomicU64,
+    /// Watchdog state (0 idle, 1 fed, 2 tripped).
+    pub watchdog: AtomicU8,
+    /// Set to end the loop.
+    pub stop: AtomicBool,
+    /// Set by the tick thread when it has left its loop.
+    pub finished: AtomicBool,
+}
+
+impl Shared {
+    /// Fresh counters for a loop of period `period_ns`.
+    pub fn new(period_ns: u64) -> Self {
+        Shared {
+            tick: AtomicU64::new(0),
+            swaps: AtomicU64::new(0),
+            lateness: Histogram::new(period_ns),
+            overruns: AtomicU64::new(0),
+            skipped: AtomicU64::new(0),
+            state_dropped: AtomicU64::new(0),
+            record_dropped: AtomicU64::new(0),
+            event_dropped: AtomicU64::new(0),
+            rejected: Default::default(),
+            inbox_dropped: AtomicU64::new(0),
+            watchdog: AtomicU8::new(0),
+            stop: AtomicBool::new(false),
+            finished: AtomicBool::new(false),
+        }
+    }
+
+    /// Watchdog state as last published by the tick.
+    pub fn watchdog(&self) -> Watchdog {
+        match self.watchdog.load(Ordering::Relaxed) {
+            1 => Watchdog::Fed,
+            2 => Watchdog::Tripped,
+            _ => Watchdog::Idle,
+        }
+    }
+}
+
+/// The queues between the tick and the rest of the daemon.
+#[derive(Clone)]
+pub struct Queues {
+    /// Into the tick.
+    pub inbox: Arc<ArrayQueue<Inbound>>,
+    /// States for the publisher.
+    pub states: Arc<ArrayQueue<StateMsg>>,
+    /// States for the recorder, when recording.
+    pub record: Option<Arc<ArrayQueue<StateMsg>>>,
+    /// Events.
+    pub events: Arc<ArrayQueue<TickEvent>>,
+    /// Simulations swapped out, to be freed off the tick.
+    pub graveyard: Arc<ArrayQueue<Box<Sim>>>,
+}
+
+/// Ring sizes: 4 s of states for the publisher, 30 s for the recorder (a disk stall of that
+/// long loses rows, counted), events and inbound commands in the thousands.
+impl Queues {
+    /// Allocates the queues (before the loop starts).
+    pub fn new(recording: bool) -> Self {
+        Queues {
+            inbox: Arc::new(ArrayQueue::new(4096)),
+            states: Arc::new(ArrayQueue::new(4096)),
+            record: recording.then(|| Arc::new(ArrayQueue::new(30_000))),
+            events: Arc::new(ArrayQueue::new(1024)),
+            graveyard: Arc::new(ArrayQueue::new(8)),
+        }
+    }
+}
+
+/// The tick's own state.
+pub struct TickCore {
+    sim: Box<Sim>,
+    queues: Queues,
+    shared: Arc<Shared>,
+    lockstep_member: [bool; MAX_CONTROLLERS],
+    answered: [Option<u64>; MAX_CONTROLLERS],
+    step_budget: u64,
+    wake: Option<Thread>,
+    end_tick: Option<u64>,
+}
+
+impl TickCore {
+    /// A core around a simulation; `wake` is unparked whenever a state is pushed (the publisher).
+    pub fn new(sim: Box<Sim>, queues: Queues, shared: Arc<Shared>, wake: Option<Thread>) -> Self {
+        shared.tick.store(sim.tick(), Ordering::Relaxed);
+        TickCore {
+            sim,
+            queues,
+            shared,
+            lockstep_member: [false; MAX_CONTROLLERS],
+            answered: [None; MAX_CONTROLLERS],
+            step_budget: 0,
+            wake,
+            end_tick: None,
+        }
+    }
+
+    /// Stops the loop once the simulation reaches `tick`.
+    pub fn set_end_tick(&mut self, tick: Option<u64>) {
+        self.end_tick = tick;
+    }
+
+    /// The simulation.
+    pub fn sim(&self) -> &Sim {
+        &self.sim
+    }
+
+    /// Takes everything waiting in the inbox.
+    pub fn drain_inbox(&mut self) {
+        while let Some(msg) = self.queues.inbox.pop() {
+            match msg {
+                Inbound::Command { slot, answers, cmd } => {
+                    let slot = slot as usize;
+                    if let Some(change) = self.sim.accept(slot, &cmd) {
+                        self.event(TickEvent::Watchdog {
+                            tick: self.sim.tick(),
+                            change,
+                        });
+                    }
+                    if let (Some(k), Some(a)) = (answers, self.answered.get_mut(slot)) {
+                        *a = Some(a.map_or(k, |old| old.max(k)));
+                    }
+                }
+                Inbound::Join { slot, lockstep } => {
+                    if let Some(m) = self.lockstep_member.get_mut(slot as usize) {
+                        *m = lockstep;
+                    }
+                }
+                Inbound::Leave { slot } => {
+                    let slot = slot as usize;
+                    if slot < MAX_CONTROLLERS {
+                        self.lockstep_member[slot] = false;
+                        self.answered[slot] = None;
+                        self.sim.release(slot);
+                    }
+                }
+                Inbound::Step(n) => self.step_budget += u64::from(n),
+                Inbound::Swap(new) => {
+                    let old = std::mem::replace(&mut self.sim, new);
+                    self.answered = [None; MAX_CONTROLLERS];
+                    self.step_budget = 0;
+                    if self.queues.graveyard.push(old).is_err() {
+                        // Cannot happen while the swapper drains the graveyard before each swap;
+                        // freeing here would be the lesser evil than leaking.
+                        self.shared.event_dropped.fetch_add(1, Ordering::Relaxed);
+                    }
+                    self.shared.swaps.fetch_add(1, Ordering::Relaxed);
+                    self.shared.tick.store(self.sim.tick(), Ordering::Relaxed);
+                    self.event(TickEvent::Swapped);
+                    self.publish();
+                }
+            }
+        }
+    }
+
+    /// Whether lockstep allows the next tick: a step budget, or every lockstep controller
+    /// (at least one) has answered the current tick.
+    pub fn lockstep_ready(&self) -> bool {
+        if self.step_budget > 0 {
+            return true;
+        }
+        let now = self.sim.tick();
+        let mut members = 0;
+        for s in 0..MAX_CONTROLLERS {
+            if self.lockstep_member[s] {
+                members += 1;
+                if self.answered[s].is_none_or(|a| a < now) {
+                    return false;
+                }
+            }
+        }
+        members > 0
+    }
+
+    /// Whether the loop should end.
+    pub fn finished(&self) -> bool {
+        self.shared.stop.load(Ordering::Relaxed)
+            || self.end_tick.is_some_and(|e| self.sim.tick() >= e)
+    }
+
+    /// One tick: model step, events, state out. Does not allocate, lock or block.
+    pub fn step(&mut self) {
+        if self.step_budget > 0 {
+            self.step_budget -= 1;
+        }
+        let ev = self.sim.step();
+        let tick = self.sim.tick();
+        for cone in ev.cones_hit.iter().take(MAX_STRIKES_PER_TICK).flatten() {
+            self.event(TickEvent::Cone { tick, cone: *cone });
+        }
+        if let Some(change) = ev.watchdog {
+            self.event(TickEvent::Watchdog { tick, change });
+        }
+        if ev.scenario_end {
+            self.event(TickEvent::ScenarioEnd { tick });
+        }
+        let wd = match self.sim.arbiter().watchdog() {
+            Watchdog::Idle => 0,
+            Watchdog::Fed => 1,
+            Watchdog::Tripped => 2,
+        };
+        self.shared.watchdog.store(wd, Ordering::Relaxed);
+        self.shared.tick.store(tick, Ordering::Relaxed);
+        self.publish();
+        if let Some(r) = &self.queues.record {
+            if r.push(self.sim.state_msg()).is_err() {
+                self.shared.record_dropped.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+    }
+
+    /// Pushes the current state to the publisher (again, when called while waiting in lockstep).
+    pub fn publish(&self) {
+        if self.queues.states.push(self.sim.state_msg()).is_err() {
+            self.shared.state_dropped.fetch_add(1, Ordering::Relaxed);
+        }
+        if let Some(t) = &self.wake {
+            t.unpark();
+        }
+    }
+
+    fn event(&self, e: TickEvent) {
+        if self.queues.events.push(e).is_err() {
+            self.shared.event_dropped.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
+    /// The real-time loop: tick k starts at `t0 + k·period` on absolute deadlines. A tick that
+    /// starts more than a period late is an overrun: counted, and the schedule moves on to the
+    /// next slot still ahead instead of bursting catch-up ticks.
+    pub fn run_realtime(&mut self, period_ns: u64, spin_ns: u64) {
+        let t0 = clock::now_ns() + period_ns;
+        let mut slot = 0u64;
+        while !self.finished() {
+            let deadline = t0 + slot * period_ns;
+            clock::sleep_until_ns(deadline, spin_ns);
+            let late = clock::now_ns().saturating_sub(deadline);
+            self.shared.lateness.record(late);
+            if late > period_ns {
+                self.shared.overruns.fetch_add(1, Ordering::Relaxed);
+            }
+            self.drain_inbox();
+            self.step();
+            let next = clock::next_slot(t0, period_ns, slot, clock::now_ns());
+            self.shared
+                .skipped
+                .fetch_add(next - slot - 1, Ordering::Relaxed);
+            slot = next;
+        }
+        self.shared.finished.store(true, Ordering::SeqCst);
+    }
+
+    /// The lockstep loop: advances only when [`TickCore::lockstep_ready`]; while it waits it
+    /// re-publishes the current state every `republish_ns` so that a controller that joined late
+    /// (or lost a sample) learns what to answer.
+    pub fn run_lockstep(&mut self, republish_ns: u64) {
+        let mut last_progress = clock::now_ns();
+        while !self.finished() {
+            self.drain_inbox();
+            if self.lockstep_ready() {
+                self.step();
+                last_progress = clock::now_ns();
+                continue;
+            }
+            let now = clock::now_ns();
+            if now - last_progress > republish_ns {
+                self.publish();
+                last_progress = now;
+            }
+            std::thread::park_timeout(std::time::Duration::from_micros(200));
+        }
+        self.shared.finished.store(true, Ordering::SeqCst);
+    }
+}

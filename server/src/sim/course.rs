@@ -1,0 +1,220 @@
+//! Cone courses: the double lane changes and the slalom, their reference paths, and the test of
+//! the vehicle's footprint against every cone.
+//!
+//! # The scaled ISO 3888-2 course
+//!
+//! ISO 3888-2 lays out five sections of 12, 13.5, 11, 12.5 and 12 m (61 m): an entry lane of
+//! width 1.1·W + 0.25 m, a lane change, a side lane of width W + 1 m whose near edge lies 1 m
+//! beyond the entry lane's, a lane change back, and an exit lane of 3 m (W is the vehicle's
+//! width). The seed's course is 20.16 m long with a 1.8 m lateral displacement, which is not a
+//! uniform scaling of the standard (61 m / 6 = 10.2 m). secv keeps the standard's proportions:
+//! every section length is multiplied by `s = length_m / 61`, and so are the standard's fixed
+//! margins (0.25 m, 1 m and 3 m) in the lane widths, while the vehicle's own width W enters at
+//! full size — the margins are distances around the vehicle, which the scaling shrinks with
+//! the course. The side lane's centre line lies `offset_m` from the entry lane's. For the SECV
+//! (W = 0.59 m) this gives lanes of 0.732, 0.920 and 0.991 m.
+
+use super::path::Path;
+use secv_schemas::scenario::DlcStandard;
+
+/// Radius of a cone's base, m: a 0.35 m-based traffic cone at 1:6.
+pub const CONE_RADIUS_M: f64 = 0.03;
+
+/// A lane of the course: from `x0` to `x1` centred on `y`, `width` wide.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Lane {
+    /// Start, m.
+    pub x0_m: f64,
+    /// End, m.
+    pub x1_m: f64,
+    /// Centre line, m.
+    pub y_m: f64,
+    /// Width between the cones' centres, m.
+    pub width_m: f64,
+}
+
+/// A course of cones with the reference path the driver follows through it.
+#[derive(Debug, Clone)]
+pub struct Course {
+    /// Cone positions (x, y), m.
+    pub cones: Vec<[f64; 2]>,
+    /// Lanes bounded by the cones (empty for a slalom).
+    pub lanes: Vec<Lane>,
+    /// The path the driver follows.
+    pub path: Path,
+    /// Arc length along the path at which the course is done, m.
+    pub end_m: f64,
+}
+
+/// Sections and lane widths of a double lane change at full size.
+struct DlcLayout {
+    sections_m: [f64; 5],
+    /// (factor on W, fixed margin in m, lower bound in m) for lanes 1, 3 and 5.
+    widths: [(f64, f64, f64); 3],
+    /// Centre-line displacement of lane 3, given the widths: `None` derives it from the
+    /// near-edge gap.
+    offset_m: Option<f64>,
+    /// Gap between lane 1's and lane 3's near edges, m.
+    edge_gap_m: f64,
+}
+
+fn layout(standard: DlcStandard) -> DlcLayout {
+    match standard {
+        DlcStandard::Iso3888_2 | DlcStandard::Iso3888_2Scaled => DlcLayout {
+            sections_m: [12.0, 13.5, 11.0, 12.5, 12.0],
+            widths: [(1.1, 0.25, 0.0), (1.0, 1.0, 0.0), (1.3, 0.25, 3.0)],
+            offset_m: None,
+            edge_gap_m: 1.0,
+        },
+        DlcStandard::Iso3888_1 => DlcLayout {
+            sections_m: [15.0, 30.0, 25.0, 25.0, 15.0],
+            widths: [(1.1, 0.25, 0.0), (1.2, 0.25, 0.0), (1.3, 0.25, 0.0)],
+            offset_m: Some(3.5),
+            edge_gap_m: 0.0,
+        },
+    }
+}
+
+/// Spacing of the points of generated paths, m.
+const PATH_STEP_M: f64 = 0.02;
+
+/// A double lane change starting `run_up_m` ahead of the origin, for a vehicle `width_m` wide.
+/// `length_m` and `offset_m` stretch the layout (see the module notes); `None` keeps it.
+pub fn double_lane_change(
+    standard: DlcStandard,
+    length_m: Option<f64>,
+    offset_m: Option<f64>,
+    run_up_m: f64,
+    width_m: f64,
+) -> Course {
+    let l = layout(standard);
+    let full: f64 = l.sections_m.iter().sum();
+    let s = length_m.map_or(1.0, |len| len / full);
+    let width = |(k, margin, min): (f64, f64, f64)| (k * width_m + margin * s).max(min * s);
+    let w = [width(l.widths[0]), width(l.widths[1]), width(l.widths[2])];
+    let offset = offset_m
+        .or(l.offset_m.map(|o| o * s))
+        .unwrap_or(0.5 * w[0] + l.edge_gap_m * s + 0.5 * w[1]);
+    let mut x = run_up_m;
+    let mut bounds = [0.0; 6];
+    bounds[0] = x;
+    for (i, sec) in l.sections_m.iter().enumerate() {
+        x += sec * s;
+        bounds[i + 1] = x;
+    }
+    let lanes = vec![
+        Lane {
+            x0_m: bounds[0],
+            x1_m: bounds[1],
+            y_m: 0.0,
+            width_m: w[0],
+        },
+        Lane {
+            x0_m: bounds[2],
+            x1_m: bounds[3],
+            y_m: offset,
+            width_m: w[1],
+        },
+        Lane {
+            x0_m: bounds[4],
+            x1_m: bounds[5],
+            y_m: 0.0,
+            width_m: w[2],
+        },
+    ];
+    let mut cones = Vec::new();
+    for lane in &lanes {
+        for x in [lane.x0_m, 0.5 * (lane.x0_m + lane.x1_m), lane.x1_m] {
+            cones.push([x, lane.y_m + 0.5 * lane.width_m]);
+            cones.push([x, lane.y_m - 0.5 * lane.width_m]);
+        }
+    }
+    // The reference path: the lanes' centre lines, joined across each lane change by a
+    // smootherstep (continuous curvature at both ends).
+    let y_at = |x: f64| {
+        let blend = |x: f64, x0: f64, x1: f64, y0: f64, y1: f64| {
+            let t = ((x - x0) / (x1 - x0)).clamp(0.0, 1.0);
+            y0 + (y1 - y0) * t * t * t * (t * (6.0 * t - 15.0) + 10.0)
+        };
+        if x < bounds[2] {
+            blend(x, bounds[1], bounds[2], 0.0, offset)
+        } else {
+            blend(x, bounds[3], bounds[4], offset, 0.0)
+        }
+    };
+    let end_x = bounds[5] + 20.0;
+    let n = ((end_x + 1.0) / PATH_STEP_M).ceil() as usize;
+    let pts = (0..=n)
+        .map(|i| -1.0 + i as f64 * PATH_STEP_M)
+        .map(|x| [x, y_at(x)])
+        .collect();
+    let path = Path::new(pts, false);
+    // Arc length is a little longer than x across the lane changes; finish once past the exit.
+    let (_, end_m) = path.nearest([bounds[5] + 1.0, 0.0], None, 0);
+    Course {
+        cones,
+        lanes,
+        path,
+        end_m,
+    }
+}
+
+/// A slalom: `cones` cones on the x axis every `spacing_m` from `run_up_m` on, and a sine path
+/// of amplitude `amplitude_m` that passes the first cone on its left.
+pub fn slalom(spacing_m: f64, cones: u32, amplitude_m: f64, run_up_m: f64) -> Course {
+    let x0 = run_up_m;
+    let cone_list: Vec<[f64; 2]> = (0..cones)
+        .map(|i| [x0 + f64::from(i) * spacing_m, 0.0])
+        .collect();
+    let start = x0 - 0.5 * spacing_m;
+    let stop = x0 + (f64::from(cones) - 0.5) * spacing_m;
+    let end_x = stop + 20.0;
+    let n = ((end_x + 1.0) / PATH_STEP_M).ceil() as usize;
+    let y = |x: f64| {
+        if x <= start || x >= stop {
+            0.0
+        } else {
+            amplitude_m * (std::f64::consts::PI * (x - start) / spacing_m).sin()
+        }
+    };
+    let path = Path::new(
+        (0..=n)
+            .map(|i| -1.0 + i as f64 * PATH_STEP_M)
+            .map(|x| [x, y(x)])
+            .collect(),
+        false,
+    );
+    let (_, end_m) = path.nearest([stop + 1.0, 0.0], None, 0);
+    Course {
+        cones: cone_list,
+        lanes: Vec::new(),
+        path,
+        end_m,
+    }
+}
+
+/// Whether a body footprint (a rectangle `length_m` × `width_m` whose front is `front_x_m` ahead
+/// of the pose's point) at pose (`x`, `y`, `yaw`) touches a cone's base at `cone`.
+pub fn footprint_hits(
+    pose: [f64; 3],
+    front_x_m: f64,
+    length_m: f64,
+    width_m: f64,
+    cone: [f64; 2],
+) -> bool {
+    let (s, c) = pose[2].sin_cos();
+    let dx = cone[0] - pose[0];
+    let dy = cone[1] - pose[1];
+    let lx = c * dx + s * dy;
+    let ly = -s * dx + c * dy;
+    let ex = if lx > front_x_m {
+        lx - front_x_m
+    } else if lx < front_x_m - length_m {
+        front_x_m - length_m - lx
+    } else {
+        0.0
+    };
+    let hw = 0.5 * width_m;
+    let ey = (ly.abs() - hw).max(0.0);
+    ex.hypot(ey) <= CONE_RADIUS_M
+}

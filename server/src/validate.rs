@@ -1,0 +1,746 @@
+//! `secv-server validate`: run a scenario, measure it as the seed did, and compare it with the
+//! seed's reported values and, when given, a measured log; write `report.md`, `metrics.json`
+//! and PNG plots like the seed's figures.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::Context;
+use secv_schemas::SCHEMA_VERSION;
+use secv_schemas::measured::MeasuredLog;
+use secv_schemas::report::{
+    MeasuredComparison, ModeMetrics, RunMetrics, SeedComparison, SignalComparison,
+    ValidationMetrics,
+};
+use secv_schemas::scenario::{Maneuver, ScenarioFile, SeedReference, SteeringMode};
+use secv_schemas::vehicle::{WHEEL_NAMES, WHEELS};
+
+use crate::model::Params;
+use crate::plot::{PALETTE, Series, line_chart, path_chart};
+use crate::sim::{Sim, StepConfig};
+
+/// Signals of a run, one sample per tick.
+#[derive(Debug, Clone, Default)]
+pub struct Trace {
+    /// Time, s.
+    pub t_s: Vec<f64>,
+    /// Mass-centre position, m.
+    pub x_m: Vec<f64>,
+    /// See `x_m`.
+    pub y_m: Vec<f64>,
+    /// Yaw angle, rad.
+    pub yaw_rad: Vec<f64>,
+    /// Body-frame velocity, m/s.
+    pub vx_mps: Vec<f64>,
+    /// See `vx_mps`.
+    pub vy_mps: Vec<f64>,
+    /// Yaw rate, rad/s.
+    pub yaw_rate_radps: Vec<f64>,
+    /// Lateral acceleration, m/s².
+    pub ay_mps2: Vec<f64>,
+    /// Wheel angles, rad.
+    pub steer_rad: [Vec<f64>; WHEELS],
+}
+
+impl Trace {
+    fn push(&mut self, sim: &Sim) {
+        let s = sim.vehicle().state();
+        self.t_s.push(sim.time_s());
+        self.x_m.push(s.position_m.x);
+        self.y_m.push(s.position_m.y);
+        self.yaw_rad.push(s.attitude_rad.z);
+        self.vx_mps.push(s.velocity_mps.x);
+        self.vy_mps.push(s.velocity_mps.y);
+        self.yaw_rate_radps.push(s.rate_radps.z);
+        self.ay_mps2.push(sim.vehicle().outputs().accel_mps2[1]);
+        for w in 0..WHEELS {
+            self.steer_rad[w].push(s.steer_rad[w]);
+        }
+    }
+}
+
+/// Runs a scenario for its whole duration, recording every tick.
+pub fn run_traced(scenario: &ScenarioFile, params: Params) -> (Trace, Sim) {
+    let mut sim = Sim::new(scenario, params, StepConfig::SECV_1KHZ);
+    let mut trace = Trace::default();
+    for _ in 0..sim.duration_ticks() {
+        sim.step();
+        trace.push(&sim);
+    }
+    (trace, sim)
+}
+
+fn peak(v: &[f64]) -> f64 {
+    v.iter().fold(0.0, |m, x| m.max(x.abs()))
+}
+
+/// Speed below which side slip and curvature are not defined, m/s.
+const MOVING_MPS: f64 = 0.05;
+
+/// The run's metrics. Mean speed is taken over the course (first cone to last) when there is one,
+/// as the seed averages over the test; over the second half of the run otherwise.
+pub fn run_metrics(trace: &Trace, sim: &Sim) -> RunMetrics {
+    let n = trace.t_s.len();
+    let window: Vec<usize> = match sim.course() {
+        Some(c) if !c.cones.is_empty() => {
+            let (lo, hi) = c
+                .cones
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+                    (lo.min(p[0]), hi.max(p[0]))
+                });
+            (0..n)
+                .filter(|&i| trace.x_m[i] >= lo && trace.x_m[i] <= hi)
+                .collect()
+        }
+        _ => (n / 2..n).collect(),
+    };
+    let mean_speed = if window.is_empty() {
+        0.0
+    } else {
+        window.iter().map(|&i| trace.vx_mps[i]).sum::<f64>() / window.len() as f64
+    };
+    let mut side_slip: f64 = 0.0;
+    let mut curvature: f64 = 0.0;
+    for i in 0..n {
+        let v = trace.vx_mps[i].hypot(trace.vy_mps[i]);
+        if trace.vx_mps[i] > MOVING_MPS {
+            side_slip = side_slip.max(trace.vy_mps[i].atan2(trace.vx_mps[i]).abs());
+            curvature = curvature.max(trace.yaw_rate_radps[i].abs() / v);
+        }
+    }
+    RunMetrics {
+        duration_s: trace.t_s.last().copied().unwrap_or(0.0),
+        mean_speed_kmh: mean_speed * 3.6,
+        peak_yaw_rate_deg_s: peak(&trace.yaw_rate_radps).to_degrees(),
+        peak_wheel_angle_1l_deg: peak(&trace.steer_rad[0]).to_degrees(),
+        peak_side_slip_deg: side_slip.to_degrees(),
+        peak_lateral_accel_mps2: peak(&trace.ay_mps2),
+        peak_path_curvature_per_m: curvature,
+        cones_struck: sim.cones_struck(),
+        cone_strikes: sim.cone_strikes().map(|s| (s.cone, s.t_s)).collect(),
+    }
+}
+
+/// The seed's values beside secv's.
+pub fn compare_seed(seed: &SeedReference, m: &RunMetrics) -> Vec<SeedComparison> {
+    let rows = [
+        (
+            "mean speed",
+            "simulation",
+            "km/h",
+            seed.sim_mean_speed_kmh,
+            m.mean_speed_kmh,
+        ),
+        (
+            "peak yaw rate",
+            "simulation",
+            "deg/s",
+            seed.sim_peak_yaw_rate_deg_s,
+            m.peak_yaw_rate_deg_s,
+        ),
+        (
+            "peak wheel angle 1l",
+            "simulation",
+            "deg",
+            seed.sim_peak_wheel_angle_1l_deg,
+            m.peak_wheel_angle_1l_deg,
+        ),
+        (
+            "mean speed",
+            "experiment",
+            "km/h",
+            seed.exp_mean_speed_kmh,
+            m.mean_speed_kmh,
+        ),
+        (
+            "peak yaw rate",
+            "experiment",
+            "deg/s",
+            seed.exp_peak_yaw_rate_deg_s,
+            m.peak_yaw_rate_deg_s,
+        ),
+        (
+            "peak wheel angle 1l",
+            "experiment",
+            "deg",
+            seed.exp_peak_wheel_angle_1l_deg,
+            m.peak_wheel_angle_1l_deg,
+        ),
+    ];
+    rows.iter()
+        .filter_map(|(signal, source, unit, seed, secv)| {
+            seed.map(|s| {
+                let ratio = secv / s;
+                SeedComparison {
+                    signal: signal.to_string(),
+                    source: source.to_string(),
+                    unit: unit.to_string(),
+                    seed: s,
+                    secv: *secv,
+                    ratio,
+                    within_factor_1_5: ratio <= 1.5 && ratio >= 1.0 / 1.5,
+                }
+            })
+        })
+        .collect()
+}
+
+/// Linear interpolation of samples `(t, v)` (t increasing) at `x`; `None` outside.
+fn interp(t: &[f64], v: &[f64], x: f64) -> Option<f64> {
+    let n = t.len();
+    if n < 2 || x < t[0] || x > t[n - 1] {
+        return None;
+    }
+    let i = t.partition_point(|ti| *ti <= x).clamp(1, n - 1);
+    let f = (x - t[i - 1]) / (t[i] - t[i - 1]);
+    Some(v[i - 1] + (v[i] - v[i - 1]) * f)
+}
+
+/// Step of the common time grid on which run and log are compared, s.
+const GRID_S: f64 = 0.01;
+/// Largest time shift searched either way, s.
+const MAX_SHIFT_S: f64 = 5.0;
+
+/// Both signals on a common grid with the log shifted back by `shift`: (run, log) pairs.
+fn paired(
+    trace: &Trace,
+    run: &[f64],
+    log_t: &[f64],
+    log_v: &[f64],
+    shift_s: f64,
+) -> Vec<(f64, f64)> {
+    let t_end = trace.t_s.last().copied().unwrap_or(0.0);
+    let t0 = trace.t_s.first().copied().unwrap_or(0.0);
+    let n = ((t_end - t0) / GRID_S) as usize;
+    (0..=n)
+        .filter_map(|k| {
+            let t = t0 + k as f64 * GRID_S;
+            Some((
+                interp(&trace.t_s, run, t)?,
+                interp(log_t, log_v, t + shift_s)?,
+            ))
+        })
+        .collect()
+}
+
+fn correlation(pairs: &[(f64, f64)]) -> f64 {
+    let n = pairs.len() as f64;
+    if pairs.len() < 10 {
+        return f64::NEG_INFINITY;
+    }
+    let (ma, mb) = pairs
+        .iter()
+        .fold((0.0, 0.0), |(a, b), p| (a + p.0 / n, b + p.1 / n));
+    let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
+    for (a, b) in pairs {
+        sab += (a - ma) * (b - mb);
+        saa += (a - ma) * (a - ma);
+        sbb += (b - mb) * (b - mb);
+    }
+    sab / (saa * sbb).sqrt().max(1e-300)
+}
+
+/// The run against a measured log: the time shift that best aligns their yaw rates
+/// (normalised cross-correlation over ±5 s in 10 ms steps, refined by a parabola through the
+/// best three), then RMSE and peak error of each signal after the shift.
+pub fn compare_measured(trace: &Trace, log: &MeasuredLog, file: &str) -> MeasuredComparison {
+    let steps = (MAX_SHIFT_S / GRID_S) as i64;
+    let mut best = (f64::NEG_INFINITY, 0i64);
+    let mut scores = Vec::with_capacity((2 * steps + 1) as usize);
+    for k in -steps..=steps {
+        let c = correlation(&paired(
+            trace,
+            &trace.yaw_rate_radps,
+            &log.t_s,
+            &log.yaw_rate_radps,
+            k as f64 * GRID_S,
+        ));
+        scores.push(c);
+        if c > best.0 {
+            best = (c, k);
+        }
+    }
+    let idx = (best.1 + steps) as usize;
+    let mut shift = best.1 as f64 * GRID_S;
+    if idx > 0 && idx + 1 < scores.len() {
+        let (a, b, c) = (scores[idx - 1], scores[idx], scores[idx + 1]);
+        let den = a - 2.0 * b + c;
+        if den.abs() > 1e-12 && a.is_finite() && c.is_finite() {
+            shift += 0.5 * (a - c) / den * GRID_S;
+        }
+    }
+    let signal = |name: &str, unit: &str, scale: f64, run: &[f64], meas: &[f64]| {
+        let pairs = paired(trace, run, &log.t_s, meas, shift);
+        let n = pairs.len().max(1) as f64;
+        let rmse = (pairs.iter().map(|(a, b)| (a - b).powi(2)).sum::<f64>() / n).sqrt() * scale;
+        let peak_run = pairs.iter().fold(0.0_f64, |m, p| m.max(p.0.abs())) * scale;
+        let peak_measured = pairs.iter().fold(0.0_f64, |m, p| m.max(p.1.abs())) * scale;
+        SignalComparison {
+            signal: name.to_string(),
+            unit: unit.to_string(),
+            rmse,
+            peak_error: peak_measured - peak_run,
+            peak_run,
+            peak_measured,
+            mean_run: pairs.iter().map(|p| p.0).sum::<f64>() / n * scale,
+            mean_measured: pairs.iter().map(|p| p.1).sum::<f64>() / n * scale,
+        }
+    };
+    let deg = 180.0 / std::f64::consts::PI;
+    let mut signals = vec![
+        signal("speed", "km/h", 3.6, &trace.vx_mps, &log.speed_mps),
+        signal(
+            "yaw rate",
+            "deg/s",
+            deg,
+            &trace.yaw_rate_radps,
+            &log.yaw_rate_radps,
+        ),
+    ];
+    for w in 0..WHEELS {
+        if let Some(m) = &log.steer_rad[w] {
+            signals.push(signal(
+                &format!("wheel angle {}", WHEEL_NAMES[w]),
+                "deg",
+                deg,
+                &trace.steer_rad[w],
+                m,
+            ));
+        }
+    }
+    MeasuredComparison {
+        file: file.to_string(),
+        rows: log.t_s.len(),
+        shift_s: shift,
+        correlation: best.0,
+        signals,
+    }
+}
+
+/// The scenario's manoeuvre driven in each steering mode (for course manoeuvres).
+pub fn mode_metrics(scenario: &ScenarioFile, params: &Params) -> Vec<ModeMetrics> {
+    if !matches!(
+        scenario.maneuver,
+        Maneuver::DoubleLaneChange { .. } | Maneuver::Slalom { .. }
+    ) {
+        return Vec::new();
+    }
+    let modes = [
+        (SteeringMode::FrontTwoAxle, "front-two-axle"),
+        (SteeringMode::AllWheelCounter, "all-wheel-counter"),
+        (SteeringMode::Crab, "crab"),
+        (SteeringMode::FixedThirdAxle, "fixed-third-axle"),
+        (SteeringMode::FourthAxle, "fourth-axle"),
+    ];
+    modes
+        .iter()
+        .map(|(mode, name)| {
+            let mut s = scenario.clone();
+            s.steering.mode = *mode;
+            let (trace, sim) = run_traced(&s, params.clone());
+            let m = run_metrics(&trace, &sim);
+            ModeMetrics {
+                mode: name.to_string(),
+                completed: sim.driver().finished(),
+                cones_struck: m.cones_struck,
+                peak_yaw_rate_deg_s: m.peak_yaw_rate_deg_s,
+                peak_side_slip_deg: m.peak_side_slip_deg,
+                peak_yaw_deg: peak(&trace.yaw_rad).to_degrees(),
+                peak_wheel_angle_deg: trace
+                    .steer_rad
+                    .iter()
+                    .map(|v| peak(v))
+                    .fold(0.0, f64::max)
+                    .to_degrees(),
+            }
+        })
+        .collect()
+}
+
+/// Runs the whole validation and writes the report into `out`.
+pub fn validate(
+    scenario: &ScenarioFile,
+    params: Params,
+    measured: Option<(&Path, MeasuredLog)>,
+    out: &Path,
+) -> anyhow::Result<ValidationMetrics> {
+    std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create", out.display()))?;
+    let name = params.name.clone();
+    let (trace, sim) = run_traced(scenario, params.clone());
+    let run = run_metrics(&trace, &sim);
+    let seed = scenario
+        .seed
+        .as_ref()
+        .map(|s| compare_seed(s, &run))
+        .unwrap_or_default();
+    let cmp = measured
+        .as_ref()
+        .map(|(p, log)| compare_measured(&trace, log, &p.display().to_string()));
+    let modes = mode_metrics(scenario, &params);
+    let metrics = ValidationMetrics {
+        schema_version: SCHEMA_VERSION,
+        scenario: scenario.path.display().to_string(),
+        vehicle: name,
+        run,
+        seed,
+        measured: cmp,
+        modes,
+    };
+    plots(
+        out,
+        &trace,
+        &sim,
+        measured.as_ref().map(|(_, l)| l),
+        metrics.measured.as_ref().map_or(0.0, |m| m.shift_s),
+    )?;
+    let json = serde_json::to_string_pretty(&metrics)?;
+    std::fs::write(out.join("metrics.json"), json + "\n")
+        .with_context(|| format!("{}: cannot write", out.display()))?;
+    std::fs::write(out.join("report.md"), report(scenario, &metrics, &sim))
+        .with_context(|| format!("{}: cannot write", out.display()))?;
+    Ok(metrics)
+}
+
+/// Every `k`-th sample as plot points (a plot of 90 000 points per line is no clearer).
+fn pts(t: &[f64], v: &[f64], scale: f64) -> Vec<(f64, f64)> {
+    let k = (t.len() / 4000).max(1);
+    t.iter()
+        .zip(v)
+        .step_by(k)
+        .map(|(a, b)| (*a, b * scale))
+        .collect()
+}
+
+fn plots(
+    out: &Path,
+    trace: &Trace,
+    sim: &Sim,
+    log: Option<&MeasuredLog>,
+    shift_s: f64,
+) -> anyhow::Result<()> {
+    let deg = 180.0 / std::f64::consts::PI;
+    let measured = |v: &[f64], scale: f64| -> Option<Series<'static>> {
+        log.map(|l| Series {
+            label: "measured (aligned)",
+            points: l
+                .t_s
+                .iter()
+                .zip(v)
+                .map(|(t, x)| (t - shift_s, x * scale))
+                .collect(),
+            color: PALETTE[3],
+            dots: true,
+        })
+    };
+    let mut speed = vec![Series {
+        label: "secv",
+        points: pts(&trace.t_s, &trace.vx_mps, 3.6),
+        color: PALETTE[0],
+        dots: false,
+    }];
+    speed.extend(measured(log.map_or(&[][..], |l| &l.speed_mps), 3.6));
+    line_chart(
+        &out.join("speed.png"),
+        "Longitudinal speed",
+        "time (s)",
+        "speed (km/h)",
+        &speed,
+    )?;
+    let mut yaw = vec![Series {
+        label: "secv",
+        points: pts(&trace.t_s, &trace.yaw_rate_radps, deg),
+        color: PALETTE[0],
+        dots: false,
+    }];
+    yaw.extend(measured(log.map_or(&[][..], |l| &l.yaw_rate_radps), deg));
+    line_chart(
+        &out.join("yaw_rate.png"),
+        "Yaw rate",
+        "time (s)",
+        "yaw rate (deg/s)",
+        &yaw,
+    )?;
+    let wheels: Vec<Series> = (0..WHEELS)
+        .map(|w| Series {
+            label: WHEEL_NAMES[w],
+            points: pts(&trace.t_s, &trace.steer_rad[w], deg),
+            color: PALETTE[w],
+            dots: false,
+        })
+        .collect();
+    line_chart(
+        &out.join("wheel_angles.png"),
+        "Wheel angles",
+        "time (s)",
+        "wheel angle (deg)",
+        &wheels,
+    )?;
+    let path_pts: Vec<(f64, f64)> = trace
+        .x_m
+        .iter()
+        .zip(&trace.y_m)
+        .step_by(10)
+        .map(|(x, y)| (*x, *y))
+        .collect();
+    let mut paths = Vec::new();
+    if let Some(c) = sim.course() {
+        paths.push(Series {
+            label: "reference path",
+            points: c.path.points().iter().map(|p| (p[0], p[1])).collect(),
+            color: PALETTE[7],
+            dots: false,
+        });
+    }
+    paths.push(Series {
+        label: "mass centre",
+        points: path_pts,
+        color: PALETTE[0],
+        dots: false,
+    });
+    let cones = sim.course().map(|c| c.cones.clone()).unwrap_or_default();
+    let struck: Vec<usize> = sim.cone_strikes().map(|s| s.cone).collect();
+    path_chart(
+        &out.join("path.png"),
+        "Path seen from above (cones: orange, struck: red)",
+        &paths,
+        &cones,
+        &struck,
+    )
+}
+
+fn report(scenario: &ScenarioFile, m: &ValidationMetrics, sim: &Sim) -> String {
+    let mut r = String::new();
+    let run = &m.run;
+    let _ = writeln!(r, "# Validation: {}\n", scenario.path.display());
+    let _ = writeln!(
+        r,
+        "Vehicle: {}. Road mu {}. Steering mode {:?}. Simulated {:.1} s at 1 kHz.\n",
+        m.vehicle, scenario.road.mu, scenario.steering.mode, run.duration_s
+    );
+    let _ = writeln!(r, "## The run\n");
+    let _ = writeln!(r, "| signal | value |\n| --- | --- |");
+    let _ = writeln!(
+        r,
+        "| mean longitudinal speed over the course | {:.3} km/h |",
+        run.mean_speed_kmh
+    );
+    let _ = writeln!(
+        r,
+        "| peak yaw rate | {:.3} deg/s |",
+        run.peak_yaw_rate_deg_s
+    );
+    let _ = writeln!(
+        r,
+        "| peak wheel angle, axle 1 left | {:.3} deg |",
+        run.peak_wheel_angle_1l_deg
+    );
+    let _ = writeln!(
+        r,
+        "| peak side-slip angle | {:.3} deg |",
+        run.peak_side_slip_deg
+    );
+    let _ = writeln!(
+        r,
+        "| peak lateral acceleration | {:.4} m/s² |",
+        run.peak_lateral_accel_mps2
+    );
+    let _ = writeln!(
+        r,
+        "| peak path curvature (yaw rate / speed) | {:.4} 1/m |",
+        run.peak_path_curvature_per_m
+    );
+    let _ = writeln!(
+        r,
+        "| cones struck | {} of {} |",
+        run.cones_struck,
+        sim.course().map_or(0, |c| c.cones.len())
+    );
+    for (cone, t) in &run.cone_strikes {
+        let _ = writeln!(r, "| cone {cone} struck | at {t:.3} s |");
+    }
+    let _ = writeln!(
+        r,
+        "\nPlots: `speed.png`, `wheel_angles.png`, `yaw_rate.png`, `path.png`.\n"
+    );
+    if let Some(c) = sim.course() {
+        let _ = writeln!(
+            r,
+            "Lanes of the course (start, end, centre line, width between cone centres):\n"
+        );
+        let _ = writeln!(
+            r,
+            "| lane | x0 (m) | x1 (m) | y (m) | width (m) |\n| --- | --- | --- | --- | --- |"
+        );
+        for (i, l) in c.lanes.iter().enumerate() {
+            let _ = writeln!(
+                r,
+                "| {} | {:.3} | {:.3} | {:.3} | {:.3} |",
+                i + 1,
+                l.x0_m,
+                l.x1_m,
+                l.y_m,
+                l.width_m
+            );
+        }
+        let _ = writeln!(r);
+    }
+    if !m.seed.is_empty() {
+        let _ = writeln!(r, "## Against the seed\n");
+        if let Some(s) = &scenario.seed {
+            let _ = writeln!(r, "Source: {}.\n", s.source);
+        }
+        let _ = writeln!(
+            r,
+            "| signal | seed | unit | seed value | secv | ratio | within 1.5x |\n| --- | --- | --- | --- | --- | --- | --- |"
+        );
+        for c in &m.seed {
+            let _ = writeln!(
+                r,
+                "| {} | {} | {} | {:.3} | {:.3} | {:.2} | {} |",
+                c.signal,
+                c.source,
+                c.unit,
+                c.seed,
+                c.secv,
+                c.ratio,
+                if c.within_factor_1_5 { "yes" } else { "**no**" }
+            );
+        }
+        let _ = writeln!(r);
+        let _ = writeln!(
+            r,
+            "{}",
+            seed_discussion(m, scenario, sim.vehicle().params())
+        );
+    }
+    if let Some(c) = &m.measured {
+        let _ = writeln!(r, "## Against the measured log `{}`\n", c.file);
+        let _ = writeln!(
+            r,
+            "{} rows. The log's events come {:.3} s after the run's (normalised cross-correlation of yaw rate {:.3}); the figures below compare the two after removing that shift, on a 10 ms grid over their overlap.\n",
+            c.rows, c.shift_s, c.correlation
+        );
+        let _ = writeln!(
+            r,
+            "| signal | unit | RMSE | peak (run) | peak (log) | peak error | mean (run) | mean (log) |\n| --- | --- | --- | --- | --- | --- | --- | --- |"
+        );
+        for s in &c.signals {
+            let _ = writeln!(
+                r,
+                "| {} | {} | {:.4} | {:.4} | {:.4} | {:+.4} | {:.4} | {:.4} |",
+                s.signal,
+                s.unit,
+                s.rmse,
+                s.peak_run,
+                s.peak_measured,
+                s.peak_error,
+                s.mean_run,
+                s.mean_measured
+            );
+        }
+        let _ = writeln!(r);
+    }
+    if !m.modes.is_empty() {
+        let _ = writeln!(r, "## The same manoeuvre in each steering mode\n");
+        let _ = writeln!(
+            r,
+            "| mode | completed | cones struck | peak yaw rate (deg/s) | peak side slip (deg) | peak yaw (deg) | peak wheel angle (deg) |\n| --- | --- | --- | --- | --- | --- | --- |"
+        );
+        for md in &m.modes {
+            let _ = writeln!(
+                r,
+                "| {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.3} |",
+                md.mode,
+                md.completed,
+                md.cones_struck,
+                md.peak_yaw_rate_deg_s,
+                md.peak_side_slip_deg,
+                md.peak_yaw_deg,
+                md.peak_wheel_angle_deg
+            );
+        }
+        let _ = writeln!(
+            r,
+            "\nCrab steering turns every wheel to the same angle: the body translates without yawing, so it changes lanes with a yaw rate near zero and a side-slip angle equal to the wheel angle. The other modes yaw about the turn centre of their layout (see `server/src/model/steering.rs`).\n"
+        );
+    }
+    r
+}
+
+/// Why the run and the seed differ where they do, from the run's own figures.
+fn seed_discussion(m: &ValidationMetrics, scenario: &ScenarioFile, params: &Params) -> String {
+    let mut r = String::new();
+    let off: Vec<&SeedComparison> = m.seed.iter().filter(|c| !c.within_factor_1_5).collect();
+    let run = &m.run;
+    let v = run.mean_speed_kmh / 3.6;
+    let seed_curv = scenario
+        .seed
+        .as_ref()
+        .and_then(|s| s.sim_peak_yaw_rate_deg_s.zip(s.sim_mean_speed_kmh))
+        .map(|(r, v)| r.to_radians() / (v / 3.6));
+    let _ = writeln!(
+        r,
+        "At these speeds the SECV is in its kinematic regime: lateral acceleration peaks at {:.3} m/s² ({:.4} g), the tires barely slip, and the yaw rate is the speed times the curvature of the path driven. The run's peak path curvature is {:.3} 1/m at {:.3} m/s.",
+        run.peak_lateral_accel_mps2,
+        run.peak_lateral_accel_mps2 / 9.81,
+        run.peak_path_curvature_per_m,
+        v
+    );
+    if let Some(k) = seed_curv {
+        let _ = writeln!(
+            r,
+            "The seed's simulated peak yaw rate and speed give a peak curvature of {k:.3} 1/m: the seed's vehicle drove a path {:.1} times gentler than secv's.",
+            run.peak_path_curvature_per_m / k
+        );
+    }
+    if off.is_empty() {
+        let _ = writeln!(
+            r,
+            "\nEvery compared value lies within a factor of 1.5 of the seed's."
+        );
+        return r;
+    }
+    let _ = writeln!(
+        r,
+        "\n{} value(s) lie outside a factor of 1.5 of the seed's; the model was not tuned to close the gap. Why they differ:\n",
+        off.len()
+    );
+    if let Maneuver::DoubleLaneChange {
+        length_m, offset_m, ..
+    } = &scenario.maneuver
+    {
+        let len = length_m.unwrap_or(61.0);
+        let off_m = offset_m.unwrap_or(0.0);
+        let change = len * 13.5 / 61.0;
+        let _ = writeln!(
+            r,
+            "- **The course.** The seed's cone layout (its Figure 3-1) is not in its text. secv builds the course from ISO 3888-2's section proportions, which leave {change:.2} m for each {off_m:.2} m lane change. A path that changes lanes by {off_m:.2} m at the seed's peak curvature ({}) needs two arcs of about {:.1} m each, about {:.1} m per lane change: the seed's course cannot have had the standard's proportions at 20.16 m. With secv's course the driver must turn more sharply, and yaw rate and wheel angle scale with that curvature.",
+            seed_curv.map_or("unknown".to_string(), |k| format!("{k:.3} 1/m")),
+            seed_curv.map_or(0.0, |k| (off_m / k).sqrt()),
+            seed_curv.map_or(0.0, |k| 2.0 * (off_m / k).sqrt())
+        );
+    }
+    let _ = writeln!(
+        r,
+        "- **The seed's yaw rate units.** The seed reports its 1 km/h peak yaw rate as 1.85 \"rad/s\"; at 0.28 m/s that would be a 15 cm turn radius. secv reads it as deg/s, as TARGETS.md does."
+    );
+    let [len, wid, _] = params.body_size_m;
+    let k_yaw = (params.inertia_kgm2[2] / params.total_kg).sqrt();
+    // A uniform box of the body's plan has k = sqrt((L² + W²) / 12); no mass distribution inside
+    // the outline can exceed the half-diagonal.
+    let k_box = ((len * len + wid * wid) / 12.0).sqrt();
+    let k_max = 0.5 * (len * len + wid * wid).sqrt();
+    if k_yaw > k_max {
+        let _ = writeln!(
+            r,
+            "- **The yaw inertia.** This vehicle file's yaw inertia ({:.2} kg·m²) puts the radius of gyration at {k_yaw:.2} m, more than the {k_max:.2} m half-diagonal of a {len:.2} × {wid:.2} m body (a uniform box gives {k_box:.2} m); `secv-server params check` flags it. Such an inertia makes the yaw lag the steering: the faster the run, the more the driver overshoots the path, so the yaw rate no longer scales with speed as in the kinematic regime. `scenarios/vehicles/secv-corrected.toml` has physically consistent inertias; the validation tests run both.",
+            params.inertia_kgm2[2]
+        );
+    }
+    let _ = writeln!(
+        r,
+        "- **Steering for an eight-wheeler.** With axles 3-4 unsteered the tandem scrubs in a turn, and the vehicle needs more wheel angle than the geometric Ackermann angle for the same radius (the slow-circle test measures it): this raises secv's wheel angles relative to a kinematic model, not its yaw rate."
+    );
+    r
+}

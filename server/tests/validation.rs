@@ -1,0 +1,193 @@
+//! The seed's double lane change end to end: the run, the comparison with the seed, the
+//! comparison with a measured log, the steering modes.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+mod common;
+
+use std::path::{Path, PathBuf};
+
+use common::scenarios_dir;
+use secv_schemas::measured::MeasuredLog;
+use secv_schemas::report::ValidationMetrics;
+use secv_schemas::scenario::ScenarioFile;
+use secv_server::sim::params_of;
+use secv_server::validate::{compare_measured, run_traced, validate};
+
+fn out_dir(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join("validation")
+        .join(name)
+}
+
+fn validate_file(
+    file: &str,
+    measured: Option<(&Path, MeasuredLog)>,
+) -> (ValidationMetrics, String) {
+    let s = ScenarioFile::load(&scenarios_dir().join(file)).unwrap();
+    let p = params_of(&s.load_vehicle().unwrap()).unwrap();
+    let out = out_dir(file);
+    let m = validate(&s, p, measured, &out).unwrap();
+    for f in [
+        "report.md",
+        "metrics.json",
+        "speed.png",
+        "wheel_angles.png",
+        "yaw_rate.png",
+        "path.png",
+    ] {
+        let len = std::fs::metadata(out.join(f)).map(|m| m.len()).unwrap_or(0);
+        assert!(len > 100, "{file}: {f} missing or empty");
+    }
+    let back: ValidationMetrics =
+        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    assert_eq!(back, m, "metrics.json does not hold what was measured");
+    (m, std::fs::read_to_string(out.join("report.md")).unwrap())
+}
+
+/// The run's figures lie within a factor of 1.5 of the seed's, or the report says why.
+fn check_against_seed(m: &ValidationMetrics, report: &str) {
+    for c in m.seed.iter().filter(|c| c.source == "simulation") {
+        if !c.within_factor_1_5 {
+            assert!(
+                report.contains("outside a factor of 1.5") && report.contains("**The course.**"),
+                "{} off by {:.2}x with no reason given",
+                c.signal,
+                c.ratio
+            );
+        }
+    }
+}
+
+/// The seed's scenario with the physically consistent vehicle file instead of the seed's.
+fn corrected(file: &str) -> ValidationMetrics {
+    let mut s = ScenarioFile::load(&scenarios_dir().join(file)).unwrap();
+    s.vehicle = PathBuf::from("vehicles/secv-corrected.toml");
+    let p = params_of(&s.load_vehicle().unwrap()).unwrap();
+    validate(&s, p, None, &out_dir(&format!("corrected-{file}"))).unwrap()
+}
+
+#[test]
+fn the_seeds_double_lane_changes_run_clean_and_stay_kinematic() {
+    let (m1, r1) = validate_file("dlc-1kmh.toml", None);
+    let (m2, r2) = validate_file("dlc-2kmh.toml", None);
+    let (c1, c2) = (corrected("dlc-1kmh.toml"), corrected("dlc-2kmh.toml"));
+    for (m, target) in [(&m1, 1.0), (&m2, 2.0), (&c1, 1.0), (&c2, 2.0)] {
+        assert_eq!(
+            m.run.cones_struck, 0,
+            "{}: cones struck at {:?}",
+            m.scenario, m.run.cone_strikes
+        );
+        let err = (m.run.mean_speed_kmh - target).abs() / target;
+        assert!(
+            err < 0.01,
+            "{}: mean speed {:.4} km/h against {target}",
+            m.scenario,
+            m.run.mean_speed_kmh
+        );
+    }
+    // The same path at twice the speed: twice the yaw rate, for a vehicle whose inertias a body
+    // of its size can have.
+    let ratio = c2.run.peak_yaw_rate_deg_s / c1.run.peak_yaw_rate_deg_s;
+    assert!(
+        (ratio - 2.0).abs() < 0.2,
+        "corrected vehicle: 2 km/h peak yaw rate is {ratio:.3} times the 1 km/h peak"
+    );
+    // The seed's impossible yaw inertia lags the yaw; the report must say so.
+    let seed_ratio = m2.run.peak_yaw_rate_deg_s / m1.run.peak_yaw_rate_deg_s;
+    if (seed_ratio - 2.0).abs() >= 0.2 {
+        assert!(
+            r2.contains("**The yaw inertia.**"),
+            "seed vehicle ratio {seed_ratio:.3} with no reason given"
+        );
+    }
+    check_against_seed(&m1, &r1);
+    check_against_seed(&m2, &r2);
+    // Every steering mode was driven through the course and compared.
+    assert_eq!(m1.modes.len(), 5);
+    for md in &m1.modes {
+        assert!(md.completed, "{} did not finish the course", md.mode);
+    }
+    let crab = m1.modes.iter().find(|md| md.mode == "crab").unwrap();
+    let conventional = m1
+        .modes
+        .iter()
+        .find(|md| md.mode == "front-two-axle")
+        .unwrap();
+    assert!(
+        crab.peak_yaw_deg < 0.1 * conventional.peak_yaw_deg,
+        "crab steering yawed {} deg",
+        crab.peak_yaw_deg
+    );
+    assert!(r1.contains("| crab |"));
+}
+
+/// A small deterministic noise source (xorshift64* and Box-Muller) for synthetic logs.
+struct Noise(u64);
+impl Noise {
+    fn uniform(&mut self) -> f64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        ((self.0.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+    }
+    fn gauss(&mut self) -> f64 {
+        let (a, b) = (self.uniform(), self.uniform());
+        (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
+    }
+}
+
+#[test]
+fn a_measured_log_made_from_a_run_gives_back_its_shift_and_noise() {
+    let s = ScenarioFile::load(&scenarios_dir().join("dlc-2kmh.toml")).unwrap();
+    let (trace, _) = run_traced(&s, params_of(&s.load_vehicle().unwrap()).unwrap());
+    let shift = 0.73;
+    let sigma_yaw = 0.2_f64.to_radians();
+    let mut noise = Noise(0x5ec5_eed5);
+    // A GPS-rate log: every 100th tick (10 Hz), shifted later by `shift`, with noise.
+    let mut text = String::from("t_s,speed_kmh,yaw_rate_degps,steer_1l_deg\n");
+    for i in (0..trace.t_s.len()).step_by(100) {
+        text.push_str(&format!(
+            "{},{},{},{}\n",
+            trace.t_s[i] + shift,
+            trace.vx_mps[i] * 3.6 + 0.05 * noise.gauss(),
+            (trace.yaw_rate_radps[i] + sigma_yaw * noise.gauss()).to_degrees(),
+            trace.steer_rad[0][i].to_degrees()
+        ));
+    }
+    let path = out_dir("measured").join("log.csv");
+    std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+    std::fs::write(&path, &text).unwrap();
+    let log = MeasuredLog::load(&path).unwrap();
+    let c = compare_measured(&trace, &log, "log.csv");
+    assert!(
+        (c.shift_s - shift).abs() < 0.03,
+        "found a shift of {:.3} s, applied {shift} s",
+        c.shift_s
+    );
+    let yaw = c.signals.iter().find(|s| s.signal == "yaw rate").unwrap();
+    let sigma_deg = sigma_yaw.to_degrees();
+    assert!(
+        yaw.rmse > 0.7 * sigma_deg && yaw.rmse < 1.4 * sigma_deg,
+        "yaw-rate RMSE {:.4} deg/s against noise {sigma_deg:.4}",
+        yaw.rmse
+    );
+    let speed = c.signals.iter().find(|s| s.signal == "speed").unwrap();
+    assert!(
+        speed.rmse < 0.1,
+        "speed RMSE {} km/h against noise 0.05",
+        speed.rmse
+    );
+    let wheel = c
+        .signals
+        .iter()
+        .find(|s| s.signal == "wheel angle 1l")
+        .unwrap();
+    assert!(
+        wheel.rmse < 0.2,
+        "noise-free wheel angle RMSE {} deg",
+        wheel.rmse
+    );
+    // And through the report path.
+    let (m, report) = validate_file("dlc-2kmh.toml", Some((&path, log)));
+    assert!(m.measured.is_some() && report.contains("Against the measured log"));
+}
