@@ -111,8 +111,11 @@ impl Config {
         )?;
         set(&mut c, "connect/timeout_ms", "5000")?;
         set(&mut c, "connect/exit_on_failure", "false")?;
-        set(&mut c, "connect/retry/period_init_ms", "100")?;
-        set(&mut c, "connect/retry/period_max_ms", "500")?;
+        set(
+            &mut c,
+            "connect/retry",
+            "{ period_init_ms: 100, period_max_ms: 500, period_increase_factor: 2 }",
+        )?;
         Ok(c)
     }
 }

@@ -119,15 +119,15 @@ impl MeasuredLog {
                     })
             };
             let t = get(t_col)?;
-            if let Some(prev) = log.t_s.last() {
-                if t <= *prev {
-                    return Err(LoadError::at_line(
-                        path,
-                        line,
-                        "t_s",
-                        format!("time goes backwards or stands still ({t} after {prev})"),
-                    ));
-                }
+            if let Some(prev) = log.t_s.last()
+                && t <= *prev
+            {
+                return Err(LoadError::at_line(
+                    path,
+                    line,
+                    "t_s",
+                    format!("time goes backwards or stands still ({t} after {prev})"),
+                ));
             }
             log.t_s.push(t);
             log.speed_mps.push(get(v_col)?);

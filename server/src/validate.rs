@@ -179,7 +179,7 @@ pub fn compare_seed(seed: &SeedReference, m: &RunMetrics) -> Vec<SeedComparison>
                     seed: s,
                     secv: *secv,
                     ratio,
-                    within_factor_1_5: ratio <= 1.5 && ratio >= 1.0 / 1.5,
+                    within_factor_1_5: (1.0 / 1.5..=1.5).contains(&ratio),
                 }
             })
         })

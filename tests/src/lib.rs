@@ -20,3 +20,62 @@ pub fn shipped_scenarios() -> Vec<PathBuf> {
     v.sort();
     v
 }
+
+/// A daemon running in a thread of the test, on a loopback port of its own, with multicast
+/// scouting off. Stopped (and joined) on drop.
+pub struct Daemon {
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    thread: Option<std::thread::JoinHandle<Result<(), String>>>,
+    /// The endpoint it listens on.
+    pub endpoint: String,
+}
+
+impl Daemon {
+    /// Starts `secv-server serve` on `port` with `cfg` adjusted to listen there.
+    pub fn start(mut cfg: secv_server::serve::ServeConfig, port: u16) -> Daemon {
+        let endpoint = format!("tcp/127.0.0.1:{port}");
+        cfg.listen = endpoint.clone();
+        cfg.rt = secv_server::serve::rt::RtMode::Off;
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let s = stop.clone();
+        let thread = std::thread::spawn(move || {
+            secv_server::serve::serve_until(&cfg, &s).map_err(|e| format!("{e:#}"))
+        });
+        Daemon {
+            stop,
+            thread: Some(thread),
+            endpoint,
+        }
+    }
+
+    /// Stops the daemon and returns how it ended.
+    pub fn stop(mut self) -> Result<(), String> {
+        self.finish()
+    }
+
+    fn finish(&mut self) -> Result<(), String> {
+        self.stop.store(true, std::sync::atomic::Ordering::SeqCst);
+        match self.thread.take() {
+            Some(t) => t.join().map_err(|_| "daemon thread panicked".to_string())?,
+            None => Ok(()),
+        }
+    }
+}
+
+impl Drop for Daemon {
+    fn drop(&mut self) {
+        let _ = self.finish();
+    }
+}
+
+/// A client configuration for a daemon's endpoint.
+pub fn client(name: &str, endpoint: &str, lockstep: bool) -> secv_client::Config {
+    let mut c = secv_client::Config::new(name);
+    c.connect = endpoint.to_string();
+    c.lockstep = lockstep;
+    c.state_buffer = 200_000;
+    c
+}
+
+/// Serialises the tests that measure real time, so that two of them do not share the CPU.
+pub static REALTIME: std::sync::Mutex<()> = std::sync::Mutex::new(());

@@ -320,6 +320,13 @@ pub fn diag_loop(
     Ok(())
 }
 
+/// Builds a simulation of a scenario file, with its vehicle file's text and command limits.
+pub type BuildSim = Box<
+    dyn Fn(&std::path::Path) -> anyhow::Result<(Box<crate::sim::Sim>, String, Limits)>
+        + Send
+        + Sync,
+>;
+
 /// What the service thread needs to answer queries.
 pub struct Services {
     /// Vehicle id.
@@ -331,11 +338,7 @@ pub struct Services {
     /// Scenario in force.
     pub scenario: Mutex<std::path::PathBuf>,
     /// Builds a simulation of a scenario (with the daemon's step configuration and watchdog).
-    pub build: Box<
-        dyn Fn(&std::path::Path) -> anyhow::Result<(Box<crate::sim::Sim>, String, Limits)>
-            + Send
-            + Sync,
-    >,
+    pub build: BuildSim,
     /// Vehicle file text and name in force.
     pub params: Mutex<(String, String)>,
 }

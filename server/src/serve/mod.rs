@@ -111,6 +111,13 @@ pub fn build_sim(
 
 /// Runs the daemon until SIGINT/SIGTERM or the end of `duration_s`.
 pub fn serve(cfg: &ServeConfig) -> anyhow::Result<()> {
+    rt::install_stop_signals();
+    serve_until(cfg, &std::sync::atomic::AtomicBool::new(false))
+}
+
+/// Runs the daemon until `stop` is set, SIGINT/SIGTERM, or the end of `duration_s` (for
+/// embedding the daemon in another program or a test).
+pub fn serve_until(cfg: &ServeConfig, stop: &std::sync::atomic::AtomicBool) -> anyhow::Result<()> {
     if !(cfg.rate_hz >= 10.0 && cfg.rate_hz <= 10_000.0) {
         return Err(anyhow!("--rate-hz {}: must lie in 10..=10000", cfg.rate_hz));
     }
@@ -137,7 +144,6 @@ pub fn serve(cfg: &ServeConfig) -> anyhow::Result<()> {
         None => None,
     };
 
-    rt::install_stop_signals();
     let queues = Queues::new(csv.is_some());
     let shared = Arc::new(Shared::new(period_ns));
     let session = zenoh::open(front::server_config(
@@ -263,7 +269,7 @@ pub fn serve(cfg: &ServeConfig) -> anyhow::Result<()> {
     };
 
     while !shared.finished.load(Ordering::SeqCst) {
-        if rt::stop_requested() {
+        if rt::stop_requested() || stop.load(Ordering::SeqCst) {
             tracing::info!("stop requested; shutting down");
             shared.stop.store(true, Ordering::SeqCst);
         }

@@ -16,8 +16,10 @@ use super::clock::{self, Histogram};
 use crate::sim::arbiter::{External, MAX_CONTROLLERS, WatchdogChange};
 use crate::sim::{MAX_STRIKES_PER_TICK, Sim};
 
-/// What other threads hand the tick.
+/// What other threads hand the tick. Commands travel inline, not boxed: a box would be freed
+/// on the tick.
 #[derive(Debug)]
+#[allow(clippy::large_enum_variant)]
 pub enum Inbound {
     /// A validated command from controller `slot`, answering the state of tick `answers`.
     Command {
@@ -297,10 +299,10 @@ impl TickCore {
         self.shared.watchdog.store(wd, Ordering::Relaxed);
         self.shared.tick.store(tick, Ordering::Relaxed);
         self.publish();
-        if let Some(r) = &self.queues.record {
-            if r.push(self.sim.state_msg()).is_err() {
-                self.shared.record_dropped.fetch_add(1, Ordering::Relaxed);
-            }
+        if let Some(r) = &self.queues.record
+            && r.push(self.sim.state_msg()).is_err()
+        {
+            self.shared.record_dropped.fetch_add(1, Ordering::Relaxed);
         }
     }
 

@@ -33,8 +33,10 @@ use crate::model::{Drive, Inputs, Params};
 /// Controllers the daemon tells apart at once.
 pub const MAX_CONTROLLERS: usize = 16;
 
-/// A validated external command, as the tick applies it (plain data, no allocation).
+/// A validated external command, as the tick applies it (plain data, no allocation; kept
+/// unboxed on purpose).
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[allow(clippy::large_enum_variant)]
 pub enum External {
     /// A driver command.
     Driver(DriverCommand),

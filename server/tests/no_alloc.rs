@@ -1,0 +1,142 @@
+//! The tick path does not allocate: a counting global allocator around thousands of ticks,
+//! with commands, joins, leaves, lockstep steps and a simulation swap going through the inbox.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+mod common;
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::sync::Arc;
+
+use secv_schemas::vehicle::WHEELS;
+use secv_schemas::wire::{Combine, WheelCmd, WheelDrive};
+use secv_server::serve::tick::{Inbound, Queues, Shared, TickCore};
+use secv_server::sim::arbiter::External;
+use secv_server::sim::driver::{DriverCommand, SpeedDemand};
+use secv_server::sim::{Sim, StepConfig};
+
+thread_local! {
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+    static COUNT: Cell<u64> = const { Cell::new(0) };
+}
+
+/// Counts allocations (and reallocations and frees) made by a thread while it has counting on.
+struct Counting;
+
+// SAFETY: forwards to the system allocator; the counters are thread-local cells.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        if COUNTING.with(Cell::get) {
+            COUNT.with(|c| c.set(c.get() + 1));
+        }
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        if COUNTING.with(Cell::get) {
+            COUNT.with(|c| c.set(c.get() + 1));
+        }
+        unsafe { System.dealloc(p, l) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        if COUNTING.with(Cell::get) {
+            COUNT.with(|c| c.set(c.get() + 1));
+        }
+        unsafe { System.realloc(p, l, n) }
+    }
+}
+
+#[global_allocator]
+static ALLOC: Counting = Counting;
+
+fn counted<T>(f: impl FnOnce() -> T) -> (T, u64) {
+    COUNT.with(|c| c.set(0));
+    COUNTING.with(|c| c.set(true));
+    let r = f();
+    COUNTING.with(|c| c.set(false));
+    (r, COUNT.with(Cell::get))
+}
+
+#[test]
+fn the_tick_neither_allocates_nor_frees() {
+    let dlc = common::scenarios_dir().join("dlc-1kmh.toml");
+    let sim = Box::new(Sim::load(&dlc, StepConfig::SECV_1KHZ).unwrap());
+    let spare = Box::new(Sim::load(&dlc, StepConfig::SECV_1KHZ).unwrap());
+    let queues = Queues::new(true);
+    let shared = Arc::new(Shared::new(1_000_000));
+    let mut core = TickCore::new(
+        sim,
+        queues.clone(),
+        shared.clone(),
+        Some(std::thread::current()),
+    );
+    // Warm up outside the count (first-touch paths of the model).
+    core.step();
+    let add = WheelCmd {
+        drive: WheelDrive::CurrentA(0.5, Combine::Add),
+        steer_rad: Some(0.05),
+    };
+    let drive = DriverCommand {
+        speed: SpeedDemand::TargetMps(0.3),
+        steering_wheel_rad: 0.2,
+        mode: Default::default(),
+    };
+    let mut spare = Some(spare);
+    let (_, n) = counted(|| {
+        for k in 0..5000u64 {
+            // What other threads would push, pushed here (ArrayQueue push does not allocate).
+            let _ = queues.inbox.push(Inbound::Command {
+                slot: 1,
+                answers: Some(k),
+                cmd: External::Wheels([add; WHEELS]),
+            });
+            if k % 7 == 0 {
+                let _ = queues.inbox.push(Inbound::Command {
+                    slot: 2,
+                    answers: None,
+                    cmd: External::Driver(drive),
+                });
+            }
+            if k == 100 {
+                let _ = queues.inbox.push(Inbound::Join {
+                    slot: 3,
+                    lockstep: true,
+                });
+                let _ = queues.inbox.push(Inbound::Step(10));
+            }
+            if k == 200 {
+                let _ = queues.inbox.push(Inbound::Leave { slot: 3 });
+            }
+            if k == 2500 {
+                let _ = queues.inbox.push(Inbound::Swap(spare.take().unwrap()));
+            }
+            core.drain_inbox();
+            let _ = core.lockstep_ready();
+            core.step();
+            // Drain the rings as the publisher and recorder would (pop does not allocate);
+            // the states are plain data, dropped without freeing.
+            while queues.states.pop().is_some() {}
+            if let Some(r) = &queues.record {
+                while r.pop().is_some() {}
+            }
+            while queues.events.pop().is_some() {}
+        }
+    });
+    assert_eq!(n, 0, "the tick allocated or freed {n} times in 5000 ticks");
+    // The swapped-out simulation left through the graveyard, to be freed elsewhere.
+    assert_eq!(queues.graveyard.len(), 1);
+    assert!(core.sim().tick() > 2000);
+    // The real-time loop itself (deadline sleep, lateness histogram, waking the publisher).
+    core.set_end_tick(Some(core.sim().tick() + 300));
+    let (_, n) = counted(|| core.run_realtime(1_000_000, 0));
+    assert_eq!(
+        n, 0,
+        "the real-time loop allocated or freed {n} times in 300 ticks"
+    );
+    assert_eq!(shared.lateness.percentiles().count, 300);
+}
+
+#[test]
+fn the_counting_allocator_counts() {
+    let (v, n) = counted(|| vec![1u8; 64]);
+    assert!(n >= 1 && v.len() == 64);
+}

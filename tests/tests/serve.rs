@@ -1,0 +1,455 @@
+//! The daemon over a real Zenoh session on loopback (multicast scouting off, a port per test):
+//! rate, command latency, bad input, the watchdog, lockstep.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use std::time::{Duration, Instant};
+
+use secv_client::Vehicle;
+use secv_schemas::SCHEMA_VERSION;
+use secv_schemas::keys::VehicleId;
+use secv_schemas::vehicle::WHEELS;
+use secv_schemas::wire::{
+    self, ClockMode, Combine, DiagMsg, DriverCmd, EventKind, EventMsg, RejectReason, SpeedCmd,
+    StateMsg, Watchdog, WheelCmd, WheelDrive, WheelsCmd, WireSteeringMode,
+};
+use secv_server::serve::ServeConfig;
+use secv_server::sim::arbiter::External;
+use secv_server::sim::{Sim, StepConfig};
+use secv_tests::{Daemon, REALTIME, client, scenarios_dir};
+use zenoh::Wait;
+
+fn config(scenario: &str, clock: ClockMode, duration_s: f64) -> ServeConfig {
+    let mut c = ServeConfig::defaults(scenarios_dir().join(scenario));
+    c.clock = clock;
+    c.duration_s = Some(duration_s);
+    c
+}
+
+fn connect(name: &str, d: &Daemon, lockstep: bool) -> Vehicle {
+    let v = Vehicle::connect(&client(name, &d.endpoint, lockstep), "secv").unwrap();
+    v.wait_for_server(Duration::from_secs(10)).unwrap();
+    v
+}
+
+fn finite(s: &StateMsg) -> bool {
+    let w = s.wheels.iter().flat_map(|w| {
+        [
+            w.steer_rad,
+            w.spin_radps,
+            w.fx_n,
+            w.fy_n,
+            w.fz_n,
+            w.current_a,
+            w.torque_nm,
+            w.slip_ratio,
+        ]
+    });
+    s.position_m
+        .iter()
+        .chain(&s.attitude_rad)
+        .chain(&s.velocity_mps)
+        .chain(&s.rate_radps)
+        .copied()
+        .chain(w)
+        .all(f64::is_finite)
+}
+
+/// A raw Zenoh session on the daemon's endpoint, for what the SDK would never send.
+fn raw_session(d: &Daemon) -> zenoh::Session {
+    let c = client("raw", &d.endpoint, false).zenoh().unwrap();
+    zenoh::open(c).wait().unwrap()
+}
+
+#[test]
+fn state_arrives_at_1khz_with_consecutive_ticks() {
+    let _rt = REALTIME.lock().unwrap_or_else(|p| p.into_inner());
+    let d = Daemon::start(
+        config("straight-2kmh.toml", ClockMode::Realtime, 9.0),
+        17461,
+    );
+    let v = connect("observer", &d, false);
+    // Let the first second go by (connection set-up), then watch five seconds.
+    let start = Instant::now() + Duration::from_secs(1);
+    while Instant::now() < start {
+        v.recv_state(Duration::from_secs(2)).unwrap();
+    }
+    let mut seen: Vec<(Instant, StateMsg)> = Vec::new();
+    while Instant::now() < start + Duration::from_secs(5) {
+        let s = v.recv_state(Duration::from_secs(2)).unwrap();
+        seen.push((Instant::now(), s));
+    }
+    for pair in seen.windows(2) {
+        assert_eq!(pair[1].1.tick, pair[0].1.tick + 1, "ticks not consecutive");
+    }
+    for (_, s) in &seen {
+        assert_eq!(
+            s.sim_time_ns,
+            s.tick * 1_000_000,
+            "sim time is not tick × 1 ms"
+        );
+        assert!(finite(s));
+    }
+    // The rate is the slope of tick against arrival time, fitted over all 5000 arrivals, so
+    // that the receiving thread's own scheduling jitter at either end does not bias it.
+    let t0 = seen[0].0;
+    let xs: Vec<f64> = seen.iter().map(|(t, _)| (*t - t0).as_secs_f64()).collect();
+    let ys: Vec<f64> = seen.iter().map(|(_, s)| s.tick as f64).collect();
+    let n = xs.len() as f64;
+    let (mx, my) = (xs.iter().sum::<f64>() / n, ys.iter().sum::<f64>() / n);
+    let sxy: f64 = xs.iter().zip(&ys).map(|(x, y)| (x - mx) * (y - my)).sum();
+    let sxx: f64 = xs.iter().map(|x| (x - mx) * (x - mx)).sum();
+    let rate = sxy / sxx;
+    let raw = raw_session(&d);
+    let diag = raw
+        .declare_subscriber(VehicleId::new("secv").unwrap().diag())
+        .wait()
+        .unwrap();
+    let m: DiagMsg = wire::decode(
+        &diag
+            .recv_timeout(Duration::from_secs(2))
+            .unwrap()
+            .unwrap()
+            .payload()
+            .to_bytes(),
+    )
+    .unwrap();
+    eprintln!(
+        "received {} states, {rate:.3} Hz; daemon: lateness p50 {} us, p99 {} us, max {} us, {} overruns by tick {}",
+        seen.len(),
+        m.lateness_p50_ns / 1000,
+        m.lateness_p99_ns / 1000,
+        m.lateness_max_ns / 1000,
+        m.overruns,
+        m.tick
+    );
+    assert!((rate - 1000.0).abs() <= 1.0, "state rate {rate:.3} Hz");
+    d.stop().unwrap();
+}
+
+#[test]
+fn a_command_acts_within_two_ticks_of_arriving() {
+    let _rt = REALTIME.lock().unwrap_or_else(|p| p.into_inner());
+    let d = Daemon::start(
+        config("straight-2kmh.toml", ClockMode::Realtime, 8.0),
+        17462,
+    );
+    let v = connect("ctl", &d, false);
+    while v.recv_state(Duration::from_secs(2)).unwrap().tick < 1000 {}
+    let mut worst = 0;
+    for i in 0..20 {
+        let amps = 1.0 + 0.1 * f64::from(i);
+        let seen = v.latest_state(Duration::from_secs(2)).unwrap().tick;
+        let cmd = WheelCmd {
+            drive: WheelDrive::CurrentA(amps, Combine::Override),
+            steer_rad: None,
+        };
+        v.send_wheels([cmd; WHEELS], None).unwrap();
+        let acted = loop {
+            let s = v.recv_state(Duration::from_secs(2)).unwrap();
+            if s.wheels[0].current_a == amps {
+                break s.tick;
+            }
+            assert!(s.tick < seen + 50, "command never acted");
+        };
+        // `seen` is the newest state the client had when it sent; the daemon may be a tick
+        // further on when the command lands, so arrival is at tick `seen` or `seen + 1`.
+        worst = worst.max(acted - seen);
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    eprintln!("worst: acted {worst} ticks after the newest state seen at sending");
+    assert!(
+        worst <= 3,
+        "a command took {worst} ticks from the newest state seen to act"
+    );
+    d.stop().unwrap();
+}
+
+#[test]
+fn in_lockstep_the_answer_to_tick_k_acts_in_tick_k_plus_1() {
+    let _rt = REALTIME.lock().unwrap_or_else(|p| p.into_inner());
+    let d = Daemon::start(
+        config("straight-2kmh.toml", ClockMode::Lockstep, 1.0),
+        17463,
+    );
+    let v = connect("ctl", &d, true);
+    let mut answered = None;
+    loop {
+        let s = v.recv_state(Duration::from_secs(5)).unwrap();
+        if answered.is_some_and(|a| s.tick <= a) {
+            continue;
+        }
+        let amps = 1.0 + (s.tick % 7) as f64 * 0.25;
+        if let Some(a) = answered {
+            let expect = 1.0 + (a % 7) as f64 * 0.25;
+            assert_eq!(s.tick, a + 1);
+            assert_eq!(
+                s.wheels[3].current_a, expect,
+                "tick {} does not carry the answer to tick {a}",
+                s.tick
+            );
+        }
+        if s.tick >= 600 {
+            break;
+        }
+        let cmd = WheelCmd {
+            drive: WheelDrive::CurrentA(amps, Combine::Override),
+            steer_rad: None,
+        };
+        v.send_wheels([cmd; WHEELS], Some(s.tick)).unwrap();
+        answered = Some(s.tick);
+    }
+    d.stop().unwrap();
+}
+
+#[test]
+fn bad_messages_are_rejected_counted_and_never_applied() {
+    let _rt = REALTIME.lock().unwrap_or_else(|p| p.into_inner());
+    let d = Daemon::start(
+        config("straight-2kmh.toml", ClockMode::Realtime, 8.0),
+        17464,
+    );
+    let v = connect("observer", &d, false);
+    let raw = raw_session(&d);
+    let id = VehicleId::new("secv").unwrap();
+    let diag = raw.declare_subscriber(id.diag()).wait().unwrap();
+    let events = raw.declare_subscriber(id.event()).wait().unwrap();
+    std::thread::sleep(Duration::from_millis(300));
+    let wheels = |w: WheelCmd, schema: u16| {
+        wire::encode(&WheelsCmd {
+            schema,
+            controller: "bad".into(),
+            answers_tick: None,
+            wheels: [w; WHEELS],
+        })
+    };
+    let current = |a: f64| WheelCmd {
+        drive: WheelDrive::CurrentA(a, Combine::Add),
+        steer_rad: None,
+    };
+    let driver_v99 = wire::encode(&DriverCmd {
+        schema: 99,
+        controller: "bad".into(),
+        answers_tick: None,
+        speed: SpeedCmd::TargetMps(1.0),
+        steering_wheel_rad: 0.0,
+        mode: WireSteeringMode::FrontTwoAxle,
+    });
+    let sends: Vec<(String, Vec<u8>)> = vec![
+        (id.cmd_driver(), b"\xff\xfe garbage \x00\x01".to_vec()),
+        (id.cmd_wheels(), vec![0xde, 0xad, 0xbe, 0xef]),
+        (id.cmd_driver(), driver_v99),
+        (id.cmd_wheels(), wheels(current(1.0), SCHEMA_VERSION + 1)),
+        (id.cmd_wheels(), wheels(current(f64::NAN), SCHEMA_VERSION)),
+        (id.cmd_wheels(), wheels(current(1e9), SCHEMA_VERSION)),
+        (
+            id.cmd_wheels(),
+            wheels(
+                WheelCmd {
+                    drive: WheelDrive::None,
+                    steer_rad: Some(10.0),
+                },
+                SCHEMA_VERSION,
+            ),
+        ),
+    ];
+    for (key, bytes) in &sends {
+        raw.put(key.clone(), bytes.clone()).wait().unwrap();
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let expected = [
+        (RejectReason::Decode, 2),
+        (RejectReason::Version, 2),
+        (RejectReason::NonFinite, 1),
+        (RejectReason::CurrentRange, 1),
+        (RejectReason::SteerRange, 1),
+    ];
+    let deadline = Instant::now() + Duration::from_secs(3);
+    let last = loop {
+        let m: DiagMsg = wire::decode(
+            &diag
+                .recv_timeout(Duration::from_secs(1))
+                .unwrap()
+                .unwrap()
+                .payload()
+                .to_bytes(),
+        )
+        .unwrap();
+        if expected.iter().all(|(r, n)| m.rejected[r.index()] >= *n) || Instant::now() > deadline {
+            break m;
+        }
+    };
+    for (r, n) in expected {
+        assert_eq!(
+            last.rejected[r.index()],
+            n,
+            "{r:?} counted {} times",
+            last.rejected[r.index()]
+        );
+    }
+    let mut reported = Vec::new();
+    while let Ok(Some(e)) = events.recv_timeout(Duration::from_millis(300)) {
+        if let Ok(EventMsg {
+            kind: EventKind::CommandRejected { reason },
+            ..
+        }) = wire::decode(&e.payload().to_bytes())
+        {
+            reported.push(reason);
+        }
+    }
+    for (r, _) in expected {
+        assert!(reported.contains(&r), "no event for {r:?}: {reported:?}");
+    }
+    // Publishing never stopped, the state stayed finite, nothing was applied.
+    let mut prev = v.latest_state(Duration::from_secs(1)).unwrap();
+    for _ in 0..500 {
+        let s = v.recv_state(Duration::from_secs(1)).unwrap();
+        assert_eq!(s.tick, prev.tick + 1);
+        assert!(finite(&s));
+        assert_eq!(
+            s.watchdog,
+            Watchdog::Idle,
+            "a rejected command was taken as a command"
+        );
+        prev = s;
+    }
+    drop(raw);
+    d.stop().unwrap();
+}
+
+#[test]
+fn a_silent_controller_trips_the_watchdog_within_110_ms() {
+    let _rt = REALTIME.lock().unwrap_or_else(|p| p.into_inner());
+    let d = Daemon::start(
+        config("straight-2kmh.toml", ClockMode::Realtime, 8.0),
+        17465,
+    );
+    let v = connect("ctl", &d, false);
+    let mut last_sent = Instant::now();
+    let until = Instant::now() + Duration::from_secs(1);
+    while Instant::now() < until {
+        v.send_driver(
+            SpeedCmd::TargetMps(0.5),
+            0.0,
+            WireSteeringMode::FrontTwoAxle,
+            None,
+        )
+        .unwrap();
+        last_sent = Instant::now();
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    // Drain what came while the commands were flowing, then wait for the trip.
+    while v.try_state().unwrap().is_some() {}
+    let (tripped_at, speed_at_trip) = loop {
+        let s = v.recv_state(Duration::from_secs(1)).unwrap();
+        if s.watchdog == Watchdog::Tripped {
+            break (Instant::now(), s.velocity_mps[0]);
+        }
+        assert!(
+            last_sent.elapsed() < Duration::from_secs(1),
+            "the watchdog never tripped"
+        );
+    };
+    let after = tripped_at - last_sent;
+    eprintln!(
+        "watchdog stop began {:.1} ms after the last command",
+        after.as_secs_f64() * 1e3
+    );
+    assert!(
+        after <= Duration::from_millis(110),
+        "watchdog stop began {after:?} after the last command"
+    );
+    assert!(
+        after >= Duration::from_millis(95),
+        "watchdog tripped early, {after:?}"
+    );
+    // A controlled stop: the speed comes down.
+    let trip_tick = v.recv_state(Duration::from_secs(1)).unwrap().tick;
+    let later = loop {
+        let x = v.recv_state(Duration::from_secs(1)).unwrap();
+        if x.tick >= trip_tick + 1500 {
+            break x;
+        }
+    };
+    assert!(
+        later.velocity_mps[0].abs() < 0.2 * speed_at_trip.abs() + 0.01,
+        "still at {} m/s",
+        later.velocity_mps[0]
+    );
+    d.stop().unwrap();
+}
+
+/// Controller B's command for the state of tick `k`: extra current on the left wheels for a while.
+fn b_command(k: u64) -> [WheelCmd; WHEELS] {
+    let mut w = [WheelCmd::NONE; WHEELS];
+    if (300..900).contains(&k) {
+        for i in (0..WHEELS).step_by(2) {
+            w[i] = WheelCmd {
+                drive: WheelDrive::CurrentA(0.8, Combine::Add),
+                steer_rad: None,
+            };
+        }
+    }
+    w
+}
+
+#[test]
+fn lockstep_with_two_controllers_matches_the_offline_run_byte_for_byte() {
+    let _rt = REALTIME.lock().unwrap_or_else(|p| p.into_inner());
+    let ticks = 1500u64;
+    let d = Daemon::start(
+        config(
+            "step-steer.toml",
+            ClockMode::Lockstep,
+            ticks as f64 / 1000.0,
+        ),
+        17466,
+    );
+    // B commands; it joins first so that it answers every tick from the first.
+    let b = connect("tvc-like", &d, true);
+    let a_thread = {
+        let endpoint = d.endpoint.clone();
+        std::thread::spawn(move || {
+            let a = Vehicle::connect(&client("noop", &endpoint, true), "secv").unwrap();
+            let mut last = None;
+            while let Ok(s) = a.recv_state(Duration::from_secs(3)) {
+                if last.is_some_and(|l| s.tick <= l) {
+                    continue;
+                }
+                last = Some(s.tick);
+                a.answer(s.tick).unwrap();
+            }
+        })
+    };
+    let mut stream: Vec<Vec<u8>> = Vec::new();
+    loop {
+        let bytes = b.recv_state_bytes(Duration::from_secs(5)).unwrap();
+        let s: StateMsg = wire::decode(&bytes).unwrap();
+        if (s.tick as usize) < stream.len() {
+            continue; // re-published while the daemon waited
+        }
+        assert_eq!(s.tick as usize, stream.len(), "a state went missing");
+        stream.push(bytes);
+        if s.tick >= ticks {
+            break;
+        }
+        b.send_wheels(b_command(s.tick), Some(s.tick)).unwrap();
+    }
+    a_thread.join().unwrap();
+    d.stop().unwrap();
+
+    let mut sim = Sim::load(
+        &scenarios_dir().join("step-steer.toml"),
+        StepConfig::SECV_1KHZ,
+    )
+    .unwrap();
+    let mut offline = vec![wire::encode(&sim.state_msg())];
+    for k in 0..ticks {
+        sim.accept(0, &External::Wheels(b_command(k)));
+        sim.step();
+        offline.push(wire::encode(&sim.state_msg()));
+    }
+    assert_eq!(stream.len(), offline.len());
+    for (k, (on, off)) in stream.iter().zip(&offline).enumerate() {
+        assert!(on == off, "state of tick {k} differs from the offline run");
+    }
+}
