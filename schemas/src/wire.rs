@@ -286,6 +286,11 @@ pub struct DiagMsg {
     pub rt: RtStatus,
     /// State messages dropped because the publisher fell behind.
     pub state_dropped: u64,
+    /// Round trip from a state leaving the tick to the arrival of a command answering it
+    /// (`answers_tick`), ns: p50 and p99 since start (0 before any answer).
+    pub roundtrip_p50_ns: u64,
+    /// See `roundtrip_p50_ns`.
+    pub roundtrip_p99_ns: u64,
 }
 
 /// What happened.

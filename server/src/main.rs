@@ -181,7 +181,7 @@ fn serve(a: ServeArgs) -> anyhow::Result<ExitCode> {
         watchdog_ms: a.watchdog_ms,
         spin_us: a.spin_us,
     };
-    serve_daemon(&cfg)?;
+    let _ = serve_daemon(&cfg)?;
     Ok(ExitCode::SUCCESS)
 }
 

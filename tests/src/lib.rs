@@ -25,7 +25,7 @@ pub fn shipped_scenarios() -> Vec<PathBuf> {
 /// scouting off. Stopped (and joined) on drop.
 pub struct Daemon {
     stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
-    thread: Option<std::thread::JoinHandle<Result<(), String>>>,
+    thread: Option<std::thread::JoinHandle<Result<secv_server::serve::Summary, String>>>,
     /// The endpoint it listens on.
     pub endpoint: String,
 }
@@ -49,15 +49,18 @@ impl Daemon {
     }
 
     /// Stops the daemon and returns how it ended.
-    pub fn stop(mut self) -> Result<(), String> {
+    pub fn stop(mut self) -> Result<Option<secv_server::serve::Summary>, String> {
         self.finish()
     }
 
-    fn finish(&mut self) -> Result<(), String> {
+    fn finish(&mut self) -> Result<Option<secv_server::serve::Summary>, String> {
         self.stop.store(true, std::sync::atomic::Ordering::SeqCst);
         match self.thread.take() {
-            Some(t) => t.join().map_err(|_| "daemon thread panicked".to_string())?,
-            None => Ok(()),
+            Some(t) => t
+                .join()
+                .map_err(|_| "daemon thread panicked".to_string())?
+                .map(Some),
+            None => Ok(None),
         }
     }
 }

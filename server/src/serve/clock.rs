@@ -53,7 +53,7 @@ pub struct Histogram {
 }
 
 /// Percentiles of a histogram, ns.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Percentiles {
     /// Samples.
     pub count: u64,

@@ -129,6 +129,9 @@ impl Front {
         match checked {
             Ok(c) => match self.registry.slot(&c.controller) {
                 Some(slot) => {
+                    if let Some(k) = c.answers {
+                        self.shared.record_answer(k);
+                    }
                     self.push(Inbound::Command {
                         slot,
                         answers: c.answers,
@@ -295,6 +298,7 @@ pub fn diag_loop(
         if Instant::now() >= next_diag || done {
             next_diag += Duration::from_millis(100);
             let p = shared.lateness.percentiles();
+            let rtt = shared.roundtrip.percentiles();
             let msg = DiagMsg {
                 schema: SCHEMA_VERSION,
                 tick: shared.tick.load(Ordering::Relaxed),
@@ -307,6 +311,8 @@ pub fn diag_loop(
                 watchdog: shared.watchdog(),
                 rt,
                 state_dropped: shared.state_dropped.load(Ordering::Relaxed),
+                roundtrip_p50_ns: rtt.p50_ns,
+                roundtrip_p99_ns: rtt.p99_ns,
             };
             if let Err(e) = diag.put(wire::encode(&msg)).wait() {
                 tracing::warn!("diag publish failed: {e}");

@@ -109,15 +109,39 @@ pub fn build_sim(
     Ok((sim, text, limits))
 }
 
+/// What a daemon run measured.
+#[derive(Debug, Clone, Copy)]
+pub struct Summary {
+    /// Ticks taken.
+    pub ticks: u64,
+    /// Tick-start lateness.
+    pub lateness: clock::Percentiles,
+    /// Ticks that started more than one period late.
+    pub overruns: u64,
+    /// Schedule slots skipped after overruns.
+    pub skipped: u64,
+    /// Round trip from a state leaving the tick to a command answering it arriving.
+    pub roundtrip: clock::Percentiles,
+    /// States the publisher ring had no room for.
+    pub state_dropped: u64,
+    /// States the recorder ring had no room for.
+    pub record_dropped: u64,
+    /// Real-time scheduling in force.
+    pub realtime: bool,
+}
+
 /// Runs the daemon until SIGINT/SIGTERM or the end of `duration_s`.
-pub fn serve(cfg: &ServeConfig) -> anyhow::Result<()> {
+pub fn serve(cfg: &ServeConfig) -> anyhow::Result<Summary> {
     rt::install_stop_signals();
     serve_until(cfg, &std::sync::atomic::AtomicBool::new(false))
 }
 
 /// Runs the daemon until `stop` is set, SIGINT/SIGTERM, or the end of `duration_s` (for
 /// embedding the daemon in another program or a test).
-pub fn serve_until(cfg: &ServeConfig, stop: &std::sync::atomic::AtomicBool) -> anyhow::Result<()> {
+pub fn serve_until(
+    cfg: &ServeConfig,
+    stop: &std::sync::atomic::AtomicBool,
+) -> anyhow::Result<Summary> {
     if !(cfg.rate_hz >= 10.0 && cfg.rate_hz <= 10_000.0) {
         return Err(anyhow!("--rate-hz {}: must lie in 10..=10000", cfg.rate_hz));
     }
@@ -302,7 +326,17 @@ pub fn serve_until(cfg: &ServeConfig, stop: &std::sync::atomic::AtomicBool) -> a
     token.undeclare().wait().map_err(zerr)?;
     session.close().wait().map_err(zerr)?;
     pub_result?;
-    rec_result
+    rec_result?;
+    Ok(Summary {
+        ticks: shared.tick.load(Ordering::Relaxed),
+        lateness: p,
+        overruns: shared.overruns.load(Ordering::Relaxed),
+        skipped: shared.skipped.load(Ordering::Relaxed),
+        roundtrip: shared.roundtrip.percentiles(),
+        state_dropped: shared.state_dropped.load(Ordering::Relaxed),
+        record_dropped: shared.record_dropped.load(Ordering::Relaxed),
+        realtime: rt_status == RtStatus::Fifo,
+    })
 }
 
 pub(crate) fn vehicle_name(text: &str) -> String {

@@ -102,7 +102,17 @@ pub struct Shared {
     pub stop: AtomicBool,
     /// Set by the tick thread when it has left its loop.
     pub finished: AtomicBool,
+    /// When the state of each recent tick was handed to the publisher (ns, monotonic), by
+    /// `tick % STAMPS`, with the tick it belongs to.
+    pub state_stamp_ns: Box<[AtomicU64]>,
+    /// The tick each entry of `state_stamp_ns` belongs to.
+    pub state_stamp_tick: Box<[AtomicU64]>,
+    /// Round trip: from a state leaving the tick to the arrival of a command answering it.
+    pub roundtrip: Histogram,
 }
+
+/// Recent ticks whose state hand-over times are kept for the round-trip measurement.
+pub const STAMPS: usize = 4096;
 
 impl Shared {
     /// Fresh counters for a loop of period `period_ns`.
@@ -121,6 +131,18 @@ impl Shared {
             watchdog: AtomicU8::new(0),
             stop: AtomicBool::new(false),
             finished: AtomicBool::new(false),
+            state_stamp_ns: (0..STAMPS).map(|_| AtomicU64::new(0)).collect(),
+            state_stamp_tick: (0..STAMPS).map(|_| AtomicU64::new(u64::MAX)).collect(),
+            roundtrip: Histogram::new(period_ns),
+        }
+    }
+
+    /// Records the round trip of a command answering the state of `tick`, arriving now.
+    pub fn record_answer(&self, tick: u64) {
+        let i = (tick % STAMPS as u64) as usize;
+        if self.state_stamp_tick[i].load(Ordering::Acquire) == tick {
+            let sent = self.state_stamp_ns[i].load(Ordering::Relaxed);
+            self.roundtrip.record(clock::now_ns().saturating_sub(sent));
         }
     }
 
@@ -308,6 +330,10 @@ impl TickCore {
 
     /// Pushes the current state to the publisher (again, when called while waiting in lockstep).
     pub fn publish(&self) {
+        let tick = self.sim.tick();
+        let i = (tick % STAMPS as u64) as usize;
+        self.shared.state_stamp_ns[i].store(clock::now_ns(), Ordering::Relaxed);
+        self.shared.state_stamp_tick[i].store(tick, Ordering::Release);
         if self.queues.states.push(self.sim.state_msg()).is_err() {
             self.shared.state_dropped.fetch_add(1, Ordering::Relaxed);
         }

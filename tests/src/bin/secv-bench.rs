@@ -1,0 +1,260 @@
+//! `secv-bench`: the daemon's timing against this machine's floor, printed as JSON.
+//!
+//! In one run, one after the other on the same machine:
+//! 1. `bare`: a 1 kHz absolute-deadline loop doing no work (the scheduler's floor);
+//! 2. `daemon`: `secv-server serve` of the 1 km/h DLC in real time, with one client in another
+//!    process subscribed to the state and answering every state with a wheels command: tick
+//!    lateness, overruns, and the round trip from a state leaving the tick to the answer arriving;
+//! 3. `zenoh`: a raw Zenoh ping-pong between two processes with a payload of a state's size
+//!    (the transport's floor for that round trip).
+//!
+//! `secv-bench [--seconds 60] [--rt auto|on|off] [--port 17500]`
+
+use std::process::{Command, Stdio};
+use std::sync::atomic::AtomicBool;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, anyhow};
+use secv_server::serve::clock::{self, Histogram, Percentiles};
+use secv_server::serve::rt::{self, RtMode};
+use secv_server::serve::{ServeConfig, serve_until};
+use zenoh::Wait;
+
+const PERIOD_NS: u64 = 1_000_000;
+/// Payload of the raw ping-pong: the size of an encoded state message.
+const PING_BYTES: usize = 760;
+
+fn arg<T: std::str::FromStr>(args: &[String], name: &str, default: T) -> T {
+    args.iter()
+        .position(|a| a == name)
+        .and_then(|i| args.get(i + 1))
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
+fn main() -> anyhow::Result<()> {
+    let args: Vec<String> = std::env::args().collect();
+    match args.get(1).map(String::as_str) {
+        Some("client") => return client(&args),
+        Some("pong") => return pong(&args),
+        _ => {}
+    }
+    let seconds: u64 = arg(&args, "--seconds", 60);
+    let port: u16 = arg(&args, "--port", 17500);
+    let rt_mode = match arg(&args, "--rt", "auto".to_string()).as_str() {
+        "on" => RtMode::On,
+        "off" => RtMode::Off,
+        _ => RtMode::Auto,
+    };
+    let me = std::env::current_exe()?;
+
+    // 1. The bare loop, with the scheduling the daemon's tick gets.
+    let bare = {
+        let t = std::thread::spawn(move || {
+            let rt = match rt_mode {
+                RtMode::Off => false,
+                _ => rt::make_realtime().is_ok(),
+            };
+            (clock::bare_loop(PERIOD_NS, seconds * 1000, 0), rt)
+        });
+        t.join().map_err(|_| anyhow!("bare loop panicked"))?
+    };
+
+    // 2. The daemon with one client in another process answering every state.
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let scenario = secv_tests::scenarios_dir().join("dlc-1kmh.toml");
+    let mut cfg = ServeConfig::defaults(scenario);
+    cfg.listen = endpoint.clone();
+    cfg.rt = rt_mode;
+    // Warm-up for the client to connect, then the measured span; the summary covers both.
+    cfg.duration_s = Some(seconds as f64 + 2.0);
+    let mut child = Command::new(&me)
+        .args(["client", "--endpoint", &endpoint])
+        .stdout(Stdio::null())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .context("starting the client process")?;
+    let stop = AtomicBool::new(false);
+    let daemon = serve_until(&cfg, &stop)?;
+    let _ = child.wait();
+
+    // 3. Raw Zenoh ping-pong between two processes.
+    let zport = port + 1;
+    let zep = format!("tcp/127.0.0.1:{zport}");
+    let mut ponger = Command::new(&me)
+        .args(["pong", "--endpoint", &zep])
+        .stdout(Stdio::null())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .context("starting the pong process")?;
+    let zenoh_rtt = ping(&zep, (seconds * 1000).min(20_000))?;
+    let _ = ponger.kill();
+    let _ = ponger.wait();
+
+    let late_bare = bare.0.over;
+    let late_daemon = daemon.lateness.over;
+    let p99_ratio = daemon.lateness.p99_ns as f64 / bare.0.p99_ns.max(1) as f64;
+    let rtt_ratio = daemon.roundtrip.p50_ns as f64 / zenoh_rtt.p50_ns.max(1) as f64;
+    let out = serde_json::json!({
+        "machine": machine(),
+        "seconds": seconds,
+        "rate_hz": 1000,
+        "bare_loop": { "realtime": bare.1, "lateness_ns": pj(&bare.0), "ticks_later_than_one_period": late_bare },
+        "daemon": {
+            "realtime": daemon.realtime,
+            "ticks": daemon.ticks,
+            "lateness_ns": pj(&daemon.lateness),
+            "overruns": daemon.overruns,
+            "skipped_slots": daemon.skipped,
+            "ticks_later_than_one_period": late_daemon,
+            "state_dropped": daemon.state_dropped,
+            "roundtrip_state_to_command_ns": pj(&daemon.roundtrip),
+        },
+        "raw_zenoh_ping_pong_ns": pj(&zenoh_rtt),
+        "targets": {
+            "lateness_p99_ratio_daemon_over_bare": p99_ratio,
+            "lateness_p99_within_1_5x": p99_ratio <= 1.5,
+            "late_ticks_no_more_than_bare": late_daemon <= late_bare,
+            "roundtrip_p50_ratio_over_raw_zenoh": rtt_ratio,
+            "roundtrip_p50_within_1_5x": rtt_ratio <= 1.5,
+        }
+    });
+    println!("{}", serde_json::to_string_pretty(&out)?);
+    Ok(())
+}
+
+/// Percentiles as JSON (the server's types are not serde types).
+fn pj(p: &Percentiles) -> serde_json::Value {
+    serde_json::json!({
+        "count": p.count, "p50_ns": p.p50_ns, "p99_ns": p.p99_ns, "p999_ns": p.p999_ns,
+        "max_ns": p.max_ns, "over_one_period": p.over,
+    })
+}
+
+fn machine() -> serde_json::Value {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|c| {
+            c.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
+        .unwrap_or_default();
+    let kernel = std::fs::read_to_string("/proc/sys/kernel/osrelease")
+        .unwrap_or_default()
+        .trim()
+        .to_string();
+    let cores = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(0);
+    serde_json::json!({ "cpu": cpu, "cores": cores, "kernel": kernel })
+}
+
+fn zenoh_config(connect: Option<&str>, listen: Option<&str>) -> anyhow::Result<zenoh::Config> {
+    let mut c = zenoh::Config::default();
+    let z = |e: zenoh::Error| anyhow!("zenoh: {e}");
+    c.insert_json5("scouting/multicast/enabled", "false")
+        .map_err(z)?;
+    if let Some(ep) = connect {
+        c.insert_json5("connect/endpoints", &format!("[\"{ep}\"]"))
+            .map_err(z)?;
+        c.insert_json5("connect/timeout_ms", "10000").map_err(z)?;
+    }
+    if let Some(ep) = listen {
+        c.insert_json5("listen/endpoints", &format!("[\"{ep}\"]"))
+            .map_err(z)?;
+    }
+    Ok(c)
+}
+
+/// The client process: answers every state it receives with a no-op wheels command.
+fn client(args: &[String]) -> anyhow::Result<()> {
+    let endpoint: String = arg(args, "--endpoint", "tcp/127.0.0.1:17500".to_string());
+    let mut cfg = secv_client::Config::new("bench-client");
+    cfg.connect = endpoint;
+    let v = secv_client::Vehicle::connect(&cfg, "secv").map_err(|e| anyhow!("{e}"))?;
+    // Until the daemon goes quiet at the end of its run.
+    while let Ok(s) = v.recv_state(Duration::from_secs(3)) {
+        v.answer(s.tick).map_err(|e| anyhow!("{e}"))?;
+    }
+    let _ = v.close();
+    Ok(())
+}
+
+/// The pong process: sends every ping back.
+fn pong(args: &[String]) -> anyhow::Result<()> {
+    let endpoint: String = arg(args, "--endpoint", "tcp/127.0.0.1:17501".to_string());
+    let s = zenoh::open(zenoh_config(None, Some(&endpoint))?)
+        .wait()
+        .map_err(|e| anyhow!("{e}"))?;
+    let back = s
+        .declare_publisher("secv-bench/pong")
+        .congestion_control(zenoh::qos::CongestionControl::Drop)
+        .priority(zenoh::qos::Priority::RealTime)
+        .express(true)
+        .wait()
+        .map_err(|e| anyhow!("{e}"))?;
+    let sub = s
+        .declare_subscriber("secv-bench/ping")
+        .wait()
+        .map_err(|e| anyhow!("{e}"))?;
+    while let Ok(sample) = sub.recv() {
+        let _ = back.put(sample.payload().clone()).wait();
+    }
+    Ok(())
+}
+
+/// Pings `n` times at 1 kHz and returns the round-trip percentiles.
+fn ping(endpoint: &str, n: u64) -> anyhow::Result<Percentiles> {
+    let s = zenoh::open(zenoh_config(Some(endpoint), None)?)
+        .wait()
+        .map_err(|e| anyhow!("{e}"))?;
+    let out = s
+        .declare_publisher("secv-bench/ping")
+        .congestion_control(zenoh::qos::CongestionControl::Drop)
+        .priority(zenoh::qos::Priority::DataHigh)
+        .express(true)
+        .wait()
+        .map_err(|e| anyhow!("{e}"))?;
+    let sub = s
+        .declare_subscriber("secv-bench/pong")
+        .wait()
+        .map_err(|e| anyhow!("{e}"))?;
+    let payload = vec![0u8; PING_BYTES];
+    // Wait until the pong side answers.
+    let deadline = Instant::now() + Duration::from_secs(10);
+    loop {
+        out.put(payload.clone())
+            .wait()
+            .map_err(|e| anyhow!("{e}"))?;
+        if sub
+            .recv_timeout(Duration::from_millis(100))
+            .map_err(|e| anyhow!("{e}"))?
+            .is_some()
+        {
+            break;
+        }
+        if Instant::now() > deadline {
+            return Err(anyhow!("the pong process never answered"));
+        }
+    }
+    while sub.try_recv().map_err(|e| anyhow!("{e}"))?.is_some() {}
+    let h = Histogram::new(PERIOD_NS);
+    let t0 = clock::now_ns() + PERIOD_NS;
+    for k in 0..n {
+        clock::sleep_until_ns(t0 + k * PERIOD_NS, 0);
+        let sent = clock::now_ns();
+        out.put(payload.clone())
+            .wait()
+            .map_err(|e| anyhow!("{e}"))?;
+        if sub
+            .recv_timeout(Duration::from_millis(100))
+            .map_err(|e| anyhow!("{e}"))?
+            .is_some()
+        {
+            h.record(clock::now_ns() - sent);
+        }
+    }
+    let _ = s.close().wait();
+    Ok(h.percentiles())
+}
