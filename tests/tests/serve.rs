@@ -453,3 +453,43 @@ fn lockstep_with_two_controllers_matches_the_offline_run_byte_for_byte() {
         assert!(on == off, "state of tick {k} differs from the offline run");
     }
 }
+
+#[test]
+fn the_services_answer_and_bad_requests_are_refused() {
+    let _rt = REALTIME.lock().unwrap_or_else(|p| p.into_inner());
+    let d = Daemon::start(
+        config("straight-2kmh.toml", ClockMode::Lockstep, 60.0),
+        17467,
+    );
+    let v = connect("ops", &d, false);
+    let info = v.info().unwrap();
+    assert_eq!(info.schema, SCHEMA_VERSION);
+    assert_eq!(info.rate_hz, 1000.0);
+    assert_eq!(info.clock, ClockMode::Lockstep);
+    assert!(info.scenario.ends_with("straight-2kmh.toml"));
+    let params = v.params().unwrap();
+    assert!(
+        params.vehicle_toml.contains("[steering]"),
+        "params reply holds no vehicle file"
+    );
+    // Lockstep advances exactly as told.
+    assert_eq!(v.step(250).unwrap(), 250);
+    assert_eq!(v.step(1).unwrap(), 251);
+    assert_eq!(v.info().unwrap().tick, 251);
+    // Reset goes back to tick 0; a scenario loads; a broken one is refused and changes nothing.
+    assert_eq!(v.reset().unwrap(), 0);
+    let circle = scenarios_dir().join("circle-3m-1kmh.toml");
+    assert_eq!(v.load_scenario(circle.to_str().unwrap()).unwrap(), 0);
+    assert!(v.info().unwrap().scenario.ends_with("circle-3m-1kmh.toml"));
+    let err = v
+        .load_scenario("/nonexistent/nothing.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("nothing.toml"),
+        "refusal does not name the file: {err}"
+    );
+    assert!(v.info().unwrap().scenario.ends_with("circle-3m-1kmh.toml"));
+    assert_eq!(v.step(10).unwrap(), 10);
+    d.stop().unwrap();
+}
