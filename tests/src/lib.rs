@@ -31,11 +31,11 @@ pub struct Daemon {
 }
 
 impl Daemon {
-    /// Starts `secv-server serve` on `port` with `cfg` adjusted to listen there.
+    /// Starts `secv-server serve` on `port` with `cfg` adjusted to listen there (its `rt` is
+    /// kept: `ServeConfig::defaults` has `auto`, which falls back with a warning).
     pub fn start(mut cfg: secv_server::serve::ServeConfig, port: u16) -> Daemon {
         let endpoint = format!("tcp/127.0.0.1:{port}");
         cfg.listen = endpoint.clone();
-        cfg.rt = secv_server::serve::rt::RtMode::Off;
         let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
         let s = stop.clone();
         let thread = std::thread::spawn(move || {

@@ -13,15 +13,21 @@ use secv_schemas::wire::{
     StateMsg, Watchdog, WheelCmd, WheelDrive, WheelsCmd, WireSteeringMode,
 };
 use secv_server::serve::ServeConfig;
+use secv_server::serve::rt::RtMode;
 use secv_server::sim::arbiter::External;
 use secv_server::sim::{Sim, StepConfig};
 use secv_tests::{Daemon, REALTIME, client, scenarios_dir};
 use zenoh::Wait;
 
+/// A daemon configuration. Real-time scheduling is `off` except where a test measures the
+/// wall-clock rate; there it is `auto`, as the daemon runs by default (the test does not need it
+/// to be granted, but a 2-core machine with the client in the same process holds 1000 ± 1 Hz
+/// over 5 s more surely with it).
 fn config(scenario: &str, clock: ClockMode, duration_s: f64) -> ServeConfig {
     let mut c = ServeConfig::defaults(scenarios_dir().join(scenario));
     c.clock = clock;
     c.duration_s = Some(duration_s);
+    c.rt = RtMode::Off;
     c
 }
 
@@ -63,10 +69,9 @@ fn raw_session(d: &Daemon) -> zenoh::Session {
 #[test]
 fn state_arrives_at_1khz_with_consecutive_ticks() {
     let _rt = REALTIME.lock().unwrap_or_else(|p| p.into_inner());
-    let d = Daemon::start(
-        config("straight-2kmh.toml", ClockMode::Realtime, 9.0),
-        17461,
-    );
+    let mut cfg = config("straight-2kmh.toml", ClockMode::Realtime, 9.0);
+    cfg.rt = RtMode::Auto;
+    let d = Daemon::start(cfg, 17461);
     let v = connect("observer", &d, false);
     // Let the first second go by (connection set-up), then watch five seconds.
     let start = Instant::now() + Duration::from_secs(1);
@@ -114,8 +119,9 @@ fn state_arrives_at_1khz_with_consecutive_ticks() {
     )
     .unwrap();
     eprintln!(
-        "received {} states, {rate:.3} Hz; daemon: lateness p50 {} us, p99 {} us, max {} us, {} overruns by tick {}",
+        "received {} states, {rate:.3} Hz; daemon ({:?}): lateness p50 {} us, p99 {} us, max {} us, {} overruns by tick {}",
         seen.len(),
+        m.rt,
         m.lateness_p50_ns / 1000,
         m.lateness_p99_ns / 1000,
         m.lateness_max_ns / 1000,

@@ -56,14 +56,28 @@ impl TireModel {
     /// curves are read at the length of the normalised slip vector and the result is shared
     /// between x and y in the vector's direction. Both forces thus saturate together, on a friction
     /// ellipse, as a tire does.
-    pub fn forces(&self, slip_ratio: f64, tan_slip_angle: f64, fz_n: f64, mu: f64) -> TireForces {
+    ///
+    /// `slip_angle_rad` is `atan(tan_slip_angle)`, which the caller has already computed.
+    pub fn forces(
+        &self,
+        slip_ratio: f64,
+        tan_slip_angle: f64,
+        slip_angle_rad: f64,
+        fz_n: f64,
+        mu: f64,
+    ) -> TireForces {
         if fz_n <= 0.0 {
             return TireForces::default();
+        }
+        if let TireModel::MagicFormula(m) = self {
+            return m.forces(slip_ratio, tan_slip_angle, slip_angle_rad, fz_n, mu);
         }
         let (kp, ap) = self.peak_slips(fz_n, mu);
         let sx = slip_ratio / kp;
         let sy = tan_slip_angle / ap;
-        let s = sx.hypot(sy);
+        // The slips are bounded by the tread-deflection clamps: no overflow to guard
+        // against, so a plain square root instead of the slower `hypot`.
+        let s = (sx * sx + sy * sy).sqrt();
         let (fx_n, fy_n) = if s < 1e-12 {
             (0.0, 0.0)
         } else {
@@ -71,7 +85,7 @@ impl TireModel {
             let fy0 = self.pure_y((s * ap).atan(), fz_n, mu);
             (fx0 * sx / s, fy0 * sy / s)
         };
-        let mz_nm = self.aligning_nm(tan_slip_angle.atan(), fz_n, mu, fy_n);
+        let mz_nm = self.aligning_nm(slip_angle_rad, fz_n, mu, fy_n);
         TireForces { fx_n, fy_n, mz_nm }
     }
 
@@ -156,10 +170,53 @@ impl MagicFormula {
         self.cornering_stiffness_n_per_rad(fz_n) / (self.c.shape_y * d)
     }
 
-    /// Cornering stiffness, degressive with load: `k·Fz0·sin(2·atan(Fz/(2·Fz0)))/sin(2·atan(1/2))`.
+    /// Cornering stiffness, degressive with load: `k·Fz0·sin(2·atan(Fz/(2·Fz0)))/sin(2·atan(1/2))`,
+    /// evaluated without trigonometry through `sin(2·atan(z)) = 2z/(1 + z²)`.
     pub fn cornering_stiffness_n_per_rad(&self, fz_n: f64) -> f64 {
-        let shape = |f: f64| (2.0 * (f / (2.0 * self.fz0_n)).atan()).sin();
-        self.c.cornering_stiffness_per_load_per_rad * self.fz0_n * shape(fz_n) / shape(self.fz0_n)
+        let shape = |f: f64| {
+            let z = f / (2.0 * self.fz0_n);
+            2.0 * z / (1.0 + z * z)
+        };
+        // shape(Fz0) = sin(2·atan(1/2)) = 0.8 exactly.
+        self.c.cornering_stiffness_per_load_per_rad * self.fz0_n * shape(fz_n) / 0.8
+    }
+
+    /// Combined-slip forces (see [`TireModel::forces`]), with each load-dependent coefficient
+    /// computed once: the step's budget is a few hundred nanoseconds for eight tires, and the
+    /// transcendental functions are most of it (six `atan`, two `sin`, one `tan` per tire).
+    fn forces(
+        &self,
+        slip_ratio: f64,
+        tan_slip_angle: f64,
+        slip_angle_rad: f64,
+        fz_n: f64,
+        mu: f64,
+    ) -> TireForces {
+        let mu_c = mu.max(1e-3);
+        let d1 = self.peak_n(fz_n, 1.0);
+        let b_y = self.cornering_stiffness_n_per_rad(fz_n) / (self.c.shape_y * d1);
+        let b_x = self.c.slip_stiffness_per_load * fz_n / (self.c.shape_x * d1);
+        let kp = self.bx_peak_x * mu_c / b_x;
+        let ap = (self.bx_peak_y * mu_c / b_y).tan();
+        let sx = slip_ratio / kp;
+        let sy = tan_slip_angle / ap;
+        let s = (sx * sx + sy * sy).sqrt();
+        let d = self.peak_n(fz_n, mu);
+        let (fx_n, fy_n) = if s < 1e-12 {
+            (0.0, 0.0)
+        } else {
+            // B·κ at κ = s·kp is s·bx_peak_x: the longitudinal argument needs no B.
+            let fx0 = mf(s * self.bx_peak_x, self.c.shape_x, d, self.c.curvature_x);
+            let fy0 = mf(
+                b_y / mu_c * (s * ap).atan(),
+                self.c.shape_y,
+                d,
+                self.c.curvature_y,
+            );
+            (fx0 * sx / s, fy0 * sy / s)
+        };
+        let mz_nm = -self.trail_m(slip_angle_rad) * fy_n;
+        TireForces { fx_n, fy_n, mz_nm }
     }
 
     /// Slip ratio and tangent of slip angle at the peaks of the pure curves. The peak value scales

@@ -24,7 +24,7 @@
 //! replaced by zero, and a step whose result is not finite is undone (the state before it kept,
 //! its transient slip cleared); both are counted in [`Health`].
 
-use nalgebra::{Rotation3, Vector3};
+use nalgebra::{Matrix3, Rotation3, Vector3};
 use secv_schemas::vehicle::WHEELS;
 
 use super::params::{GRAVITY_MPS2, Params};
@@ -273,7 +273,22 @@ impl Vehicle {
         }
 
         let (roll, pitch, yaw) = (s.attitude_rad.x, s.attitude_rad.y, s.attitude_rad.z);
-        let rot = Rotation3::from_euler_angles(roll, pitch, yaw);
+        // The Z-Y-X (yaw, pitch, roll) rotation of nalgebra's `from_euler_angles`, built from
+        // one sine and cosine per angle, each also used below.
+        let (sr, cr) = roll.sin_cos();
+        let (sp, cp_raw) = pitch.sin_cos();
+        let (sy, cy) = yaw.sin_cos();
+        let rot = Rotation3::from_matrix_unchecked(Matrix3::new(
+            cy * cp_raw,
+            cy * sp * sr - sy * cr,
+            cy * sp * cr + sy * sr,
+            sy * cp_raw,
+            sy * sp * sr + cy * cr,
+            sy * sp * cr - cy * sr,
+            -sp,
+            cp_raw * sr,
+            cp_raw * cr,
+        ));
         let rot_t = rot.inverse();
         let v = s.velocity_mps;
         let om = s.rate_radps;
@@ -334,7 +349,8 @@ impl Vehicle {
             let tau = p.carcass_damping_s;
             let kappa = (ux + tau * (ux - ux_old) / h) / sig_x;
             let tan_alpha = (uy + tau * (uy - uy_old) / h) / sig_y;
-            let tf = p.tire.forces(kappa, tan_alpha, fz, self.mu);
+            let alpha = tan_alpha.atan();
+            let tf = p.tire.forces(kappa, tan_alpha, alpha, fz, self.mu);
 
             // Motor and wheel spin.
             let motor_speed = s.spin_radps[w] * p.gear_ratio;
@@ -375,7 +391,7 @@ impl Vehicle {
             out.fz_n[w] = fz;
             out.mz_nm[w] = tf.mz_nm;
             out.slip_ratio[w] = kappa;
-            out.slip_angle_rad[w] = tan_alpha.atan();
+            out.slip_angle_rad[w] = alpha;
             out.current_a[w] = p.motor.current_a(command_a, motor_speed);
             out.wheel_torque_nm[w] = wheel_torque;
         }
@@ -400,8 +416,8 @@ impl Vehicle {
             s.wheel_z_m[w] += s.wheel_vz_mps[w] * h;
         }
         s.position_m += rot * s.velocity_mps * h;
-        let (sr, cr) = roll.sin_cos();
-        let (tp, cp) = (pitch.tan(), pitch.cos().max(1e-6));
+        let cp = cp_raw.max(1e-6);
+        let tp = sp / cp;
         let (pr, qr, rr) = (s.rate_radps.x, s.rate_radps.y, s.rate_radps.z);
         s.attitude_rad += Vector3::new(
             pr + (qr * sr + rr * cr) * tp,

@@ -2,10 +2,13 @@
 //! the state publisher, diag and events, the queryables and the liveliness tokens.
 //!
 //! Quality of service, chosen on purpose:
-//! - `state` is published `CongestionControl::Drop`, priority `DataHigh`, express: a state is
-//!   stale one tick later, so a slow subscriber must lose samples rather than push back on the
-//!   publisher (`Block` would let one slow viewer stall the stream for everybody), and express
-//!   skips batching, which would add up to a batch's worth of latency to every tick.
+//! - `state` is published `CongestionControl::Block`, priority `DataHigh`, express. The tick
+//!   never waits on the network: the publisher thread and its 4 s ring stand between them. With
+//!   `Block`, a subscriber that falls behind for a moment still gets every state instead of
+//!   gaps (with `Drop`, states went missing on this 2-core machine whenever the test client was
+//!   descheduled); one that stays behind fills the ring, and what overflows it is counted in
+//!   `diag` (`state_dropped`). Express skips batching, which would add up to a batch's worth of
+//!   latency to every tick.
 //! - `diag` is `Drop` at `Data`: it is periodic and the next one supersedes it.
 //! - `event` is `Block` at `DataHigh`, not express: events are rare and each matters (a watchdog
 //!   trip, a rejected command), so they are queued rather than lost.
@@ -202,7 +205,7 @@ pub fn publisher_loop(
 ) -> anyhow::Result<()> {
     let publisher = session
         .declare_publisher(key.to_string())
-        .congestion_control(CongestionControl::Drop)
+        .congestion_control(CongestionControl::Block)
         .priority(Priority::DataHigh)
         .express(true)
         .wait()

@@ -216,5 +216,5 @@ pub fn footprint_hits(
     };
     let hw = 0.5 * width_m;
     let ey = (ly.abs() - hw).max(0.0);
-    ex.hypot(ey) <= CONE_RADIUS_M
+    ex * ex + ey * ey <= CONE_RADIUS_M * CONE_RADIUS_M
 }

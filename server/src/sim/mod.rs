@@ -31,10 +31,16 @@ pub struct StepConfig {
 }
 
 impl StepConfig {
-    /// The daemon's configuration: 1 kHz, two sub-steps of 0.5 ms, 2 s of settling.
+    /// The daemon's configuration: 1 kHz, one semi-implicit Euler step per tick, 2 s of settling.
+    ///
+    /// One step of 1 ms is enough: the stiffest mode, wheel hop on the 21.29 N/mm tire (about
+    /// 25 Hz), has ω·dt ≈ 0.16, well inside the semi-implicit scheme's stability limit of 2, and the
+    /// tread-deflection slip states are integrated implicitly. Two sub-steps of 0.5 ms change the
+    /// peak yaw rate, lateral acceleration and tire forces of the shipped manoeuvres (J-turn,
+    /// fishhook, sine with dwell, slalom, step steer) by less than 0.1 % at twice the cost.
     pub const SECV_1KHZ: StepConfig = StepConfig {
         rate_hz: 1000.0,
-        substeps: 2,
+        substeps: 1,
         settle_s: 2.0,
     };
 

@@ -1,0 +1,83 @@
+//! The model's cost: one 1 ms step of the full 23-DOF vehicle, and a 60 s manoeuvre as
+//! `secv-server run` does it (driver, powertrain, cone checks; no CSV). Prints JSON.
+//!
+//! `cargo bench -p secv-server --bench step`
+
+use std::hint::black_box;
+use std::time::Instant;
+
+use secv_server::model::{Drive, Inputs};
+use secv_server::sim::{Sim, StepConfig};
+
+fn scenarios() -> std::path::PathBuf {
+    std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios")
+}
+
+/// Best of `rounds` timings of `f`, in ns per call of `n` calls.
+fn best_ns(rounds: usize, n: u64, mut f: impl FnMut()) -> f64 {
+    let mut best = f64::INFINITY;
+    for _ in 0..rounds {
+        let t = Instant::now();
+        for _ in 0..n {
+            f();
+        }
+        best = best.min(t.elapsed().as_nanos() as f64 / n as f64);
+    }
+    best
+}
+
+fn main() {
+    // A moving, turning vehicle: the DLC after 30 s, then the model alone with fixed inputs.
+    let mut sim = Sim::load(&scenarios().join("dlc-1kmh.toml"), StepConfig::SECV_1KHZ)
+        .unwrap_or_else(|e| {
+            eprintln!("{e:#}");
+            std::process::exit(2)
+        });
+    for _ in 0..30_000 {
+        sim.step();
+    }
+    let mut vehicle = sim.vehicle().clone();
+    let inputs = Inputs {
+        drive: [Drive::CurrentA(1.0); 8],
+        steer_rad: [0.1, 0.09, 0.05, 0.045, 0.0, 0.0, 0.0, 0.0],
+    };
+    let dt = StepConfig::SECV_1KHZ.dt_s();
+    let model_ns = best_ns(5, 200_000, || vehicle.step(black_box(&inputs), dt));
+    let mut sim2 = sim.clone();
+    let tick_ns = best_ns(5, 50_000, || {
+        black_box(sim2.step());
+    });
+
+    let run_start = Instant::now();
+    let mut run = Sim::load(&scenarios().join("dlc-1kmh.toml"), StepConfig::SECV_1KHZ)
+        .unwrap_or_else(|e| {
+            eprintln!("{e:#}");
+            std::process::exit(2)
+        });
+    let build_s = run_start.elapsed().as_secs_f64();
+    let t = Instant::now();
+    for _ in 0..60_000 {
+        run.step();
+    }
+    let run_s = t.elapsed().as_secs_f64();
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|c| {
+            c.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
+        .unwrap_or_default();
+    let out = serde_json::json!({
+        "machine": { "cpu": cpu, "cores": std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0) },
+        "substeps_per_tick": StepConfig::SECV_1KHZ.substeps,
+        "model_step_1ms_ns": model_ns,
+        "model_real_time_factor": 1e6 / model_ns,
+        "sim_tick_ns": tick_ns,
+        "sim_real_time_factor": 1e6 / tick_ns,
+        "run_60s_dlc_s": run_s,
+        "run_60s_dlc_real_time_factor": 60.0 / run_s,
+        "scenario_build_s": build_s,
+    });
+    println!("{}", serde_json::to_string_pretty(&out).unwrap_or_default());
+}
