@@ -21,6 +21,8 @@
 //! ```
 #![deny(missing_docs)]
 
+pub mod control;
+
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -77,6 +79,9 @@ pub struct Config {
     pub lockstep: bool,
     /// States kept when the controller reads slower than they come (oldest dropped first).
     pub state_buffer: usize,
+    /// Lockstep: the controller answers every `period_ticks`-th state and the daemon runs that
+    /// many ticks per answer (1: every tick; 5: a 200 Hz controller on the 1 kHz daemon).
+    pub period_ticks: u32,
 }
 
 impl Config {
@@ -88,6 +93,7 @@ impl Config {
             zenoh_config: None,
             lockstep: false,
             state_buffer: 4096,
+            period_ticks: 1,
         }
     }
 
@@ -126,6 +132,7 @@ pub struct Vehicle {
     id: VehicleId,
     name: String,
     lockstep: bool,
+    period_ticks: u32,
     states: zenoh::pubsub::Subscriber<RingChannelHandler<Sample>>,
     driver: zenoh::pubsub::Publisher<'static>,
     wheels: zenoh::pubsub::Publisher<'static>,
@@ -168,6 +175,7 @@ impl Vehicle {
             id,
             name: config.name.clone(),
             lockstep: config.lockstep,
+            period_ticks: config.period_ticks.max(1),
             states,
             driver,
             wheels,
@@ -178,6 +186,11 @@ impl Vehicle {
     /// The controller's name.
     pub fn name(&self) -> &str {
         &self.name
+    }
+
+    /// The controller's period, ticks.
+    pub fn period_ticks(&self) -> u32 {
+        self.period_ticks
     }
 
     /// Whether this controller takes part in lockstep.
@@ -260,6 +273,7 @@ impl Vehicle {
             schema: SCHEMA_VERSION,
             controller: self.name.clone(),
             answers_tick: answers,
+            period_ticks: self.period_ticks,
             speed,
             steering_wheel_rad,
             mode,
@@ -273,6 +287,7 @@ impl Vehicle {
             schema: SCHEMA_VERSION,
             controller: self.name.clone(),
             answers_tick: answers,
+            period_ticks: self.period_ticks,
             wheels,
         };
         self.wheels.put(wire::encode(&m)).wait().map_err(zerr)

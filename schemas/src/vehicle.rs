@@ -259,6 +259,16 @@ impl VehicleFile {
         Ok(v)
     }
 
+    /// Parses and checks vehicle-file text that came from `path` (which names it in errors; a
+    /// tire-table path in it is relative to `path`'s folder).
+    pub fn parse(path: &Path, text: &str) -> Result<Self, LoadError> {
+        let mut v: VehicleFile = crate::error::parse_toml(path, text)?;
+        v.path = path.to_path_buf();
+        v.folder = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        v.check()?;
+        Ok(v)
+    }
+
     /// Checks that every value can describe a vehicle: signs, ranges, and the masses adding up.
     pub fn check(&self) -> Result<(), LoadError> {
         let mut c = Checker::new(&self.path);

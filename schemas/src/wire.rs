@@ -154,6 +154,10 @@ pub struct DriverCmd {
     pub controller: String,
     /// The state tick this answers (lockstep), if any.
     pub answers_tick: Option<u64>,
+    /// Lockstep: ticks the daemon may run past `answers_tick` before it waits for this
+    /// controller again — 1 for a controller that answers every tick, 5 for one at 200 Hz
+    /// (0 counts as 1; more than 1000 as 1000).
+    pub period_ticks: u32,
     /// Speed demand.
     pub speed: SpeedCmd,
     /// Steering-wheel angle, rad (positive turns left).
@@ -208,6 +212,8 @@ pub struct WheelsCmd {
     pub controller: String,
     /// The state tick this answers (lockstep), if any.
     pub answers_tick: Option<u64>,
+    /// Lockstep period, as in [`DriverCmd::period_ticks`].
+    pub period_ticks: u32,
     /// The eight wheels.
     pub wheels: [WheelCmd; WHEELS],
 }
@@ -370,7 +376,8 @@ pub struct InfoReply {
     pub tick: u64,
 }
 
-/// Reply of `srv/params`: the vehicle file in force, as TOML text, and its name.
+/// Reply of `srv/params`: the vehicle file in force, as TOML text, its name, and the figures a
+/// controller designer needs, derived by the server's own model.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ParamsReply {
     /// Schema version.
@@ -379,6 +386,41 @@ pub struct ParamsReply {
     pub name: String,
     /// The vehicle file's text.
     pub vehicle_toml: String,
+    /// Derived figures.
+    pub summary: VehicleSummary,
+}
+
+/// What a linear single-track model of the vehicle needs, from the server's model at rest.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct VehicleSummary {
+    /// Total mass, kg.
+    pub mass_kg: f64,
+    /// Yaw inertia of the whole vehicle about its mass centre, kg·m².
+    pub yaw_inertia_kgm2: f64,
+    /// Axle positions ahead of the mass centre (negative behind), m; axle 1 first.
+    pub axle_x_m: [f64; 4],
+    /// Track of each axle, m.
+    pub track_m: [f64; 4],
+    /// Static load on each axle (both tires), N.
+    pub static_axle_load_n: [f64; 4],
+    /// Cornering stiffness of each axle (both tires) at its static load and the road's mu, N/rad.
+    pub axle_cornering_stiffness_n_per_rad: [f64; 4],
+    /// Road friction of the scenario in force.
+    pub mu: f64,
+    /// Effective rolling radius at static load, m.
+    pub rolling_radius_m: f64,
+    /// Motor torque constant, N·m/A.
+    pub torque_constant_nm_per_a: f64,
+    /// Gear reduction from motor to wheel.
+    pub gear_ratio: f64,
+    /// Largest motor current, A.
+    pub max_current_a: f64,
+    /// Steering-wheel angle over the reference wheel angle.
+    pub steering_gear_ratio: f64,
+    /// Largest wheel angle, rad.
+    pub max_wheel_angle_rad: f64,
+    /// Tick rate, Hz.
+    pub rate_hz: f64,
 }
 
 /// Request of `srv/step`: advance `ticks` ticks (lockstep clock only).

@@ -87,12 +87,14 @@ fn the_tick_neither_allocates_nor_frees() {
             let _ = queues.inbox.push(Inbound::Command {
                 slot: 1,
                 answers: Some(k),
+                period_ticks: 1,
                 cmd: External::Wheels([add; WHEELS]),
             });
             if k % 7 == 0 {
                 let _ = queues.inbox.push(Inbound::Command {
                     slot: 2,
                     answers: None,
+                    period_ticks: 1,
                     cmd: External::Driver(drive),
                 });
             }

@@ -225,6 +225,7 @@ fn bad_messages_are_rejected_counted_and_never_applied() {
             schema,
             controller: "bad".into(),
             answers_tick: None,
+            period_ticks: 1,
             wheels: [w; WHEELS],
         })
     };
@@ -236,6 +237,7 @@ fn bad_messages_are_rejected_counted_and_never_applied() {
         schema: 99,
         controller: "bad".into(),
         answers_tick: None,
+        period_ticks: 1,
         speed: SpeedCmd::TargetMps(1.0),
         steering_wheel_rad: 0.0,
         mode: WireSteeringMode::FrontTwoAxle,

@@ -99,6 +99,8 @@ pub struct Checked {
     pub controller: String,
     /// Tick answered.
     pub answers: Option<u64>,
+    /// Lockstep period, ticks (1..=1000).
+    pub period_ticks: u32,
     /// The command.
     pub cmd: External,
 }
@@ -121,6 +123,7 @@ pub fn driver(bytes: &[u8], lim: &Limits) -> Result<Checked, RejectReason> {
     Ok(Checked {
         controller: m.controller,
         answers: m.answers_tick,
+        period_ticks: m.period_ticks.clamp(1, 1000),
         cmd: External::Driver(DriverCommand {
             speed,
             steering_wheel_rad: sw,
@@ -162,6 +165,7 @@ pub fn wheels(bytes: &[u8], lim: &Limits) -> Result<Checked, RejectReason> {
     Ok(Checked {
         controller: m.controller,
         answers: m.answers_tick,
+        period_ticks: m.period_ticks.clamp(1, 1000),
         cmd: External::Wheels(m.wheels),
     })
 }

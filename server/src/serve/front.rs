@@ -138,6 +138,7 @@ impl Front {
                     self.push(Inbound::Command {
                         slot,
                         answers: c.answers,
+                        period_ticks: c.period_ticks,
                         cmd: c.cmd,
                     });
                 }
@@ -329,12 +330,8 @@ pub fn diag_loop(
     Ok(())
 }
 
-/// Builds a simulation of a scenario file, with its vehicle file's text and command limits.
-pub type BuildSim = Box<
-    dyn Fn(&std::path::Path) -> anyhow::Result<(Box<crate::sim::Sim>, String, Limits)>
-        + Send
-        + Sync,
->;
+/// Builds a simulation of a scenario file.
+pub type BuildSim = Box<dyn Fn(&std::path::Path) -> anyhow::Result<super::Built> + Send + Sync>;
 
 /// What the service thread needs to answer queries.
 pub struct Services {
@@ -348,8 +345,8 @@ pub struct Services {
     pub scenario: Mutex<std::path::PathBuf>,
     /// Builds a simulation of a scenario (with the daemon's step configuration and watchdog).
     pub build: BuildSim,
-    /// Vehicle file text and name in force.
-    pub params: Mutex<(String, String)>,
+    /// The `srv/params` reply of the scenario in force.
+    pub params: Mutex<ParamsReply>,
 }
 
 /// Answers queries until `shared.finished`.
@@ -381,16 +378,7 @@ pub fn service_loop(
                 tick: front.shared.tick.load(Ordering::Relaxed),
             }),
             Service::Params => {
-                let (name, text) = services
-                    .params
-                    .lock()
-                    .unwrap_or_else(|p| p.into_inner())
-                    .clone();
-                wire::encode(&ParamsReply {
-                    schema: SCHEMA_VERSION,
-                    name,
-                    vehicle_toml: text,
-                })
+                wire::encode(&*services.params.lock().unwrap_or_else(|p| p.into_inner()))
             }
             Service::Step => wire::encode(&step(front, services, &payload)),
             Service::Reset => {
@@ -447,7 +435,11 @@ fn step(front: &Front, services: &Services, payload: &[u8]) -> AckReply {
 }
 
 fn swap(front: &Front, services: &Services, path: &std::path::Path) -> AckReply {
-    let (sim, vehicle_text, limits) = match (services.build)(path) {
+    let super::Built {
+        sim,
+        params,
+        limits,
+    } = match (services.build)(path) {
         Ok(x) => x,
         Err(e) => return refused(front, format!("{e:#}")),
     };
@@ -465,8 +457,7 @@ fn swap(front: &Front, services: &Services, path: &std::path::Path) -> AckReply 
         std::thread::sleep(Duration::from_millis(1));
     }
     *services.scenario.lock().unwrap_or_else(|p| p.into_inner()) = path.to_path_buf();
-    *services.params.lock().unwrap_or_else(|p| p.into_inner()) =
-        (super::vehicle_name(&vehicle_text), vehicle_text);
+    *services.params.lock().unwrap_or_else(|p| p.into_inner()) = params;
     *front.limits.lock().unwrap_or_else(|p| p.into_inner()) = limits;
     AckReply {
         schema: SCHEMA_VERSION,

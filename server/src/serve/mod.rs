@@ -26,11 +26,13 @@ use std::sync::{Arc, Mutex, mpsc};
 use std::time::Duration;
 
 use anyhow::{Context, anyhow};
+use secv_schemas::SCHEMA_VERSION;
 use secv_schemas::keys::VehicleId;
 use secv_schemas::scenario::ScenarioFile;
-use secv_schemas::wire::{ClockMode, EventKind, RtStatus};
+use secv_schemas::wire::{ClockMode, EventKind, ParamsReply, RtStatus, VehicleSummary};
 use zenoh::Wait;
 
+use crate::model::Params;
 use crate::sim::{Sim, StepConfig, params_of};
 use check::Limits;
 use front::{Front, Registry, Services, zerr};
@@ -90,13 +92,18 @@ impl ServeConfig {
     }
 }
 
-/// Builds the simulation of a scenario for the daemon, with the vehicle file's text and the
-/// command limits of its vehicle.
-pub fn build_sim(
-    path: &Path,
-    config: StepConfig,
-    watchdog_s: f64,
-) -> anyhow::Result<(Box<Sim>, String, Limits)> {
+/// A simulation built for the daemon, with what the services tell about it.
+pub struct Built {
+    /// The simulation.
+    pub sim: Box<Sim>,
+    /// The reply of `srv/params` for it.
+    pub params: ParamsReply,
+    /// The command limits of its vehicle.
+    pub limits: Limits,
+}
+
+/// Builds the simulation of a scenario for the daemon.
+pub fn build_sim(path: &Path, config: StepConfig, watchdog_s: f64) -> anyhow::Result<Built> {
     let scenario = ScenarioFile::load(path)?;
     let vehicle = scenario.load_vehicle()?;
     let vpath = scenario.vehicle_path();
@@ -104,9 +111,45 @@ pub fn build_sim(
         .with_context(|| format!("{}: cannot read", vpath.display()))?;
     let params = params_of(&vehicle)?;
     let limits = Limits::of(&params);
+    let summary = vehicle_summary(&params, scenario.road.mu, config.rate_hz);
     let mut sim = Box::new(Sim::new(&scenario, params, config));
     sim.set_watchdog_s(watchdog_s);
-    Ok((sim, text, limits))
+    let params = ParamsReply {
+        schema: SCHEMA_VERSION,
+        name: vehicle_name(&text),
+        vehicle_toml: text,
+        summary,
+    };
+    Ok(Built {
+        sim,
+        params,
+        limits,
+    })
+}
+
+/// The figures of a vehicle a controller designer needs, from the model's own parameters: axle
+/// positions, static loads, and cornering stiffness read off the tire model at those loads.
+pub fn vehicle_summary(p: &Params, mu: f64, rate_hz: f64) -> VehicleSummary {
+    let loads = p.static_wheel_loads_n();
+    let axle =
+        |f: &dyn Fn(usize) -> f64| -> [f64; 4] { std::array::from_fn(|a| f(2 * a) + f(2 * a + 1)) };
+    let fz_nominal = loads.iter().sum::<f64>() / loads.len() as f64;
+    VehicleSummary {
+        mass_kg: p.total_kg,
+        yaw_inertia_kgm2: p.inertia_kgm2[2],
+        axle_x_m: std::array::from_fn(|a| p.wheel_x_m[2 * a]),
+        track_m: std::array::from_fn(|a| p.wheel_y_m[2 * a] - p.wheel_y_m[2 * a + 1]),
+        static_axle_load_n: axle(&|w| loads[w]),
+        axle_cornering_stiffness_n_per_rad: axle(&|w| p.tire.stiffnesses(loads[w], mu).1),
+        mu,
+        rolling_radius_m: p.tire_radius_m - fz_nominal / p.tire_k_n_per_m / 3.0,
+        torque_constant_nm_per_a: p.motor.torque_constant_nm_per_a,
+        gear_ratio: p.gear_ratio,
+        max_current_a: p.motor.max_current_a,
+        steering_gear_ratio: p.steering.gear_ratio,
+        max_wheel_angle_rad: p.actuators.max_angle_rad,
+        rate_hz,
+    }
 }
 
 /// What a daemon run measured.
@@ -154,7 +197,11 @@ pub fn serve_until(
     let id = VehicleId::new(&cfg.vehicle_id).map_err(|e| anyhow!("--vehicle-id: {e}"))?;
     let step_config = cfg.step_config();
     let watchdog_s = cfg.watchdog_ms / 1000.0;
-    let (sim, vehicle_text, limits) = build_sim(&cfg.scenario, step_config, watchdog_s)?;
+    let Built {
+        sim,
+        params: params_reply,
+        limits,
+    } = build_sim(&cfg.scenario, step_config, watchdog_s)?;
     let period_ns = (1e9 / cfg.rate_hz).round() as u64;
     let end_tick = cfg.duration_s.map(|d| (d * cfg.rate_hz).round() as u64);
     let mut csv = match &cfg.csv {
@@ -285,7 +332,7 @@ pub fn serve_until(
             clock: cfg.clock,
             scenario: Mutex::new(scenario),
             build: Box::new(move |p: &Path| build_sim(p, step_config, watchdog_s)),
-            params: Mutex::new((vehicle_name(&vehicle_text), vehicle_text)),
+            params: Mutex::new(params_reply),
         };
         std::thread::Builder::new()
             .name("secv-srv".into())

@@ -27,6 +27,8 @@ pub enum Inbound {
         slot: u8,
         /// Tick answered (lockstep).
         answers: Option<u64>,
+        /// Ticks the daemon may run past `answers` before waiting for this controller again.
+        period_ticks: u32,
         /// The command.
         cmd: External,
     },
@@ -192,6 +194,7 @@ pub struct TickCore {
     queues: Queues,
     shared: Arc<Shared>,
     lockstep_member: [bool; MAX_CONTROLLERS],
+    /// Per lockstep controller: the tick up to which (exclusive) its answers let the daemon run.
     answered: [Option<u64>; MAX_CONTROLLERS],
     step_budget: u64,
     wake: Option<Thread>,
@@ -228,7 +231,12 @@ impl TickCore {
     pub fn drain_inbox(&mut self) {
         while let Some(msg) = self.queues.inbox.pop() {
             match msg {
-                Inbound::Command { slot, answers, cmd } => {
+                Inbound::Command {
+                    slot,
+                    answers,
+                    period_ticks,
+                    cmd,
+                } => {
                     let slot = slot as usize;
                     if let Some(change) = self.sim.accept(slot, &cmd) {
                         self.event(TickEvent::Watchdog {
@@ -237,7 +245,8 @@ impl TickCore {
                         });
                     }
                     if let (Some(k), Some(a)) = (answers, self.answered.get_mut(slot)) {
-                        *a = Some(a.map_or(k, |old| old.max(k)));
+                        let until = k + u64::from(period_ticks.max(1));
+                        *a = Some(a.map_or(until, |old| old.max(until)));
                     }
                 }
                 Inbound::Join { slot, lockstep } => {
@@ -273,7 +282,7 @@ impl TickCore {
     }
 
     /// Whether lockstep allows the next tick: a step budget, or every lockstep controller
-    /// (at least one) has answered the current tick.
+    /// (at least one) has answered a state recent enough for its period.
     pub fn lockstep_ready(&self) -> bool {
         if self.step_budget > 0 {
             return true;
@@ -283,7 +292,7 @@ impl TickCore {
         for s in 0..MAX_CONTROLLERS {
             if self.lockstep_member[s] {
                 members += 1;
-                if self.answered[s].is_none_or(|a| a < now) {
+                if self.answered[s].is_none_or(|until| until <= now) {
                     return false;
                 }
             }
