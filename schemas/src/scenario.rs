@@ -195,6 +195,10 @@ pub enum DlcStandard {
     /// ISO 3888-1 at full size (110 m, 3.5 m offset).
     #[serde(rename = "iso3888-1")]
     Iso3888_1,
+    /// The NATO AVTP 03-160 double lane change at full size (112.2 m), as Project Chrono lays
+    /// it out for its FED-alpha NATO test.
+    #[serde(rename = "nato-avtp-03-160")]
+    NatoAvtp03_160,
 }
 
 /// Steering modes of the eight-wheel-steer SECV.

@@ -66,6 +66,17 @@ fn layout(standard: DlcStandard) -> DlcLayout {
             offset_m: None,
             edge_gap_m: 1.0,
         },
+        // NATO AVTP 03-160 itself was not at hand. Project Chrono's FED-alpha NATO double lane
+        // change (demo_VEH_FEDA_DoubleLaneChange) lays out 15 / 28.6 / 25 / 28.6 / 15 m with
+        // lanes of 2.8, 3.0 and 2.8 m for a 2.28 m wide vehicle and the side lane's near edge 1 m
+        // beyond the entry lane's; the widths are those of 1.1·W + 0.25 and 1.2·W + 0.25 to
+        // within 0.05 m, which is how secv sizes them for other vehicles.
+        DlcStandard::NatoAvtp03_160 => DlcLayout {
+            sections_m: [15.0, 28.6, 25.0, 28.6, 15.0],
+            widths: [(1.1, 0.25, 0.0), (1.2, 0.25, 0.0), (1.1, 0.25, 0.0)],
+            offset_m: None,
+            edge_gap_m: 1.0,
+        },
         DlcStandard::Iso3888_1 => DlcLayout {
             sections_m: [15.0, 30.0, 25.0, 25.0, 15.0],
             widths: [(1.1, 0.25, 0.0), (1.2, 0.25, 0.0), (1.3, 0.25, 0.0)],

@@ -6,7 +6,11 @@
 //!    process subscribed to the state and answering every state with a wheels command: tick
 //!    lateness, overruns, and the round trip from a state leaving the tick to the answer arriving;
 //! 3. `zenoh`: a raw Zenoh ping-pong between two processes with a payload of a state's size
-//!    (the transport's floor for that round trip).
+//!    (the transport's floor for that round trip);
+//! 4. `lockstep`: the demanding scenario in lockstep with the TVC controller in another process
+//!    at 200 Hz: how much faster than real time the closed loop runs.
+//!
+//! The client of (2) is the shipped TVC controller answering every state.
 //!
 //! `secv-bench [--seconds 60] [--rt auto|on|off] [--port 17500]`
 
@@ -91,6 +95,9 @@ fn main() -> anyhow::Result<()> {
     let _ = ponger.kill();
     let _ = ponger.wait();
 
+    // 4. Lockstep with a controller in the loop.
+    let (lockstep_factor, lockstep_ticks) = lockstep(&me, port + 2)?;
+
     let late_bare = bare.0.over;
     let late_daemon = daemon.lateness.over;
     let p99_ratio = daemon.lateness.p99_ns as f64 / bare.0.p99_ns.max(1) as f64;
@@ -111,6 +118,15 @@ fn main() -> anyhow::Result<()> {
             "roundtrip_state_to_command_ns": pj(&daemon.roundtrip),
         },
         "raw_zenoh_ping_pong_ns": pj(&zenoh_rtt),
+        "lockstep_tvc_200hz": {
+            "ticks": lockstep_ticks,
+            "real_time_factor_including_connection": lockstep_factor,
+        },
+        "realtime_tvc_every_tick": {
+            "answers": daemon.roundtrip.count,
+            "answers_later_than_one_period": daemon.roundtrip.over,
+            "share_within_one_period": 1.0 - daemon.roundtrip.over as f64 / daemon.roundtrip.count.max(1) as f64,
+        },
         "targets": {
             "lateness_p99_ratio_daemon_over_bare": p99_ratio,
             "lateness_p99_within_1_5x": p99_ratio <= 1.5,
@@ -167,18 +183,48 @@ fn zenoh_config(connect: Option<&str>, listen: Option<&str>) -> anyhow::Result<z
     Ok(c)
 }
 
-/// The client process: answers every state it receives with a no-op wheels command.
+/// The client process: the shipped TVC controller answering every state (`--period 1`, real
+/// time) or every 5th in lockstep (`--lockstep`).
 fn client(args: &[String]) -> anyhow::Result<()> {
     let endpoint: String = arg(args, "--endpoint", "tcp/127.0.0.1:17500".to_string());
-    let mut cfg = secv_client::Config::new("bench-client");
+    let lockstep = args.iter().any(|a| a == "--lockstep");
+    let mut cfg = secv_client::Config::new("bench-tvc");
     cfg.connect = endpoint;
+    cfg.lockstep = lockstep;
+    cfg.period_ticks = arg(args, "--period", 1);
     let v = secv_client::Vehicle::connect(&cfg, "secv").map_err(|e| anyhow!("{e}"))?;
+    v.wait_for_server(Duration::from_secs(30)).map_err(|e| anyhow!("{e}"))?;
+    let summary = v.params().map_err(|e| anyhow!("{e}"))?.summary;
+    let mut tvc = secv_client::control::Tvc::new("bench-tvc", &summary);
     // Until the daemon goes quiet at the end of its run.
-    while let Ok(s) = v.recv_state(Duration::from_secs(3)) {
-        v.answer(s.tick).map_err(|e| anyhow!("{e}"))?;
-    }
+    secv_client::control::run(&v, &mut tvc, Duration::from_secs(3), |_| false).map_err(|e| anyhow!("{e}"))?;
     let _ = v.close();
     Ok(())
+}
+
+/// A lockstep run of the demanding scenario with TVC in another process at 200 Hz: how much
+/// faster than real time the closed loop runs.
+fn lockstep(me: &std::path::Path, port: u16) -> anyhow::Result<(f64, u64)> {
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let mut cfg = ServeConfig::defaults(secv_tests::scenarios_dir().join("sine-with-dwell-mu03.toml"));
+    cfg.listen = endpoint.clone();
+    cfg.clock = secv_schemas::wire::ClockMode::Lockstep;
+    cfg.rt = RtMode::Off;
+    cfg.duration_s = Some(9.5);
+    let mut child = Command::new(me)
+        .args(["client", "--endpoint", &endpoint, "--lockstep", "--period"])
+        .arg(secv_client::control::CONTROL_PERIOD_TICKS.to_string())
+        .stdout(Stdio::null())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .context("starting the lockstep client")?;
+    let stop = AtomicBool::new(false);
+    // The clock starts at the first tick taken, not while the client connects.
+    let started = Instant::now();
+    let summary = serve_until(&cfg, &stop)?;
+    let wall = started.elapsed().as_secs_f64();
+    let _ = child.wait();
+    Ok((summary.ticks as f64 / 1000.0 / wall, summary.ticks))
 }
 
 /// The pong process: sends every ping back.
