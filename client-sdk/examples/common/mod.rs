@@ -55,8 +55,13 @@ fn try_run(name: &str, args: &CommonArgs) -> Result<(), secv_client::Error> {
     eprintln!("{name}: waiting for the daemon on {} ...", args.connect);
     v.wait_for_server(Duration::from_secs(3600))?;
     let summary = v.params()?.summary;
-    let mut ctl = control::by_name(name, &summary).ok_or(secv_client::Error::Refused(format!("no controller {name}")))?;
-    eprintln!("{name}: running at {} Hz{}", summary.rate_hz / f64::from(control::CONTROL_PERIOD_TICKS), if args.lockstep { " in lockstep" } else { "" });
+    let mut ctl = control::by_name(name, &summary)
+        .ok_or(secv_client::Error::Refused(format!("no controller {name}")))?;
+    eprintln!(
+        "{name}: running at {} Hz{}",
+        summary.rate_hz / f64::from(control::CONTROL_PERIOD_TICKS),
+        if args.lockstep { " in lockstep" } else { "" }
+    );
     loop {
         // `run` returns when states stop coming (the daemon stopped or restarted); Zenoh
         // reconnects by itself, so wait for the daemon and carry on.

@@ -193,11 +193,13 @@ fn client(args: &[String]) -> anyhow::Result<()> {
     cfg.lockstep = lockstep;
     cfg.period_ticks = arg(args, "--period", 1);
     let v = secv_client::Vehicle::connect(&cfg, "secv").map_err(|e| anyhow!("{e}"))?;
-    v.wait_for_server(Duration::from_secs(30)).map_err(|e| anyhow!("{e}"))?;
+    v.wait_for_server(Duration::from_secs(30))
+        .map_err(|e| anyhow!("{e}"))?;
     let summary = v.params().map_err(|e| anyhow!("{e}"))?.summary;
     let mut tvc = secv_client::control::Tvc::new("bench-tvc", &summary);
     // Until the daemon goes quiet at the end of its run.
-    secv_client::control::run(&v, &mut tvc, Duration::from_secs(3), |_| false).map_err(|e| anyhow!("{e}"))?;
+    secv_client::control::run(&v, &mut tvc, Duration::from_secs(3), |_| false)
+        .map_err(|e| anyhow!("{e}"))?;
     let _ = v.close();
     Ok(())
 }
@@ -206,7 +208,8 @@ fn client(args: &[String]) -> anyhow::Result<()> {
 /// faster than real time the closed loop runs.
 fn lockstep(me: &std::path::Path, port: u16) -> anyhow::Result<(f64, u64)> {
     let endpoint = format!("tcp/127.0.0.1:{port}");
-    let mut cfg = ServeConfig::defaults(secv_tests::scenarios_dir().join("sine-with-dwell-mu03.toml"));
+    let mut cfg =
+        ServeConfig::defaults(secv_tests::scenarios_dir().join("sine-with-dwell-mu03.toml"));
     cfg.listen = endpoint.clone();
     cfg.clock = secv_schemas::wire::ClockMode::Lockstep;
     cfg.rt = RtMode::Off;
