@@ -215,3 +215,54 @@ fn a_dead_controller_is_caught_by_the_watchdog_and_a_restarted_one_takes_over() 
     drop(second);
     d.stop().unwrap();
 }
+
+#[test]
+fn a_controller_keeps_its_session_across_a_daemon_restart() {
+    let _rt = REALTIME.lock().unwrap_or_else(|p| p.into_inner());
+    let port = 17488;
+    let first = daemon("straight-2kmh.toml", ClockMode::Realtime, 30.0, port);
+    let endpoint = first.endpoint.clone();
+    let v = Vehicle::connect(&client("tvc", &endpoint, false), "secv").unwrap();
+    v.wait_for_server(Duration::from_secs(10)).unwrap();
+    let before = v.latest_state(Duration::from_secs(2)).unwrap();
+    assert!(before.tick > 0);
+    first.stop().unwrap();
+    // The daemon is gone: no state comes.
+    std::thread::sleep(Duration::from_millis(300));
+    while v.try_state().unwrap().is_some() {}
+    assert!(
+        v.recv_state(Duration::from_millis(500)).is_err(),
+        "states after the daemon stopped"
+    );
+    // A new daemon on the same endpoint: the same session finds it again, states flow from tick
+    // 0 on, and the controller's commands act.
+    let second = daemon("straight-2kmh.toml", ClockMode::Realtime, 30.0, port);
+    v.wait_for_server(Duration::from_secs(10)).unwrap();
+    let s = v.latest_state(Duration::from_secs(5)).unwrap();
+    assert!(
+        s.tick < before.tick + 5000,
+        "not the new daemon's state (tick {})",
+        s.tick
+    );
+    let cmd = WheelCmd {
+        drive: secv_schemas::wire::WheelDrive::CurrentA(
+            1.25,
+            secv_schemas::wire::Combine::Override,
+        ),
+        steer_rad: None,
+    };
+    let deadline = Instant::now() + Duration::from_secs(3);
+    loop {
+        v.send_wheels([cmd; WHEELS], None).unwrap();
+        let s = v.latest_state(Duration::from_secs(1)).unwrap();
+        if s.wheels[0].current_a == 1.25 {
+            break;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the controller's commands do not reach the new daemon"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    second.stop().unwrap();
+}
