@@ -123,33 +123,91 @@ impl Histogram {
     }
 }
 
-/// A bare absolute-deadline loop doing no work, for the machine's floor: `ticks` periods of
-/// `period_ns`, lateness recorded as the daemon's loop records it.
-pub fn bare_loop(period_ns: u64, ticks: u64, spin_ns: u64) -> Percentiles {
-    let h = Histogram::new(period_ns);
-    let t0 = now_ns() + period_ns;
-    let mut slot = 0u64;
-    let mut done = 0u64;
-    while done < ticks {
-        let deadline = t0 + slot * period_ns;
-        sleep_until_ns(deadline, spin_ns);
-        let now = now_ns();
-        h.record(now - deadline);
-        done += 1;
-        slot = next_slot(t0, period_ns, slot, now_ns());
-    }
-    h.percentiles()
+/// The tick schedule: tick k is due at `t0 + k·period` (absolute, so it never drifts).
+///
+/// A tick that starts more than a period late is an overrun. After one, the ticks that fell
+/// behind are not run back to back: each starts at least half a period after the one before, so
+/// the loop catches up at no more than twice its rate and sim time rejoins wall time within a
+/// few periods of a stall. A backlog beyond `max_backlog` ticks (a stall of more than 100 ms at
+/// 1 kHz: the machine was suspended, say) is not worth catching up: those slots are skipped and
+/// counted, and the schedule resumes from now.
+#[derive(Debug, Clone, Copy)]
+pub struct Schedule {
+    t0_ns: u64,
+    period_ns: u64,
+    next: u64,
+    last_start_ns: u64,
+    max_backlog: u64,
 }
 
-/// The slot after `slot`, or, when its deadline has already passed at `now`, the first slot
-/// still ahead: an overrun skips slots instead of bursting catch-up ticks.
-pub fn next_slot(t0: u64, period_ns: u64, slot: u64, now: u64) -> u64 {
-    let next = slot + 1;
-    if t0 + next * period_ns >= now {
-        next
-    } else {
-        (now - t0) / period_ns + 1
+/// What [`Schedule::wait`] found when the tick started.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Start {
+    /// How late against the tick's own deadline, ns.
+    pub late_ns: u64,
+    /// Whether that was more than a period.
+    pub overrun: bool,
+    /// Slots given up before this tick because the backlog was too long.
+    pub skipped: u64,
+}
+
+impl Schedule {
+    /// A schedule whose first tick is due one period from now.
+    pub fn new(period_ns: u64) -> Self {
+        Self::starting_at(now_ns() + period_ns, period_ns)
     }
+
+    /// A schedule whose first tick is due at `t0_ns`.
+    pub fn starting_at(t0_ns: u64, period_ns: u64) -> Self {
+        Schedule {
+            t0_ns,
+            period_ns,
+            next: 0,
+            last_start_ns: 0,
+            max_backlog: 100,
+        }
+    }
+
+    /// When the next tick may start, given the time now: its deadline, or half a period after
+    /// the last start when catching up; first dropping a backlog beyond `max_backlog`.
+    pub fn plan(&mut self, now: u64) -> (u64, u64) {
+        let mut skipped = 0;
+        let due = self.t0_ns + self.next * self.period_ns;
+        if now > due + self.max_backlog * self.period_ns {
+            let resume = (now - self.t0_ns) / self.period_ns + 1;
+            skipped = resume - self.next;
+            self.next = resume;
+        }
+        let due = self.t0_ns + self.next * self.period_ns;
+        (due.max(self.last_start_ns + self.period_ns / 2), skipped)
+    }
+
+    /// Sleeps until the next tick may start and accounts for it.
+    pub fn wait(&mut self, spin_ns: u64) -> Start {
+        let (start, skipped) = self.plan(now_ns());
+        sleep_until_ns(start, spin_ns);
+        let now = now_ns();
+        let due = self.t0_ns + self.next * self.period_ns;
+        self.last_start_ns = now;
+        self.next += 1;
+        let late_ns = now.saturating_sub(due);
+        Start {
+            late_ns,
+            overrun: late_ns > self.period_ns,
+            skipped,
+        }
+    }
+}
+
+/// A bare absolute-deadline loop doing no work, on the daemon's [`Schedule`], for the machine's
+/// floor: `ticks` periods of `period_ns`, lateness recorded as the daemon's loop records it.
+pub fn bare_loop(period_ns: u64, ticks: u64, spin_ns: u64) -> Percentiles {
+    let h = Histogram::new(period_ns);
+    let mut schedule = Schedule::new(period_ns);
+    for _ in 0..ticks {
+        h.record(schedule.wait(spin_ns).late_ns);
+    }
+    h.percentiles()
 }
 
 #[cfg(test)]
@@ -172,9 +230,27 @@ mod tests {
     }
 
     #[test]
-    fn late_ticks_skip_slots_instead_of_bursting() {
-        assert_eq!(next_slot(0, 1000, 5, 5_500), 6);
-        assert_eq!(next_slot(0, 1000, 5, 6_000), 6);
-        assert_eq!(next_slot(0, 1000, 5, 9_300), 10);
+    fn late_ticks_catch_up_at_half_a_period_and_long_stalls_resync() {
+        let p = 1_000_000;
+        let mut s = Schedule::starting_at(10 * p, p);
+        // On time: each tick at its deadline.
+        assert_eq!(s.plan(0), (10 * p, 0));
+        s.last_start_ns = 10 * p;
+        s.next = 1;
+        // A 3.2 ms stall: the next tick (due at 11 ms) starts now, then every half period.
+        s.last_start_ns = 10 * p;
+        assert_eq!(s.plan(14_200_000).0, 11 * p);
+        s.last_start_ns = 14_200_000;
+        s.next = 2;
+        assert_eq!(s.plan(14_250_000).0, 14_700_000);
+        // Caught up: back on the deadlines.
+        s.last_start_ns = 20 * p;
+        s.next = 21;
+        assert_eq!(s.plan(20_100_000).0, 31 * p);
+        // A 500 ms stall: the backlog is dropped, counted, and the schedule resumes from now.
+        let (start, skipped) = s.plan(600 * p + 300_000);
+        // Slot 591 (due at t0 + 591 ms = 601 ms) is the first still ahead of 600.3 ms.
+        assert_eq!(skipped, 591 - 21);
+        assert_eq!(start, 601 * p);
     }
 }

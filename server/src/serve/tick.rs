@@ -357,27 +357,24 @@ impl TickCore {
         }
     }
 
-    /// The real-time loop: tick k starts at `t0 + k·period` on absolute deadlines. A tick that
-    /// starts more than a period late is an overrun: counted, and the schedule moves on to the
-    /// next slot still ahead instead of bursting catch-up ticks.
+    /// The real-time loop: tick k is due at `t0 + k·period` on absolute deadlines (see
+    /// [`clock::Schedule`]: an overrun is counted, the ticks behind catch up at most at twice the
+    /// rate, never back to back, and a backlog of more than 100 ticks is skipped and counted).
     pub fn run_realtime(&mut self, period_ns: u64, spin_ns: u64) {
-        let t0 = clock::now_ns() + period_ns;
-        let mut slot = 0u64;
+        let mut schedule = clock::Schedule::new(period_ns);
         while !self.finished() {
-            let deadline = t0 + slot * period_ns;
-            clock::sleep_until_ns(deadline, spin_ns);
-            let late = clock::now_ns().saturating_sub(deadline);
-            self.shared.lateness.record(late);
-            if late > period_ns {
+            let start = schedule.wait(spin_ns);
+            self.shared.lateness.record(start.late_ns);
+            if start.overrun {
                 self.shared.overruns.fetch_add(1, Ordering::Relaxed);
+            }
+            if start.skipped > 0 {
+                self.shared
+                    .skipped
+                    .fetch_add(start.skipped, Ordering::Relaxed);
             }
             self.drain_inbox();
             self.step();
-            let next = clock::next_slot(t0, period_ns, slot, clock::now_ns());
-            self.shared
-                .skipped
-                .fetch_add(next - slot - 1, Ordering::Relaxed);
-            slot = next;
         }
         self.shared.finished.store(true, Ordering::SeqCst);
     }
