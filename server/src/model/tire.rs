@@ -48,58 +48,27 @@ pub enum TireModel {
 }
 
 impl TireModel {
-    /// Forces for a slip ratio (positive when driving), the tangent of the slip angle (positive
-    /// when the tire is pushed to its left, so that positive slip gives positive Fy), a load and a
-    /// road friction.
+    /// Forces for a slip ratio (positive when driving), a slip angle (positive when the tire is
+    /// pushed to its left, so that positive slip gives positive Fy), a load and a road friction.
     ///
     /// Combined slip: each slip is normalised by the slip at which its pure curve peaks; the pure
     /// curves are read at the length of the normalised slip vector and the result is shared
     /// between x and y in the vector's direction. Both forces thus saturate together, on a friction
     /// ellipse, as a tire does.
-    ///
-    /// `slip_angle_rad` is `atan(tan_slip_angle)`, which the caller has already computed.
-    pub fn forces(
-        &self,
-        slip_ratio: f64,
-        tan_slip_angle: f64,
-        slip_angle_rad: f64,
-        fz_n: f64,
-        mu: f64,
-    ) -> TireForces {
+    pub fn forces(&self, slip_ratio: f64, slip_angle_rad: f64, fz_n: f64, mu: f64) -> TireForces {
         if fz_n <= 0.0 {
             return TireForces::default();
         }
-        if let TireModel::MagicFormula(m) = self {
-            return m.forces(slip_ratio, tan_slip_angle, slip_angle_rad, fz_n, mu);
+        match self {
+            TireModel::MagicFormula(m) => m.forces(slip_ratio, slip_angle_rad, fz_n, mu),
+            TireModel::Table(t) => t.forces(slip_ratio, slip_angle_rad, fz_n, mu),
         }
-        let (kp, ap) = self.peak_slips(fz_n, mu);
-        let sx = slip_ratio / kp;
-        let sy = tan_slip_angle / ap;
-        // The slips are bounded by the tread-deflection clamps: no overflow to guard
-        // against, so a plain square root instead of the slower `hypot`.
-        let s = (sx * sx + sy * sy).sqrt();
-        let (fx_n, fy_n) = if s < 1e-12 {
-            (0.0, 0.0)
-        } else {
-            let fx0 = self.pure_x(s * kp, fz_n, mu);
-            let fy0 = self.pure_y((s * ap).atan(), fz_n, mu);
-            (fx0 * sx / s, fy0 * sy / s)
-        };
-        let mz_nm = self.aligning_nm(slip_angle_rad, fz_n, mu, fy_n);
-        TireForces { fx_n, fy_n, mz_nm }
     }
 
     /// Small-slip stiffnesses at a load: (dFx/dκ in N, dFy/dα in N/rad).
     pub fn stiffnesses(&self, fz_n: f64, mu: f64) -> (f64, f64) {
         let h = 1e-5;
         (self.pure_x(h, fz_n, mu) / h, self.pure_y(h, fz_n, mu) / h)
-    }
-
-    fn peak_slips(&self, fz_n: f64, mu: f64) -> (f64, f64) {
-        match self {
-            TireModel::MagicFormula(m) => m.peak_slips(fz_n, mu),
-            TireModel::Table(t) => (t.peak_slip_ratio, t.peak_slip_angle_rad.tan()),
-        }
     }
 
     fn pure_x(&self, kappa: f64, fz_n: f64, mu: f64) -> f64 {
@@ -115,16 +84,6 @@ impl TireModel {
             TireModel::Table(t) => {
                 t.lookup(&t.fy, alpha_rad.to_degrees(), fz_n) * mu / t.measured_mu
             }
-        }
-    }
-
-    fn aligning_nm(&self, alpha_rad: f64, fz_n: f64, mu: f64, fy_n: f64) -> f64 {
-        match self {
-            TireModel::MagicFormula(m) => -m.trail_m(alpha_rad) * fy_n,
-            TireModel::Table(t) => match &t.mz {
-                Some(tab) => t.lookup(tab, alpha_rad.to_degrees(), fz_n) * mu / t.measured_mu,
-                None => 0.0,
-            },
         }
     }
 }
@@ -184,49 +143,32 @@ impl MagicFormula {
     /// Combined-slip forces (see [`TireModel::forces`]), with each load-dependent coefficient
     /// computed once: the step's budget is a few hundred nanoseconds for eight tires, and the
     /// transcendental functions are most of it (six `atan`, two `sin`, one `tan` per tire).
-    fn forces(
-        &self,
-        slip_ratio: f64,
-        tan_slip_angle: f64,
-        slip_angle_rad: f64,
-        fz_n: f64,
-        mu: f64,
-    ) -> TireForces {
+    fn forces(&self, slip_ratio: f64, slip_angle_rad: f64, fz_n: f64, mu: f64) -> TireForces {
         let mu_c = mu.max(1e-3);
         let d1 = self.peak_n(fz_n, 1.0);
         let b_y = self.cornering_stiffness_n_per_rad(fz_n) / (self.c.shape_y * d1);
         let b_x = self.c.slip_stiffness_per_load * fz_n / (self.c.shape_x * d1);
+        // Peak slip ratio and peak slip angle (rad). The lateral slip is normalised as an angle
+        // here: at the slips where the normalisation matters (near the peak, a few degrees)
+        // angle and tangent differ by well under 1 %, and the angle saves a `tan` and an `atan`
+        // per tire per step.
         let kp = self.bx_peak_x * mu_c / b_x;
-        let ap = (self.bx_peak_y * mu_c / b_y).tan();
+        let ap = self.bx_peak_y * mu_c / b_y;
         let sx = slip_ratio / kp;
-        let sy = tan_slip_angle / ap;
+        let sy = slip_angle_rad / ap;
         let s = (sx * sx + sy * sy).sqrt();
         let d = self.peak_n(fz_n, mu);
         let (fx_n, fy_n) = if s < 1e-12 {
             (0.0, 0.0)
         } else {
-            // B·κ at κ = s·kp is s·bx_peak_x: the longitudinal argument needs no B.
+            // B·κ at κ = s·kp is s·bx_peak_x, and B·α at α = s·ap is s·bx_peak_y: neither
+            // argument needs B itself.
             let fx0 = mf(s * self.bx_peak_x, self.c.shape_x, d, self.c.curvature_x);
-            let fy0 = mf(
-                b_y / mu_c * (s * ap).atan(),
-                self.c.shape_y,
-                d,
-                self.c.curvature_y,
-            );
+            let fy0 = mf(s * self.bx_peak_y, self.c.shape_y, d, self.c.curvature_y);
             (fx0 * sx / s, fy0 * sy / s)
         };
         let mz_nm = -self.trail_m(slip_angle_rad) * fy_n;
         TireForces { fx_n, fy_n, mz_nm }
-    }
-
-    /// Slip ratio and tangent of slip angle at the peaks of the pure curves. The peak value scales
-    /// with mu while the stiffness does not, so B goes as 1/mu and the peak slips as mu.
-    fn peak_slips(&self, fz_n: f64, mu: f64) -> (f64, f64) {
-        let mu = mu.max(1e-3);
-        (
-            self.bx_peak_x * mu / self.b_x(fz_n),
-            (self.bx_peak_y * mu / self.b_y(fz_n)).tan(),
-        )
     }
 
     fn pure_x(&self, kappa: f64, fz_n: f64, mu: f64) -> f64 {
@@ -256,7 +198,13 @@ impl MagicFormula {
 }
 
 fn mf(bx: f64, c: f64, d: f64, e: f64) -> f64 {
-    d * (c * (bx - e * (bx - bx.atan())).atan()).sin()
+    // With E = 0 (the longitudinal curve of the shipped tire) the inner arctangent drops out.
+    let u = if e == 0.0 {
+        bx
+    } else {
+        bx - e * (bx - bx.atan())
+    };
+    d * (c * u.atan()).sin()
 }
 
 /// The `B·x` at which the Magic Formula peaks: where `B·x − E·(B·x − atan(B·x)) = tan(π/(2C))`.
@@ -315,6 +263,29 @@ impl TableTire {
             peak_slip_ratio,
             peak_slip_angle_rad,
         }
+    }
+
+    /// Combined-slip forces (see [`TireModel::forces`]) from the tables.
+    fn forces(&self, slip_ratio: f64, slip_angle_rad: f64, fz_n: f64, mu: f64) -> TireForces {
+        let scale = mu / self.measured_mu;
+        let sx = slip_ratio / self.peak_slip_ratio;
+        let sy = slip_angle_rad / self.peak_slip_angle_rad;
+        // The slips are bounded by the tread-deflection clamps: no overflow to guard against,
+        // so a plain square root instead of the slower `hypot`.
+        let s = (sx * sx + sy * sy).sqrt();
+        let (fx_n, fy_n) = if s < 1e-12 {
+            (0.0, 0.0)
+        } else {
+            let fx0 = self.lookup(&self.fx, s * self.peak_slip_ratio, fz_n) * scale;
+            let fy0 =
+                self.lookup(&self.fy, (s * self.peak_slip_angle_rad).to_degrees(), fz_n) * scale;
+            (fx0 * sx / s, fy0 * sy / s)
+        };
+        let mz_nm = match &self.mz {
+            Some(tab) => self.lookup(tab, slip_angle_rad.to_degrees(), fz_n) * scale,
+            None => 0.0,
+        };
+        TireForces { fx_n, fy_n, mz_nm }
     }
 
     /// Bilinear in slip and load; slip beyond the table holds its edge; loads outside it scale the

@@ -350,7 +350,7 @@ impl Vehicle {
             let kappa = (ux + tau * (ux - ux_old) / h) / sig_x;
             let tan_alpha = (uy + tau * (uy - uy_old) / h) / sig_y;
             let alpha = tan_alpha.atan();
-            let tf = p.tire.forces(kappa, tan_alpha, alpha, fz, self.mu);
+            let tf = p.tire.forces(kappa, alpha, fz, self.mu);
 
             // Motor and wheel spin.
             let motor_speed = s.spin_radps[w] * p.gear_ratio;
