@@ -325,7 +325,7 @@ impl Schedule {
         }
     }
 
-    fn gain(&mut self, v: f64, design: impl Fn(f64) -> Lqr) -> nalgebra::RowVector2<f64> {
+    fn gain(&mut self, v: f64, design: impl FnOnce(f64) -> Lqr) -> nalgebra::RowVector2<f64> {
         let i = (v / self.step_mps).round().max(1.0) as usize;
         if self.gains.len() <= i {
             self.gains.resize(i + 1, None);
@@ -369,6 +369,15 @@ impl LqrYaw {
             1.0 / self.summary.rate_hz,
         )
     }
+
+    /// The gain at speed `v`, designed once per 0.1 m/s and kept.
+    fn scheduled_gain(&mut self, v: f64) -> nalgebra::RowVector2<f64> {
+        // The schedule is taken out while the design borrows the controller (no clone per tick).
+        let mut schedule = std::mem::replace(&mut self.schedule, Schedule::new());
+        let k = schedule.gain(v, |v| self.design(v));
+        self.schedule = schedule;
+        k
+    }
 }
 
 impl Controller for LqrYaw {
@@ -385,8 +394,7 @@ impl Controller for LqrYaw {
         let target = self.model.steady_state(v, &[d[0], d[1], 0.0, 0.0]);
         let r_ref = self.model.reference_yaw_rate(v, [d[0], d[1]]);
         let x = Vector2::new(side_slip(s) - target[0], s.rate_radps[2] - r_ref);
-        let this = self.clone();
-        let k = self.schedule.gain(v, |v| this.design(v));
+        let k = self.scheduled_gain(v);
         let m = -(k * x)[0];
         Command {
             wheels: Some(moment_to_currents(&self.summary, m)),
@@ -429,6 +437,15 @@ impl ArsLqr {
             1.0 / self.summary.rate_hz,
         )
     }
+
+    /// The gain at speed `v`, designed once per 0.1 m/s and kept.
+    fn scheduled_gain(&mut self, v: f64) -> nalgebra::RowVector2<f64> {
+        // The schedule is taken out while the design borrows the controller (no clone per tick).
+        let mut schedule = std::mem::replace(&mut self.schedule, Schedule::new());
+        let k = schedule.gain(v, |v| self.design(v));
+        self.schedule = schedule;
+        k
+    }
 }
 
 impl Controller for ArsLqr {
@@ -446,8 +463,7 @@ impl Controller for ArsLqr {
         let d = axle_angles(s);
         let r_ref = self.model.reference_yaw_rate(v, [d[0], d[1]]);
         let x = Vector2::new(side_slip(s), s.rate_radps[2] - r_ref);
-        let this = self.clone();
-        let k = self.schedule.gain(v, |v| this.design(v));
+        let k = self.scheduled_gain(v);
         Command {
             wheels: Some(rear_steer(&self.summary, -(k * x)[0])),
         }

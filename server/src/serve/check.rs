@@ -81,17 +81,6 @@ pub fn mode_of(m: WireSteeringMode) -> SteeringMode {
     }
 }
 
-/// The wire mode of a steering mode.
-pub fn wire_mode(m: SteeringMode) -> WireSteeringMode {
-    match m {
-        SteeringMode::FrontTwoAxle => WireSteeringMode::FrontTwoAxle,
-        SteeringMode::AllWheelCounter => WireSteeringMode::AllWheelCounter,
-        SteeringMode::Crab => WireSteeringMode::Crab,
-        SteeringMode::FixedThirdAxle => WireSteeringMode::FixedThirdAxle,
-        SteeringMode::FourthAxle => WireSteeringMode::FourthAxle,
-    }
-}
-
 /// A checked command: who sent it, which tick it answers, what to apply.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Checked {

@@ -90,7 +90,7 @@ pub struct Front {
     /// Command limits (updated when a scenario with another vehicle is loaded).
     pub limits: Mutex<Limits>,
     /// Events from callbacks.
-    pub events: Mutex<EventSender>,
+    pub events: EventSender,
     /// The tick thread, to wake in lockstep.
     pub tick_thread: Mutex<Option<std::thread::Thread>>,
 }
@@ -154,11 +154,7 @@ impl Front {
             return;
         };
         let send = |k: EventKind| {
-            let _ = self
-                .events
-                .lock()
-                .unwrap_or_else(|p| p.into_inner())
-                .send(k);
+            let _ = self.events.send(k);
         };
         if put {
             match self.registry.slot(&name) {
@@ -480,14 +476,11 @@ pub fn declare_services(
         Service::Scenario,
         Service::Step,
     ] {
-        let tx = Mutex::new(tx.clone());
+        let tx = tx.clone();
         let q = session
             .declare_queryable(id.srv(s))
             .callback(move |query| {
-                let _ = tx
-                    .lock()
-                    .unwrap_or_else(|p| p.into_inner())
-                    .send((s, query));
+                let _ = tx.send((s, query));
             })
             .wait()
             .map_err(zerr)?;

@@ -230,7 +230,7 @@ pub fn serve_until(
         shared: shared.clone(),
         registry: Registry::new(),
         limits: Mutex::new(limits),
-        events: Mutex::new(events_tx.clone()),
+        events: events_tx.clone(),
         tick_thread: Mutex::new(None),
     });
     let (srv_tx, srv_rx) = mpsc::channel();

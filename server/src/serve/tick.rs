@@ -329,21 +329,27 @@ impl TickCore {
         };
         self.shared.watchdog.store(wd, Ordering::Relaxed);
         self.shared.tick.store(tick, Ordering::Relaxed);
-        self.publish();
+        // One state message per tick, copied into both rings.
+        let msg = self.sim.state_msg();
         if let Some(r) = &self.queues.record
-            && r.push(self.sim.state_msg()).is_err()
+            && r.push(msg).is_err()
         {
             self.shared.record_dropped.fetch_add(1, Ordering::Relaxed);
         }
+        self.publish_msg(msg);
     }
 
     /// Pushes the current state to the publisher (again, when called while waiting in lockstep).
     pub fn publish(&self) {
-        let tick = self.sim.tick();
+        self.publish_msg(self.sim.state_msg());
+    }
+
+    fn publish_msg(&self, msg: StateMsg) {
+        let tick = msg.tick;
         let i = (tick % STAMPS as u64) as usize;
         self.shared.state_stamp_ns[i].store(clock::now_ns(), Ordering::Relaxed);
         self.shared.state_stamp_tick[i].store(tick, Ordering::Release);
-        if self.queues.states.push(self.sim.state_msg()).is_err() {
+        if self.queues.states.push(msg).is_err() {
             self.shared.state_dropped.fetch_add(1, Ordering::Relaxed);
         }
         if let Some(t) = &self.wake {
