@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Installs what secv needs on a fresh machine, and nothing by hand: the Rust toolchain's
 # components used by CI (rustfmt, clippy), the font the validation plots are drawn with
-# (Debian's fonts-dejavu-core), and the crates of Cargo.lock. Safe to run again.
+# (Debian's fonts-dejavu-core), the Rerun viewer and command line of the same version as the
+# rerun crate (pip's rerun-sdk==0.36.3: `rerun rrd verify` checks recordings in the tests, and
+# `rerun FILE.rrd` opens them), and the crates of Cargo.lock. Safe to run again.
 set -euo pipefail
 if ! command -v cargo >/dev/null 2>&1; then
   echo "ops/setup.sh: cargo is not installed; install the Rust toolchain (rustup) first" >&2
@@ -20,4 +22,16 @@ if [ ! -f "$font" ] && [ -z "${SECV_FONT:-}" ]; then
     echo "ops/setup.sh: no $font and no apt-get; set SECV_FONT to a TrueType font for the plots" >&2
   fi
 fi
+rerun_version=0.36.3
+if ! rerun --version 2>/dev/null | grep -q "rerun-cli $rerun_version "; then
+  if command -v python3 >/dev/null 2>&1; then
+    python3 -m pip install -q --disable-pip-version-check "rerun-sdk==$rerun_version" \
+      || echo "ops/setup.sh: pip install rerun-sdk==$rerun_version failed; the recording tests need it" >&2
+    command -v pyenv >/dev/null 2>&1 && pyenv rehash || true
+  else
+    echo "ops/setup.sh: no python3; install rerun-sdk==$rerun_version for the viewer and the recording tests" >&2
+  fi
+fi
+# The viewer's usage statistics stay off on machines that run the tests.
+rerun analytics disable >/dev/null 2>&1 || true
 cargo fetch --locked

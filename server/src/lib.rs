@@ -8,6 +8,7 @@ pub mod check;
 pub mod csv;
 pub mod model;
 pub mod plot;
+pub mod record;
 pub mod serve;
 pub mod sim;
 pub mod validate;

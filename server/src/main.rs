@@ -1,12 +1,12 @@
 //! The `secv-server` command line of CONTRACT.md.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use anyhow::Context;
 use clap::{Parser, Subcommand};
 use secv_schemas::vehicle::VehicleFile;
+use secv_schemas::wire::{EventKind, EventMsg};
+use secv_server::record::{Extra, RecordConfig, Recorded, Recorder, World};
 use secv_server::serve::rt::RtMode;
 use secv_server::serve::{ServeConfig, serve as serve_daemon};
 use secv_server::sim::{Sim, StepConfig, params_of};
@@ -30,6 +30,12 @@ enum Command {
         /// Write one CSV row per tick here.
         #[arg(long)]
         csv: Option<PathBuf>,
+        /// Record the run to a Rerun file (open it with the viewer of rerun-sdk 0.36.3).
+        #[arg(long)]
+        record: Option<PathBuf>,
+        /// Stream the run to a running Rerun viewer (rerun+http://HOST:PORT/proxy).
+        #[arg(long)]
+        rerun_connect: Option<String>,
     },
     /// Run a scenario and write a validation report against the seed and a measured log.
     Validate {
@@ -72,9 +78,13 @@ struct ServeArgs {
     /// Zenoh configuration file (JSON5); `--listen` still applies.
     #[arg(long)]
     zenoh_config: Option<PathBuf>,
-    /// Record the run to a Rerun file.
+    /// Record the run to a Rerun file (open it with the viewer of rerun-sdk 0.36.3).
     #[arg(long)]
     record: Option<PathBuf>,
+    /// Stream the run to a running Rerun viewer (rerun+http://HOST:PORT/proxy), as well as to
+    /// `--record` when both are given.
+    #[arg(long)]
+    rerun_connect: Option<String>,
     /// Write one CSV row per tick here.
     #[arg(long)]
     csv: Option<PathBuf>,
@@ -124,7 +134,19 @@ fn main() -> ExitCode {
         }
     };
     let result = match cli.command {
-        Some(Command::Run { scenario, csv }) => run(&scenario, csv.as_deref()),
+        Some(Command::Run {
+            scenario,
+            csv,
+            record,
+            rerun_connect,
+        }) => run(
+            &scenario,
+            &RecordConfig {
+                csv,
+                rrd: record,
+                rerun_connect,
+            },
+        ),
         Some(Command::Validate {
             scenario,
             measured,
@@ -142,8 +164,9 @@ fn main() -> ExitCode {
             rt: RtMode::Auto,
             listen: "tcp/127.0.0.1:7447".into(),
             zenoh_config: None,
-            record: None,
-            csv: Some(PathBuf::from("secv.csv")),
+            record: Some(PathBuf::from("secv.rrd")),
+            rerun_connect: None,
+            csv: None,
             duration_s: None,
             watchdog_ms: 100.0,
             spin_us: 0,
@@ -159,12 +182,6 @@ fn main() -> ExitCode {
 }
 
 fn serve(a: ServeArgs) -> anyhow::Result<ExitCode> {
-    if let Some(r) = &a.record {
-        anyhow::bail!(
-            "--record {}: Rerun recording is not built yet; use --csv",
-            r.display()
-        );
-    }
     let cfg = ServeConfig {
         scenario: a.scenario,
         vehicle_id: a.vehicle_id,
@@ -176,7 +193,11 @@ fn serve(a: ServeArgs) -> anyhow::Result<ExitCode> {
         rt: a.rt,
         listen: a.listen,
         zenoh_config: a.zenoh_config,
-        csv: a.csv,
+        record: RecordConfig {
+            csv: a.csv,
+            rrd: a.record,
+            rerun_connect: a.rerun_connect,
+        },
         duration_s: a.duration_s,
         watchdog_ms: a.watchdog_ms,
         spin_us: a.spin_us,
@@ -185,30 +206,56 @@ fn serve(a: ServeArgs) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-fn run(scenario: &Path, csv: Option<&Path>) -> anyhow::Result<ExitCode> {
+fn run(scenario: &Path, record: &RecordConfig) -> anyhow::Result<ExitCode> {
     let mut sim = Sim::load(scenario, StepConfig::SECV_1KHZ)?;
-    let mut out = match csv {
-        Some(p) => {
-            let f = std::fs::File::create(p)
-                .with_context(|| format!("{}: cannot create", p.display()))?;
-            let mut w = std::io::BufWriter::new(f);
-            writeln!(w, "{}", secv_server::csv::header())?;
-            Some(w)
-        }
-        None => None,
+    let mut out = if record.any() {
+        let world = World::of(&sim, scenario);
+        Some(Recorder::create(
+            record,
+            &world,
+            &format!("secv run {}", scenario.display()),
+        )?)
+    } else {
+        None
     };
     let started = std::time::Instant::now();
     let ticks = sim.duration_ticks();
     let mut distance_m = 0.0;
+    let event = |tick: u64, kind: EventKind| {
+        Extra::Event(EventMsg {
+            schema: secv_schemas::SCHEMA_VERSION,
+            tick,
+            kind,
+        })
+    };
+    if let Some(r) = out.as_mut() {
+        r.extra(&event(
+            0,
+            EventKind::ScenarioStart {
+                scenario: scenario.display().to_string(),
+            },
+        ))?;
+    }
     for _ in 0..ticks {
-        sim.step();
+        let ev = sim.step();
         distance_m += sim.vehicle().speed_mps() * sim.config().dt_s();
-        if let Some(w) = out.as_mut() {
-            secv_server::csv::write_row(w, &sim.state_msg())?;
+        if let Some(r) = out.as_mut() {
+            let tick = sim.tick();
+            for cone in ev.cones_hit.iter().flatten() {
+                r.extra(&event(tick, EventKind::ConeHit { cone: *cone }))?;
+            }
+            if ev.scenario_end {
+                r.extra(&event(tick, EventKind::ScenarioEnd))?;
+            }
+            r.push(&Recorded {
+                state: sim.state_msg(),
+                late_ns: 0,
+                overruns: 0,
+            })?;
         }
     }
-    if let Some(mut w) = out {
-        w.flush()?;
+    if let Some(r) = out {
+        r.finish()?;
     }
     let wall = started.elapsed().as_secs_f64();
     let health = sim.vehicle().health();

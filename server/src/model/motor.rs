@@ -107,8 +107,8 @@ impl DcMotor {
 #[derive(Debug, Clone)]
 pub struct MotorTable {
     motor: DcMotor,
-    currents_a: Vec<f64>,
-    speeds_radps: Vec<f64>,
+    currents: Axis,
+    speeds: Axis,
     torques_nm: Vec<f64>,
 }
 
@@ -116,38 +116,35 @@ impl MotorTable {
     /// Tabulates the motor's torque for commands from −max to +max current and speeds from −2 to
     /// +2 times the no-load speed, with the voltage limit folded in.
     pub fn generate(motor: &DcMotor, current_points: usize, speed_points: usize) -> Self {
-        let lin = |lo: f64, hi: f64, n: usize| -> Vec<f64> {
-            (0..n)
-                .map(|i| lo + (hi - lo) * i as f64 / (n - 1) as f64)
-                .collect()
-        };
-        let currents_a = lin(
+        let currents = Axis::new(
             -motor.max_current_a,
             motor.max_current_a,
             current_points.max(2),
         );
         let w = 2.0 * motor.no_load_speed_radps;
-        let speeds_radps = lin(-w, w, speed_points.max(2));
-        let mut torques_nm = Vec::with_capacity(currents_a.len() * speeds_radps.len());
-        for &i in &currents_a {
-            for &s in &speeds_radps {
+        let speeds = Axis::new(-w, w, speed_points.max(2));
+        let mut torques_nm = Vec::with_capacity(currents.n * speeds.n);
+        for r in 0..currents.n {
+            for c in 0..speeds.n {
+                let (i, s) = (currents.at(r), speeds.at(c));
                 torques_nm.push(motor.torque_constant_nm_per_a * motor.current_a(i, s));
             }
         }
         MotorTable {
             motor: *motor,
-            currents_a,
-            speeds_radps,
+            currents,
+            speeds,
             torques_nm,
         }
     }
 
     /// Torque for a command at a speed, interpolated; commands and speeds beyond the table are
     /// held at its edge.
+    #[inline]
     pub fn torque_nm(&self, command_a: f64, speed_radps: f64) -> f64 {
-        let (i, fi) = bracket(&self.currents_a, command_a);
-        let (j, fj) = bracket(&self.speeds_radps, speed_radps);
-        let n = self.speeds_radps.len();
+        let (i, fi) = self.currents.bracket(command_a);
+        let (j, fj) = self.speeds.bracket(speed_radps);
+        let n = self.speeds.n;
         let t = |r: usize, c: usize| self.torques_nm[r * n + c];
         let a = t(i, j) + (t(i, j + 1) - t(i, j)) * fj;
         let b = t(i + 1, j) + (t(i + 1, j + 1) - t(i + 1, j)) * fj;
@@ -155,12 +152,38 @@ impl MotorTable {
     }
 }
 
-/// Index of the cell of an evenly spaced axis that holds `x`, and the fraction across it.
-fn bracket(axis: &[f64], x: f64) -> (usize, f64) {
-    let n = axis.len();
-    let lo = axis[0];
-    let step = (axis[n - 1] - lo) / (n - 1) as f64;
-    let u = ((x - lo) / step).clamp(0.0, (n - 1) as f64);
-    let i = (u.floor() as usize).min(n - 2);
-    (i, u - i as f64)
+/// An evenly spaced axis of `n >= 2` points from `lo`, kept as its origin and inverse spacing so
+/// that finding a cell costs a multiplication.
+#[derive(Debug, Clone, Copy)]
+struct Axis {
+    lo: f64,
+    step: f64,
+    inv_step: f64,
+    n: usize,
+}
+
+impl Axis {
+    fn new(lo: f64, hi: f64, n: usize) -> Self {
+        let step = (hi - lo) / (n - 1) as f64;
+        Axis {
+            lo,
+            step,
+            inv_step: 1.0 / step,
+            n,
+        }
+    }
+
+    fn at(&self, i: usize) -> f64 {
+        self.lo + self.step * i as f64
+    }
+
+    /// Index of the cell that holds `x` and the fraction across it; beyond the axis, the edge.
+    #[inline]
+    fn bracket(&self, x: f64) -> (usize, f64) {
+        let last = (self.n - 1) as f64;
+        let u = ((x - self.lo) * self.inv_step).clamp(0.0, last);
+        // u >= 0, so truncation is the floor (a NaN x gives u = NaN, which casts to 0).
+        let i = (u as usize).min(self.n - 2);
+        (i, u - i as f64)
+    }
 }

@@ -150,12 +150,37 @@ pub struct Actuators {
 }
 
 impl Actuators {
+    /// The step of every actuator over `dt_s`, with its one exponential computed once.
+    pub fn over(&self, dt_s: f64) -> ActuatorStep {
+        ActuatorStep {
+            lag: 1.0 - (-dt_s / self.time_constant_s).exp(),
+            max_step_rad: self.rate_limit_radps * dt_s,
+            max_angle_rad: self.max_angle_rad,
+        }
+    }
+
     /// Advances one actuator over `dt_s` toward `command_rad`; returns the new angle.
     pub fn advance(&self, angle_rad: f64, command_rad: f64, dt_s: f64) -> f64 {
+        self.over(dt_s).advance(angle_rad, command_rad)
+    }
+}
+
+/// One step of the actuators over a fixed interval (see [`Actuators::over`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ActuatorStep {
+    lag: f64,
+    max_step_rad: f64,
+    max_angle_rad: f64,
+}
+
+impl ActuatorStep {
+    /// Advances one actuator toward `command_rad`: the exact step of the lag, then the rate
+    /// limit, then the angle limit; returns the new angle.
+    #[inline]
+    pub fn advance(&self, angle_rad: f64, command_rad: f64) -> f64 {
         let target = command_rad.clamp(-self.max_angle_rad, self.max_angle_rad);
-        // Exact step of the lag, then the rate limit.
-        let lag = (target - angle_rad) * (1.0 - (-dt_s / self.time_constant_s).exp());
-        let max_step = self.rate_limit_radps * dt_s;
-        (angle_rad + lag.clamp(-max_step, max_step)).clamp(-self.max_angle_rad, self.max_angle_rad)
+        let lag = (target - angle_rad) * self.lag;
+        (angle_rad + lag.clamp(-self.max_step_rad, self.max_step_rad))
+            .clamp(-self.max_angle_rad, self.max_angle_rad)
     }
 }

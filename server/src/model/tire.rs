@@ -39,6 +39,9 @@ pub struct TireForces {
 }
 
 /// The horizontal force law of a tire.
+// The formula carries its curve tables' headers inline: it is read eight times per step, and a
+// box would put a pointer chase in front of each reading.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone)]
 pub enum TireModel {
     /// Magic Formula.
@@ -99,16 +102,32 @@ pub struct MagicFormula {
     bx_peak_x: f64,
     /// `B·x` at the peak of the lateral curve.
     bx_peak_y: f64,
+    /// The longitudinal curve over the normalised slip, tabulated.
+    curve_x: Curve,
+    /// The lateral curve over the normalised slip, tabulated.
+    curve_y: Curve,
 }
 
 impl MagicFormula {
     /// Builds the formula from its coefficients and the nominal load.
     pub fn new(c: &MagicFormulaSection, nominal_load_n: f64) -> Self {
+        let bx_peak_x = peak_argument(c.shape_x, c.curvature_x);
+        let bx_peak_y = peak_argument(c.shape_y, c.curvature_y);
         MagicFormula {
             c: c.clone(),
             fz0_n: nominal_load_n,
-            bx_peak_x: peak_argument(c.shape_x, c.curvature_x),
-            bx_peak_y: peak_argument(c.shape_y, c.curvature_y),
+            bx_peak_x,
+            bx_peak_y,
+            curve_x: Curve::new(Shape {
+                peak_bx: bx_peak_x,
+                c: c.shape_x,
+                e: c.curvature_x,
+            }),
+            curve_y: Curve::new(Shape {
+                peak_bx: bx_peak_y,
+                c: c.shape_y,
+                e: c.curvature_y,
+            }),
         }
     }
 
@@ -141,8 +160,10 @@ impl MagicFormula {
     }
 
     /// Combined-slip forces (see [`TireModel::forces`]), with each load-dependent coefficient
-    /// computed once: the step's budget is a few hundred nanoseconds for eight tires, and the
-    /// transcendental functions are most of it (six `atan`, two `sin`, one `tan` per tire).
+    /// computed once. The step's budget is a few hundred nanoseconds for eight tires; the
+    /// formula's `sin(C·atan(..))` depends, once the slip is normalised by the peak slip, on
+    /// the normalised slip alone, so it is read from the tire's [`Curve`] tables instead of
+    /// costing three `atan` and two `sin` per tire.
     fn forces(&self, slip_ratio: f64, slip_angle_rad: f64, fz_n: f64, mu: f64) -> TireForces {
         let mu_c = mu.max(1e-3);
         let d1 = self.peak_n(fz_n, 1.0);
@@ -162,10 +183,9 @@ impl MagicFormula {
             (0.0, 0.0)
         } else {
             // B·κ at κ = s·kp is s·bx_peak_x, and B·α at α = s·ap is s·bx_peak_y: neither
-            // argument needs B itself.
-            let fx0 = mf(s * self.bx_peak_x, self.c.shape_x, d, self.c.curvature_x);
-            let fy0 = mf(s * self.bx_peak_y, self.c.shape_y, d, self.c.curvature_y);
-            (fx0 * sx / s, fy0 * sy / s)
+            // argument needs B itself, and each curve is a function of s alone.
+            let ds = d / s;
+            (self.curve_x.at(s) * ds * sx, self.curve_y.at(s) * ds * sy)
         };
         let mz_nm = -self.trail_m(slip_angle_rad) * fy_n;
         TireForces { fx_n, fy_n, mz_nm }
@@ -194,6 +214,116 @@ impl MagicFormula {
     fn trail_m(&self, alpha_rad: f64) -> f64 {
         let a0 = self.c.trail_zero_slip_angle_deg.to_radians();
         self.c.pneumatic_trail_mm * 1e-3 * (1.0 - alpha_rad.abs() / a0).max(0.0)
+    }
+}
+
+/// One Magic Formula curve with unit peak as a function of the slip normalised by its peak slip:
+/// `sin(C·atan(u))` with `u = b − E·(b − atan b)` and `b = peak_bx·s`.
+#[derive(Debug, Clone, Copy)]
+struct Shape {
+    peak_bx: f64,
+    c: f64,
+    e: f64,
+}
+
+impl Shape {
+    /// Value and slope d/ds at `s`, in closed form.
+    fn eval(&self, s: f64) -> (f64, f64) {
+        let b = self.peak_bx * s;
+        let u = b - self.e * (b - b.atan());
+        let du_db = 1.0 - self.e * b * b / (1.0 + b * b);
+        let (sin, cos) = (self.c * u.atan()).sin_cos();
+        (sin, cos * self.c / (1.0 + u * u) * du_db * self.peak_bx)
+    }
+}
+
+/// A [`Shape`] tabulated once per tire, read by cubic Hermite interpolation between exact values
+/// and exact slopes. Two uniform segments: a fine one up to eight times the peak slip, where
+/// the curve bends, and a coarse one up to 72 times, where it flattens; past that the closed
+/// form is evaluated. The reading differs from the closed form by less than 1e-10 of the peak
+/// (a test checks it over the whole range), far below any tire data's accuracy, and it is as
+/// smooth as the formula (continuous value and slope), so the integrator sees no steps.
+#[derive(Debug, Clone)]
+struct Curve {
+    shape: Shape,
+    fine: Segment,
+    coarse: Segment,
+}
+
+/// One uniform segment of a [`Curve`]: knots `(value, slope)` from `s0` in steps of `1/inv_ds`.
+#[derive(Debug, Clone)]
+struct Segment {
+    s0: f64,
+    inv_ds: f64,
+    ds: f64,
+    knots: Vec<(f64, f64)>,
+}
+
+impl Segment {
+    fn new(shape: &Shape, s0: f64, s1: f64, per_unit: usize) -> Self {
+        let n = ((s1 - s0) * per_unit as f64).round() as usize;
+        let ds = (s1 - s0) / n as f64;
+        let knots = (0..=n).map(|i| shape.eval(s0 + i as f64 * ds)).collect();
+        Segment {
+            s0,
+            inv_ds: 1.0 / ds,
+            ds,
+            knots,
+        }
+    }
+
+    /// The end of the segment.
+    fn s1(&self) -> f64 {
+        self.s0 + (self.knots.len() - 1) as f64 * self.ds
+    }
+
+    /// Cubic Hermite reading at `s`, which the caller keeps within `[s0, s1)`.
+    #[inline]
+    fn at(&self, s: f64) -> f64 {
+        let u = (s - self.s0) * self.inv_ds;
+        let i = (u as usize).min(self.knots.len() - 2);
+        let t = u - i as f64;
+        let (y0, m0) = self.knots[i];
+        let (y1, m1) = self.knots[i + 1];
+        let (m0, m1) = (m0 * self.ds, m1 * self.ds);
+        // Hermite basis in Horner form.
+        let c2 = 3.0 * (y1 - y0) - 2.0 * m0 - m1;
+        let c3 = 2.0 * (y0 - y1) + m0 + m1;
+        y0 + t * (m0 + t * (c2 + t * c3))
+    }
+}
+
+impl Curve {
+    /// Knots per unit of normalised slip in the fine segment; the coarse one has a sixteenth.
+    const FINE_PER_UNIT: usize = 256;
+    /// End of the fine segment, in multiples of the peak slip.
+    const FINE_END: f64 = 8.0;
+    /// End of the coarse segment.
+    const COARSE_END: f64 = 72.0;
+
+    fn new(shape: Shape) -> Self {
+        Curve {
+            shape,
+            fine: Segment::new(&shape, 0.0, Self::FINE_END, Self::FINE_PER_UNIT),
+            coarse: Segment::new(
+                &shape,
+                Self::FINE_END,
+                Self::COARSE_END,
+                Self::FINE_PER_UNIT / 16,
+            ),
+        }
+    }
+
+    /// The curve at a normalised slip `s >= 0`.
+    #[inline]
+    fn at(&self, s: f64) -> f64 {
+        if s < self.fine.s1() {
+            self.fine.at(s)
+        } else if s < self.coarse.s1() {
+            self.coarse.at(s)
+        } else {
+            self.shape.eval(s).0
+        }
     }
 }
 
@@ -374,4 +504,32 @@ pub fn tabulate(mf: &MagicFormula, loads_n: &[f64], mu: f64) -> (TireTable, Tire
         }),
     };
     (fx, fy, mz)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The tabulated curves read the closed form to within 1e-10 of the peak over the whole
+    /// range of normalised slip, across both segment joints and past the tables' end.
+    #[test]
+    fn curves_match_the_closed_form() {
+        for (c, e) in [(1.65, 0.0), (1.3, -1.0), (1.9, 0.5), (1.2, -5.0)] {
+            let shape = Shape {
+                peak_bx: peak_argument(c, e),
+                c,
+                e,
+            };
+            let curve = Curve::new(shape);
+            let mut worst: f64 = 0.0;
+            let n = 400_000;
+            for i in 0..=n {
+                let s = 100.0 * f64::from(i) / f64::from(n);
+                worst = worst.max((curve.at(s) - shape.eval(s).0).abs());
+            }
+            assert!(worst < 1e-10, "C {c} E {e}: worst difference {worst:e}");
+            // The peak sits at s = 1 with unit value.
+            assert!((curve.at(1.0) - 1.0).abs() < 1e-12);
+        }
+    }
 }

@@ -24,10 +24,11 @@
 //! replaced by zero, and a step whose result is not finite is undone (the state before it kept,
 //! its transient slip cleared); both are counted in [`Health`].
 
-use nalgebra::{Matrix3, Rotation3, Vector3};
+use nalgebra::{Matrix3, Vector3};
 use secv_schemas::vehicle::WHEELS;
 
 use super::params::{GRAVITY_MPS2, Params};
+use super::steering::ActuatorStep;
 use super::tire::{MAX_SLIP_RATIO, MAX_TAN_SLIP_ANGLE};
 
 /// What drives one wheel's motor.
@@ -212,9 +213,10 @@ impl Vehicle {
     pub fn step(&mut self, inputs: &Inputs, dt_s: f64) {
         let inputs = self.sanitise(inputs);
         let h = dt_s / f64::from(self.substeps);
+        let act = self.params.actuators.over(h);
         for _ in 0..self.substeps {
             let before = self.state;
-            self.substep(&inputs, h);
+            self.substep(&inputs, h, &act);
             if !self.state_is_finite() {
                 self.state = before;
                 self.state.tread_x_m = [0.0; WHEELS];
@@ -262,23 +264,26 @@ impl Vehicle {
             && a8(&s.tread_y_m)
     }
 
-    fn substep(&mut self, inputs: &Inputs, h: f64) {
+    fn substep(&mut self, inputs: &Inputs, h: f64, act: &ActuatorStep) {
         let p = &self.params;
         let s = &mut self.state;
         let out = &mut self.outputs;
         let g = GRAVITY_MPS2;
+        let inv_h = 1.0 / h;
 
         for w in 0..WHEELS {
-            s.steer_rad[w] = p.actuators.advance(s.steer_rad[w], inputs.steer_rad[w], h);
+            s.steer_rad[w] = act.advance(s.steer_rad[w], inputs.steer_rad[w]);
         }
 
         let (roll, pitch, yaw) = (s.attitude_rad.x, s.attitude_rad.y, s.attitude_rad.z);
         // The Z-Y-X (yaw, pitch, roll) rotation of nalgebra's `from_euler_angles`, built from
-        // one sine and cosine per angle, each also used below.
+        // one sine and cosine per angle, each also used below. Its rows are the world axes in
+        // body coordinates: row 2 is the world vertical, which carries the suspension forces and
+        // the aligning moments.
         let (sr, cr) = roll.sin_cos();
         let (sp, cp_raw) = pitch.sin_cos();
         let (sy, cy) = yaw.sin_cos();
-        let rot = Rotation3::from_matrix_unchecked(Matrix3::new(
+        let rot = Matrix3::new(
             cy * cp_raw,
             cy * sp * sr - sy * cr,
             cy * sp * cr + sy * sr,
@@ -288,13 +293,24 @@ impl Vehicle {
             -sp,
             cp_raw * sr,
             cp_raw * cr,
-        ));
-        let rot_t = rot.inverse();
+        );
+        let row_x = Vector3::new(rot.m11, rot.m12, rot.m13);
+        let row_y = Vector3::new(rot.m21, rot.m22, rot.m23);
+        let up_b = Vector3::new(rot.m31, rot.m32, rot.m33);
         let v = s.velocity_mps;
         let om = s.rate_radps;
+        // The contact patch lies the body's height below the suspension station of its wheel;
+        // the velocity that adds to the station's is the same for every wheel.
+        let patch_extra_w = rot * om.cross(&Vector3::new(0.0, 0.0, -s.position_m.z));
+        let [sig_x, sig_y] = p.relaxation_m;
+        let (inv_sig_x, inv_sig_y) = (1.0 / sig_x, 1.0 / sig_y);
+        let tau_h = p.carcass_damping_s * inv_h;
 
-        let mut force_b = Vector3::zeros();
+        let mut tire_force_b = Vector3::zeros();
         let mut moment_b = Vector3::zeros();
+        // Sums over the wheels of the suspension force, of its moment arms and of the aligning
+        // moments: all act along the world vertical.
+        let (mut susp_sum, mut susp_x, mut susp_y, mut mz_sum) = (0.0, 0.0, 0.0, 0.0);
         let mut spin_acc = [0.0; WHEELS];
         let mut wheel_acc = [0.0; WHEELS];
 
@@ -303,10 +319,9 @@ impl Vehicle {
 
             // Suspension: vertical distance from the body at the wheel's station to the wheel.
             let att_b = Vector3::new(xw, yw, 0.0);
-            let att_w = rot * att_b;
-            let att_vel_w = rot * (v + om.cross(&att_b));
-            let length = s.position_m.z + att_w.z - s.wheel_z_m[w];
-            let length_rate = att_vel_w.z - s.wheel_vz_mps[w];
+            let station_vel_b = v + om.cross(&att_b);
+            let length = s.position_m.z + up_b.dot(&att_b) - s.wheel_z_m[w];
+            let length_rate = up_b.dot(&station_vel_b) - s.wheel_vz_mps[w];
             let mut f_susp = p.spring_n_per_m[w] * (p.free_length_m[w] - length)
                 - p.damper_n_s_per_m[w] * length_rate;
             let travel = p.static_length_m[w] - length;
@@ -327,28 +342,26 @@ impl Vehicle {
             };
             let r_eff = p.tire_radius_m - deflection.clamp(0.0, 0.5 * p.tire_radius_m) / 3.0;
 
-            // Contact-patch velocity in the wheel's ground frame.
-            let contact_b = Vector3::new(xw, yw, -s.position_m.z);
-            let vc_w = rot * (v + om.cross(&contact_b));
-            let heading = yaw + s.steer_rad[w];
-            let (sh, ch) = heading.sin_cos();
-            let vx = ch * vc_w.x + sh * vc_w.y;
-            let vy = -sh * vc_w.x + ch * vc_w.y;
+            // Contact-patch velocity in the wheel's ground frame, whose heading is yaw + steer.
+            let vcx = row_x.dot(&station_vel_b) + patch_extra_w.x;
+            let vcy = row_y.dot(&station_vel_b) + patch_extra_w.y;
+            let (sd, cd) = sin_cos_steer(s.steer_rad[w]);
+            let (sh, ch) = (sy * cd + cy * sd, cy * cd - sy * sd);
+            let vx = ch * vcx + sh * vcy;
+            let vy = -sh * vcx + ch * vcy;
 
             // Transient slip: tread deflections relax toward the sliding velocity (see tire.rs).
-            let [sig_x, sig_y] = p.relaxation_m;
             let slide_x = s.spin_radps[w] * r_eff - vx;
             let ux_old = s.tread_x_m[w];
             let uy_old = s.tread_y_m[w];
-            let ux = ((ux_old + slide_x * h) / (1.0 + vx.abs() * h / sig_x))
+            let ux = ((ux_old + slide_x * h) / (1.0 + vx.abs() * h * inv_sig_x))
                 .clamp(-MAX_SLIP_RATIO * sig_x, MAX_SLIP_RATIO * sig_x);
-            let uy = ((uy_old - vy * h) / (1.0 + vx.abs() * h / sig_y))
+            let uy = ((uy_old - vy * h) / (1.0 + vx.abs() * h * inv_sig_y))
                 .clamp(-MAX_TAN_SLIP_ANGLE * sig_y, MAX_TAN_SLIP_ANGLE * sig_y);
             s.tread_x_m[w] = if fz > 0.0 { ux } else { 0.0 };
             s.tread_y_m[w] = if fz > 0.0 { uy } else { 0.0 };
-            let tau = p.carcass_damping_s;
-            let kappa = (ux + tau * (ux - ux_old) / h) / sig_x;
-            let tan_alpha = (uy + tau * (uy - uy_old) / h) / sig_y;
+            let kappa = (ux + tau_h * (ux - ux_old)) * inv_sig_x;
+            let tan_alpha = (uy + tau_h * (uy - uy_old)) * inv_sig_y;
             let alpha = tan_alpha.atan();
             let tf = p.tire.forces(kappa, alpha, fz, self.mu);
 
@@ -373,18 +386,16 @@ impl Vehicle {
 
             // Forces on the body: suspension along the world vertical at the station, tire forces
             // at the roll centre, aligning moment about the world vertical.
-            let f_susp_b = rot_t * Vector3::new(0.0, 0.0, f_susp);
-            let f_tire_w = Vector3::new(
-                ch * tf.fx_n - sh * tf.fy_n,
-                sh * tf.fx_n + ch * tf.fy_n,
-                0.0,
-            );
-            let f_tire_b = rot_t * f_tire_w;
+            let fxw = ch * tf.fx_n - sh * tf.fy_n;
+            let fyw = sh * tf.fx_n + ch * tf.fy_n;
+            let f_tire_b = row_x * fxw + row_y * fyw;
             let rc_b = Vector3::new(xw, yw, p.roll_centre_z_m[w]);
-            force_b += f_susp_b + f_tire_b;
-            moment_b += att_b.cross(&f_susp_b)
-                + rc_b.cross(&f_tire_b)
-                + rot_t * Vector3::new(0.0, 0.0, tf.mz_nm);
+            tire_force_b += f_tire_b;
+            moment_b += rc_b.cross(&f_tire_b);
+            susp_sum += f_susp;
+            susp_x += f_susp * xw;
+            susp_y += f_susp * yw;
+            mz_sum += tf.mz_nm;
 
             out.fx_n[w] = tf.fx_n;
             out.fy_n[w] = tf.fy_n;
@@ -395,9 +406,11 @@ impl Vehicle {
             out.current_a[w] = p.motor.current_a(command_a, motor_speed);
             out.wheel_torque_nm[w] = wheel_torque;
         }
+        let force_b = tire_force_b + up_b * susp_sum;
+        moment_b += Vector3::new(susp_x, susp_y, 0.0).cross(&up_b) + up_b * mz_sum;
 
         // Newton-Euler for the body.
-        let gravity_b = rot_t * Vector3::new(0.0, 0.0, -g);
+        let gravity_b = up_b * -g;
         let m_t = p.total_kg;
         let m_s = p.sprung_kg;
         let specific = Vector3::new(force_b.x / m_t, force_b.y / m_t, force_b.z / m_s);
@@ -424,5 +437,68 @@ impl Vehicle {
             qr * cr - rr * sr,
             (qr * sr + rr * cr) / cp,
         ) * h;
+    }
+}
+
+/// Sine and cosine of a wheel angle. Wheel angles stay within one radian (the actuators' limit
+/// is far below it), where the Taylor series to the 17th and 18th power is exact to the last
+/// bit or two and costs a handful of multiplications against the library's general routine with
+/// its range reduction; larger arguments take the library's path.
+#[inline]
+fn sin_cos_steer(x: f64) -> (f64, f64) {
+    // The series in nested (Horner) form: sin x = x·(1 − x²/(2·3)·(1 − x²/(4·5)·(1 − ...))),
+    // cos x = 1 − x²/(1·2)·(1 − x²/(3·4)·(1 − ...)), innermost factor first.
+    const SIN: [f64; 8] = [
+        1.0 / 272.0,
+        1.0 / 210.0,
+        1.0 / 156.0,
+        1.0 / 110.0,
+        1.0 / 72.0,
+        1.0 / 42.0,
+        1.0 / 20.0,
+        1.0 / 6.0,
+    ];
+    const COS: [f64; 9] = [
+        1.0 / 306.0,
+        1.0 / 240.0,
+        1.0 / 182.0,
+        1.0 / 132.0,
+        1.0 / 90.0,
+        1.0 / 56.0,
+        1.0 / 30.0,
+        1.0 / 12.0,
+        1.0 / 2.0,
+    ];
+    if x.abs() > 1.0 {
+        return x.sin_cos();
+    }
+    let x2 = x * x;
+    let mut s = 1.0;
+    for k in SIN {
+        s = 1.0 - x2 * k * s;
+    }
+    let mut c = 1.0;
+    for k in COS {
+        c = 1.0 - x2 * k * c;
+    }
+    (x * s, c)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::sin_cos_steer;
+
+    /// The wheel-angle sine and cosine agree with the library's to within 2 ulp of one across
+    /// the range they are used in, and are the library's beyond it.
+    #[test]
+    fn steer_sin_cos_match_the_library() {
+        let n = 200_000;
+        for i in -n..=n {
+            let x = 1.2 * f64::from(i) / f64::from(n);
+            let (s, c) = sin_cos_steer(x);
+            let (s0, c0) = x.sin_cos();
+            assert!((s - s0).abs() <= 2.0 * f64::EPSILON, "sin {x}: {s} vs {s0}");
+            assert!((c - c0).abs() <= 2.0 * f64::EPSILON, "cos {x}: {c} vs {c0}");
+        }
     }
 }

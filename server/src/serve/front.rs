@@ -33,6 +33,7 @@ use zenoh::sample::SampleKind;
 
 use super::check::{self, Limits};
 use super::tick::{Inbound, Queues, Shared, TickEvent};
+use crate::record::Extra;
 use crate::sim::arbiter::MAX_CONTROLLERS;
 
 /// Boxes a Zenoh error into anyhow.
@@ -226,12 +227,15 @@ pub fn publisher_loop(
 }
 
 /// Publishes `diag` every 100 ms and events as they come, until `shared.finished`.
+// Each argument is a different channel or handle of the daemon; a struct would only rename them.
+#[allow(clippy::too_many_arguments)]
 pub fn diag_loop(
     session: &zenoh::Session,
     id: &VehicleId,
     queues: &Queues,
     shared: &Shared,
     events_rx: &mpsc::Receiver<EventKind>,
+    to_recorder: Option<&mpsc::Sender<Extra>>,
     rt: RtStatus,
     period_ns: u64,
 ) -> anyhow::Result<()> {
@@ -256,6 +260,9 @@ pub fn diag_loop(
         };
         if let Err(e) = event.put(wire::encode(&msg)).wait() {
             tracing::warn!("event publish failed: {e}");
+        }
+        if let Some(tx) = to_recorder {
+            let _ = tx.send(Extra::Event(msg));
         }
     };
     let mut reported = [false; 8];
@@ -343,6 +350,8 @@ pub struct Services {
     pub build: BuildSim,
     /// The `srv/params` reply of the scenario in force.
     pub params: Mutex<ParamsReply>,
+    /// The recorder, told of each new scenario's world.
+    pub recorder: Option<mpsc::Sender<Extra>>,
 }
 
 /// Answers queries until `shared.finished`.
@@ -435,6 +444,7 @@ fn swap(front: &Front, services: &Services, path: &std::path::Path) -> AckReply 
         sim,
         params,
         limits,
+        world,
     } = match (services.build)(path) {
         Ok(x) => x,
         Err(e) => return refused(front, format!("{e:#}")),
@@ -455,6 +465,9 @@ fn swap(front: &Front, services: &Services, path: &std::path::Path) -> AckReply 
     *services.scenario.lock().unwrap_or_else(|p| p.into_inner()) = path.to_path_buf();
     *services.params.lock().unwrap_or_else(|p| p.into_inner()) = params;
     *front.limits.lock().unwrap_or_else(|p| p.into_inner()) = limits;
+    if let Some(tx) = &services.recorder {
+        let _ = tx.send(Extra::World(world));
+    }
     AckReply {
         schema: SCHEMA_VERSION,
         tick: front.shared.tick.load(Ordering::Relaxed),

@@ -7,7 +7,7 @@
 //! | `secv-tick` | the loop: drain inbox, model step, push state | — |
 //! | Zenoh's own | decode and check commands, liveliness | `inbox` (lock-free, bounded) |
 //! | `secv-pub` | encode and publish `state` | `states` ring (lock-free, bounded) |
-//! | `secv-rec` | CSV rows | `record` ring (lock-free, bounded) |
+//! | `secv-rec` | CSV rows and the Rerun recording (`crate::record`) | `record` ring (lock-free, bounded); events and new worlds over a channel from `secv-diag` and `secv-srv` |
 //! | `secv-diag` | `diag` at 10 Hz, `event` | `events` ring, atomics |
 //! | `secv-srv` | queryables; builds new simulations | `inbox` (`Swap`), `graveyard` |
 //!
@@ -19,7 +19,6 @@ pub mod front;
 pub mod rt;
 pub mod tick;
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering;
 use std::sync::{Arc, Mutex, mpsc};
@@ -33,6 +32,7 @@ use secv_schemas::wire::{ClockMode, EventKind, ParamsReply, RtStatus, VehicleSum
 use zenoh::Wait;
 
 use crate::model::Params;
+use crate::record::{Extra, RecordConfig, Recorder, World};
 use crate::sim::{Sim, StepConfig, params_of};
 use check::Limits;
 use front::{Front, Registry, Services, zerr};
@@ -56,8 +56,8 @@ pub struct ServeConfig {
     pub listen: String,
     /// Zenoh configuration file.
     pub zenoh_config: Option<PathBuf>,
-    /// CSV recording.
-    pub csv: Option<PathBuf>,
+    /// Recordings: CSV, Rerun file, Rerun viewer.
+    pub record: RecordConfig,
     /// Stop after this much simulated time, s.
     pub duration_s: Option<f64>,
     /// Command watchdog, ms.
@@ -77,7 +77,7 @@ impl ServeConfig {
             rt: RtMode::Auto,
             listen: "tcp/127.0.0.1:7447".into(),
             zenoh_config: None,
-            csv: None,
+            record: RecordConfig::default(),
             duration_s: None,
             watchdog_ms: 100.0,
             spin_us: 0,
@@ -100,6 +100,8 @@ pub struct Built {
     pub params: ParamsReply,
     /// The command limits of its vehicle.
     pub limits: Limits,
+    /// What its recording draws.
+    pub world: Box<World>,
 }
 
 /// Builds the simulation of a scenario for the daemon.
@@ -114,6 +116,7 @@ pub fn build_sim(path: &Path, config: StepConfig, watchdog_s: f64) -> anyhow::Re
     let summary = vehicle_summary(&params, scenario.road.mu, config.rate_hz);
     let mut sim = Box::new(Sim::new(&scenario, params, config));
     sim.set_watchdog_s(watchdog_s);
+    let world = Box::new(World::of(&sim, path));
     let params = ParamsReply {
         schema: SCHEMA_VERSION,
         name: vehicle_name(&text),
@@ -124,6 +127,7 @@ pub fn build_sim(path: &Path, config: StepConfig, watchdog_s: f64) -> anyhow::Re
         sim,
         params,
         limits,
+        world,
     })
 }
 
@@ -201,21 +205,25 @@ pub fn serve_until(
         sim,
         params: params_reply,
         limits,
+        world,
     } = build_sim(&cfg.scenario, step_config, watchdog_s)?;
     let period_ns = (1e9 / cfg.rate_hz).round() as u64;
     let end_tick = cfg.duration_s.map(|d| (d * cfg.rate_hz).round() as u64);
-    let mut csv = match &cfg.csv {
-        Some(p) => {
-            let f = std::fs::File::create(p)
-                .with_context(|| format!("{}: cannot create", p.display()))?;
-            let mut w = std::io::BufWriter::new(f);
-            writeln!(w, "{}", crate::csv::header())?;
-            Some(w)
-        }
-        None => None,
+    // The files are created before anything starts, so that a path that cannot be written is
+    // an error at once.
+    let recorder = if cfg.record.any() {
+        Some(Recorder::create(
+            &cfg.record,
+            &world,
+            &format!("secv {} {}", cfg.vehicle_id, cfg.scenario.display()),
+        )?)
+    } else {
+        None
     };
+    let (extra_tx, extra_rx) = mpsc::channel::<Extra>();
+    let extra_tx = recorder.is_some().then_some(extra_tx);
 
-    let queues = Queues::new(csv.is_some());
+    let queues = Queues::new(recorder.is_some());
     let shared = Arc::new(Shared::new(period_ns));
     let session = zenoh::open(front::server_config(
         &cfg.listen,
@@ -249,14 +257,15 @@ pub fn serve_until(
             .name("secv-pub".into())
             .spawn(move || front::publisher_loop(&s, &key, &q, &sh))?
     };
-    let recorder = match csv.take() {
-        Some(mut w) => {
+    let recorder = match recorder {
+        Some(mut r) => {
             let (q, sh) = (queues.clone(), shared.clone());
             Some(std::thread::Builder::new().name("secv-rec".into()).spawn(
                 move || -> anyhow::Result<()> {
-                    record_loop(&mut w, &q, &sh)?;
-                    w.flush()?;
-                    Ok(())
+                    let looped = record_loop(&mut r, &q, &sh, &extra_rx);
+                    // Whatever the loop's outcome, what was recorded is finished properly.
+                    let finished = r.finish();
+                    looped.and(finished)
                 },
             )?)
         }
@@ -319,9 +328,21 @@ pub fn serve_until(
 
     let diag = {
         let (s, i, q, sh) = (session.clone(), id.clone(), queues.clone(), shared.clone());
+        let to_rec = extra_tx.clone();
         std::thread::Builder::new()
             .name("secv-diag".into())
-            .spawn(move || front::diag_loop(&s, &i, &q, &sh, &events_rx, rt_status, period_ns))?
+            .spawn(move || {
+                front::diag_loop(
+                    &s,
+                    &i,
+                    &q,
+                    &sh,
+                    &events_rx,
+                    to_rec.as_ref(),
+                    rt_status,
+                    period_ns,
+                )
+            })?
     };
     let services = {
         let f = front.clone();
@@ -333,6 +354,7 @@ pub fn serve_until(
             scenario: Mutex::new(scenario),
             build: Box::new(move |p: &Path| build_sim(p, step_config, watchdog_s)),
             params: Mutex::new(params_reply),
+            recorder: extra_tx,
         };
         std::thread::Builder::new()
             .name("secv-srv".into())
@@ -397,27 +419,37 @@ pub(crate) fn vehicle_name(text: &str) -> String {
         .unwrap_or_default()
 }
 
-/// Writes CSV rows from the record ring until the tick has finished and the ring is empty;
-/// flushes at least once a second so that a killed daemon loses at most the last second.
-fn record_loop(w: &mut impl Write, queues: &Queues, shared: &Shared) -> anyhow::Result<()> {
+/// Records the states of the record ring, and what comes over `extra`, until the tick has
+/// finished and the ring is empty (the recorder flushes at least once a second, so that a killed
+/// daemon loses at most the last second).
+fn record_loop(
+    rec: &mut Recorder,
+    queues: &Queues,
+    shared: &Shared,
+    extra: &mpsc::Receiver<Extra>,
+) -> anyhow::Result<()> {
     let Some(ring) = &queues.record else {
         return Ok(());
     };
-    let mut last_flush = std::time::Instant::now();
     loop {
         let mut any = false;
+        while let Ok(e) = extra.try_recv() {
+            rec.extra(&e)?;
+        }
         while let Some(m) = ring.pop() {
             any = true;
-            crate::csv::write_row(w, &m)?;
-        }
-        if last_flush.elapsed() >= Duration::from_secs(1) {
-            w.flush()?;
-            last_flush = std::time::Instant::now();
+            rec.push(&m)?;
         }
         if !any {
             if shared.finished.load(Ordering::SeqCst) && ring.is_empty() {
+                // Events of the last moments (the diag thread may still be sending them).
+                std::thread::sleep(Duration::from_millis(20));
+                while let Ok(e) = extra.try_recv() {
+                    rec.extra(&e)?;
+                }
                 return Ok(());
             }
+            rec.flush_if_due()?;
             std::thread::sleep(Duration::from_millis(5));
         }
     }

@@ -13,6 +13,7 @@ use crossbeam_queue::ArrayQueue;
 use secv_schemas::wire::{StateMsg, Watchdog};
 
 use super::clock::{self, Histogram};
+use crate::record::Recorded;
 use crate::sim::arbiter::{External, MAX_CONTROLLERS, WatchdogChange};
 use crate::sim::{MAX_STRIKES_PER_TICK, Sim};
 
@@ -165,8 +166,8 @@ pub struct Queues {
     pub inbox: Arc<ArrayQueue<Inbound>>,
     /// States for the publisher.
     pub states: Arc<ArrayQueue<StateMsg>>,
-    /// States for the recorder, when recording.
-    pub record: Option<Arc<ArrayQueue<StateMsg>>>,
+    /// States for the recorder, with the loop's timing, when recording.
+    pub record: Option<Arc<ArrayQueue<Recorded>>>,
     /// Events.
     pub events: Arc<ArrayQueue<TickEvent>>,
     /// Simulations swapped out, to be freed off the tick.
@@ -199,6 +200,8 @@ pub struct TickCore {
     step_budget: u64,
     wake: Option<Thread>,
     end_tick: Option<u64>,
+    /// Lateness of the tick being taken, ns (for the recording).
+    late_ns: u64,
 }
 
 impl TickCore {
@@ -214,6 +217,7 @@ impl TickCore {
             step_budget: 0,
             wake,
             end_tick: None,
+            late_ns: 0,
         }
     }
 
@@ -332,7 +336,12 @@ impl TickCore {
         // One state message per tick, copied into both rings.
         let msg = self.sim.state_msg();
         if let Some(r) = &self.queues.record
-            && r.push(msg).is_err()
+            && r.push(Recorded {
+                state: msg,
+                late_ns: self.late_ns,
+                overruns: self.shared.overruns.load(Ordering::Relaxed),
+            })
+            .is_err()
         {
             self.shared.record_dropped.fetch_add(1, Ordering::Relaxed);
         }
@@ -371,6 +380,7 @@ impl TickCore {
         while !self.finished() {
             let start = schedule.wait(spin_ns);
             self.shared.lateness.record(start.late_ns);
+            self.late_ns = start.late_ns;
             if start.overrun {
                 self.shared.overruns.fetch_add(1, Ordering::Relaxed);
             }

@@ -1,0 +1,175 @@
+//! Recordings of a run: the CSV of CONTRACT.md and the Rerun `.rrd`, written from one stream of
+//! state messages, so that `run` and `serve` record through the same code.
+//!
+//! The daemon feeds a [`Recorder`] on its own thread (`secv-rec`) from the tick's bounded record
+//! ring; `run` feeds one inline. What reaches the recorder besides states (events, the world of a
+//! newly loaded scenario) comes as [`Extra`] over a channel, never from the tick.
+//!
+//! # Durability
+//!
+//! The CSV is flushed and the Rerun stream is handed to its writer at least every
+//! [`FLUSH_PERIOD`]; the `.rrd` writer appends each message to the file as it gets it. A killed
+//! process therefore loses at most about a second of data, and the file it leaves loads (it has
+//! no footer, which only costs a viewer random access). SIGINT/SIGTERM finish both files.
+
+pub mod rrd;
+
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use secv_schemas::wire::{EventMsg, StateMsg};
+
+use crate::sim::Sim;
+pub use rrd::{RrdOptions, World};
+
+/// Longest time recorded data stays in memory before it goes to the files.
+pub const FLUSH_PERIOD: Duration = Duration::from_secs(1);
+
+/// One state with the loop's timing of the tick that made it (zero offline and in lockstep).
+#[derive(Debug, Clone, Copy)]
+pub struct Recorded {
+    /// The state.
+    pub state: StateMsg,
+    /// How late the tick started, ns.
+    pub late_ns: u64,
+    /// Overruns counted up to this tick.
+    pub overruns: u64,
+}
+
+/// What reaches the recorder besides states.
+#[derive(Debug, Clone)]
+pub enum Extra {
+    /// Something happened (what the daemon publishes on `event`).
+    Event(EventMsg),
+    /// A new scenario was loaded: its world replaces the recording's.
+    World(Box<World>),
+}
+
+/// Where a run is recorded.
+#[derive(Debug, Clone, Default)]
+pub struct RecordConfig {
+    /// CSV file.
+    pub csv: Option<PathBuf>,
+    /// Rerun file.
+    pub rrd: Option<PathBuf>,
+    /// A Rerun viewer to stream to (`rerun+http://host:port/proxy`).
+    pub rerun_connect: Option<String>,
+}
+
+impl RecordConfig {
+    /// Whether anything is recorded.
+    pub fn any(&self) -> bool {
+        self.csv.is_some() || self.rrd.is_some() || self.rerun_connect.is_some()
+    }
+}
+
+/// Writes the recordings of one run.
+pub struct Recorder {
+    csv: Option<BufWriter<std::fs::File>>,
+    csv_path: Option<PathBuf>,
+    rrd: Option<rrd::RrdLog>,
+    last_flush: Instant,
+}
+
+impl Recorder {
+    /// Opens the files of `cfg` (creating them) for a run of `world`, named `name`.
+    pub fn create(cfg: &RecordConfig, world: &World, name: &str) -> anyhow::Result<Self> {
+        let csv = match &cfg.csv {
+            Some(p) => {
+                let f = std::fs::File::create(p)
+                    .with_context(|| format!("{}: cannot create", p.display()))?;
+                let mut w = BufWriter::new(f);
+                writeln!(w, "{}", crate::csv::header())?;
+                Some(w)
+            }
+            None => None,
+        };
+        let rrd = if cfg.rrd.is_some() || cfg.rerun_connect.is_some() {
+            Some(rrd::RrdLog::create(
+                &RrdOptions {
+                    file: cfg.rrd.clone(),
+                    connect: cfg.rerun_connect.clone(),
+                    name: name.to_string(),
+                },
+                world,
+            )?)
+        } else {
+            None
+        };
+        Ok(Recorder {
+            csv,
+            csv_path: cfg.csv.clone(),
+            rrd,
+            last_flush: Instant::now(),
+        })
+    }
+
+    /// Records one state.
+    pub fn push(&mut self, r: &Recorded) -> anyhow::Result<()> {
+        if let Some(w) = self.csv.as_mut() {
+            crate::csv::write_row(w, &r.state).with_context(|| self.csv_context())?;
+        }
+        if let Some(l) = self.rrd.as_mut() {
+            l.push(r)?;
+        }
+        if self.last_flush.elapsed() >= FLUSH_PERIOD {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Records what is not a state.
+    pub fn extra(&mut self, e: &Extra) -> anyhow::Result<()> {
+        if let Some(l) = self.rrd.as_mut() {
+            match e {
+                Extra::Event(m) => l.event(m),
+                Extra::World(w) => l.world(w)?,
+            }
+        }
+        Ok(())
+    }
+
+    /// Flushes when the last flush is [`FLUSH_PERIOD`] ago (for a recorder that has nothing to
+    /// push for a while).
+    pub fn flush_if_due(&mut self) -> anyhow::Result<()> {
+        if self.last_flush.elapsed() >= FLUSH_PERIOD {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Sends everything buffered on to the files.
+    pub fn flush(&mut self) -> anyhow::Result<()> {
+        self.last_flush = Instant::now();
+        if let Some(w) = self.csv.as_mut() {
+            w.flush().with_context(|| self.csv_context())?;
+        }
+        if let Some(l) = self.rrd.as_mut() {
+            l.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Flushes and closes the files, waiting until the `.rrd` writer has written everything.
+    pub fn finish(mut self) -> anyhow::Result<()> {
+        self.flush()?;
+        if let Some(l) = self.rrd.take() {
+            l.finish()?;
+        }
+        Ok(())
+    }
+
+    fn csv_context(&self) -> String {
+        match &self.csv_path {
+            Some(p) => format!("{}: cannot write", p.display()),
+            None => "csv: cannot write".into(),
+        }
+    }
+}
+
+/// The world of a simulation, for its recording.
+pub fn world_of(sim: &Sim, scenario: &Path) -> World {
+    World::of(sim, scenario)
+}

@@ -1,0 +1,264 @@
+//! The Rerun recordings: read back with the rerun crates' own decoder and checked against the
+//! run (entities, samples, time range); `rerun rrd verify` (the viewer's command line, from
+//! `pip install rerun-sdk==0.36.3` in ops/setup.sh) on the files of `run`, of `serve` stopped by
+//! SIGTERM and of `serve` killed by SIGKILL.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+mod common;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use re_log_encoding::DecoderApp;
+use rerun::log::{Chunk, LogMsg};
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_secv-server"))
+}
+
+fn out_dir(name: &str) -> PathBuf {
+    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join("record")
+        .join(name);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// What one entity holds in a recording.
+#[derive(Debug, Default, Clone)]
+struct Entity {
+    /// Rows logged with a time.
+    rows: usize,
+    /// Rows logged static.
+    static_rows: usize,
+    /// Smallest and largest `tick`.
+    tick: Option<(i64, i64)>,
+    /// Smallest and largest `sim_time`, ns.
+    sim_time_ns: Option<(i64, i64)>,
+    /// Every `tick` value, in file order.
+    ticks: Vec<i64>,
+}
+
+/// Decodes a recording's data store (the blueprint store aside) into its entities; `Err` when the
+/// file cannot be decoded up to its last complete message.
+fn read_rrd(path: &Path) -> Result<BTreeMap<String, Entity>, String> {
+    let f = std::fs::File::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut out: BTreeMap<String, Entity> = BTreeMap::new();
+    for msg in DecoderApp::decode_lazy(std::io::BufReader::new(f)) {
+        let msg = msg.map_err(|e| format!("{}: {e}", path.display()))?;
+        let LogMsg::ArrowMsg(store, arrow) = msg else {
+            continue;
+        };
+        if !store.is_recording() {
+            continue;
+        }
+        let chunk = Chunk::from_arrow_msg(&arrow).map_err(|e| e.to_string())?;
+        let path = chunk.entity_path().to_string();
+        let e = out
+            .entry(path.trim_start_matches('/').to_string())
+            .or_default();
+        if chunk.is_static() {
+            e.static_rows += chunk.num_rows();
+            continue;
+        }
+        e.rows += chunk.num_rows();
+        let widen = |r: &mut Option<(i64, i64)>, times: &[i64]| {
+            for &t in times {
+                *r = Some(r.map_or((t, t), |(lo, hi)| (lo.min(t), hi.max(t))));
+            }
+        };
+        for (name, col) in chunk.timelines() {
+            match name.as_str() {
+                "tick" => {
+                    widen(&mut e.tick, col.times_raw());
+                    e.ticks.extend_from_slice(col.times_raw());
+                }
+                "sim_time" => widen(&mut e.sim_time_ns, col.times_raw()),
+                _ => {}
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// `rerun rrd verify FILE`, from the rerun-sdk the setup script installs.
+fn rerun_verify(path: &Path) {
+    let out = Command::new("rerun")
+        .args(["rrd", "verify"])
+        .arg(path)
+        .env("RERUN_ANALYTICS", "0")
+        .output()
+        .unwrap_or_else(|e| {
+            panic!("cannot start `rerun` ({e}): run ops/setup.sh, which installs rerun-sdk==0.36.3")
+        });
+    assert!(
+        out.status.success(),
+        "rerun rrd verify {}: {:?}\n{}\n{}",
+        path.display(),
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// Entities every recording has (the 3D scene, the plots, the loop, the events).
+const EXPECTED: [&str; 24] = [
+    "world/road",
+    "world/course/cones",
+    "world/course/lanes",
+    "world/course/reference_path",
+    "world/vehicle",
+    "world/vehicle/body",
+    "world/vehicle/wheel_1l",
+    "world/vehicle/wheel_4r",
+    "world/vehicle/wheel_1l/tire",
+    "world/vehicle/wheel_3r/spoke",
+    "world/vehicle/tire_forces",
+    "world/trajectory/0",
+    "signals/speed_kmh",
+    "signals/yaw_rate_degps",
+    "signals/lateral_accel_mps2",
+    "signals/roll_deg",
+    "signals/pitch_deg",
+    "wheels/steer_deg",
+    "wheels/current_a",
+    "wheels/torque_nm",
+    "wheels/slip_ratio",
+    "wheels/slip_angle_deg",
+    "wheels/load_n",
+    "loop/lateness_us",
+];
+
+fn short_dlc(dir: &Path, seconds: f64) -> PathBuf {
+    let text = std::fs::read_to_string(common::scenarios_dir().join("dlc-1kmh.toml"))
+        .unwrap()
+        .replace(
+            "vehicle = \"vehicles/secv.toml\"",
+            &format!(
+                "vehicle = \"{}\"",
+                common::scenarios_dir().join("vehicles/secv.toml").display()
+            ),
+        )
+        .replace("duration_s = 100.0", &format!("duration_s = {seconds}"));
+    let p = dir.join("dlc-short.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+#[test]
+fn run_recording_reads_back_with_every_tick_and_the_scene() {
+    let dir = out_dir("run");
+    let (rrd, csv) = (dir.join("run.rrd"), dir.join("run.csv"));
+    let scenario = short_dlc(&dir, 3.0);
+    let out = bin()
+        .arg("run")
+        .arg(&scenario)
+        .arg("--record")
+        .arg(&rrd)
+        .arg("--csv")
+        .arg(&csv)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let rows = std::fs::read_to_string(&csv).unwrap().lines().count() - 1;
+    assert_eq!(rows, 3000, "the CSV of a 3 s run at 1 kHz");
+
+    let ents = read_rrd(&rrd).unwrap();
+    for e in EXPECTED {
+        assert!(
+            ents.contains_key(e),
+            "{e} missing; entities: {:?}",
+            ents.keys().collect::<Vec<_>>()
+        );
+    }
+    // Every tick's scalars, on both timelines, from tick 1 (1 ms) to the last.
+    for s in ["signals/speed_kmh", "wheels/steer_deg", "loop/lateness_us"] {
+        let e = &ents[s];
+        assert_eq!(e.rows, rows, "{s}: samples");
+        assert_eq!(e.tick, Some((1, rows as i64)), "{s}: tick range");
+        assert_eq!(
+            e.sim_time_ns,
+            Some((1_000_000, rows as i64 * 1_000_000)),
+            "{s}: sim_time range"
+        );
+        let mut t = e.ticks.clone();
+        t.sort_unstable();
+        t.dedup();
+        assert_eq!(t.len(), rows, "{s}: a tick twice or missing");
+    }
+    // The scene posed at 100 Hz, the trajectory at 10 Hz.
+    assert_eq!(ents["world/vehicle"].rows, rows / 10);
+    assert_eq!(ents["world/vehicle/wheel_2l"].rows, rows / 10);
+    assert_eq!(ents["world/trajectory/0"].rows, rows / 100);
+    // The course is the run's: the scaled ISO 3888-2 layout has 2 x 3 cones per lane... at least.
+    assert!(ents["world/course/cones"].rows >= 1);
+    assert!(ents.contains_key("events"), "the scenario start is logged");
+    rerun_verify(&rrd);
+}
+
+#[test]
+fn recording_survives_sigterm_and_sigkill() {
+    for (signal, name, port) in [
+        (libc::SIGTERM, "sigterm", 17491),
+        (libc::SIGKILL, "sigkill", 17492),
+    ] {
+        let dir = out_dir(name);
+        let rrd = dir.join("serve.rrd");
+        let _ = std::fs::remove_file(&rrd);
+        let mut child = bin()
+            .args(["serve", "--rt", "off", "--listen"])
+            .arg(format!("tcp/127.0.0.1:{port}"))
+            .arg("--scenario")
+            .arg(common::scenarios_dir().join("dlc-1kmh.toml"))
+            .arg("--record")
+            .arg(&rrd)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let ran = Duration::from_millis(3000);
+        std::thread::sleep(ran);
+        // SAFETY: sending a signal to our own child.
+        unsafe { libc::kill(child.id() as libc::pid_t, signal) };
+        let deadline = Instant::now() + Duration::from_secs(15);
+        let status = loop {
+            if let Some(s) = child.try_wait().unwrap() {
+                break s;
+            }
+            assert!(Instant::now() < deadline, "{name}: the daemon did not stop");
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        let out = child.wait_with_output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        if signal == libc::SIGTERM {
+            assert_eq!(status.code(), Some(0), "{name}: {status:?}\n{stderr}");
+        }
+        let ents = read_rrd(&rrd).unwrap_or_else(|e| panic!("{name}: does not load: {e}"));
+        let speed = &ents
+            .get("signals/speed_kmh")
+            .unwrap_or_else(|| panic!("{name}: no speed; entities {:?}", ents.keys()));
+        let (first, last) = speed.tick.unwrap();
+        assert_eq!(first, 1, "{name}: the recording starts at tick 1");
+        // The daemon starts serving a few hundred ms after it is spawned; the recording may lack
+        // at most the last second before the signal (SIGKILL) and nothing at all for SIGTERM.
+        let floor = if signal == libc::SIGKILL { 1000 } else { 0 };
+        assert!(
+            last as u64 >= ran.as_millis() as u64 - 1000 - floor,
+            "{name}: recording ends at tick {last} after {} ms",
+            ran.as_millis()
+        );
+        assert_eq!(
+            speed.rows as i64, last,
+            "{name}: a tick missing in 1..={last}"
+        );
+        if signal == libc::SIGTERM {
+            rerun_verify(&rrd);
+        }
+    }
+}

@@ -1,0 +1,212 @@
+//! `secv-record-bench`: what recording costs the daemon, printed as JSON.
+//!
+//! In one run, one after the other on the same machine, the daemon serves the 3 m circle at
+//! 1 km/h (the vehicle moves the whole time) in real time at 1 kHz:
+//! 1. `off`: no recording, for `--off-seconds`;
+//! 2. `on`: recording to a `.rrd` (and nothing else) for `--record-seconds` (600: a 10-minute
+//!    recording), while a sampler reads every thread's CPU time from `/proc/self/task` once a
+//!    second.
+//!
+//! Reports the file's size, the CPU share of the recording threads (secv's `secv-rec` and the
+//! threads the rerun crate starts: its batcher and file writer) against wall time, and the tick
+//! lateness p99 with recording on against off.
+//!
+//! `secv-record-bench [--record-seconds 600] [--off-seconds 120] [--rt auto|on|off] [--port 17510]`
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use secv_server::record::RecordConfig;
+use secv_server::serve::clock::Percentiles;
+use secv_server::serve::rt::RtMode;
+use secv_server::serve::{ServeConfig, Summary, serve_until};
+
+fn arg<T: std::str::FromStr>(args: &[String], name: &str, default: T) -> T {
+    args.iter()
+        .position(|a| a == name)
+        .and_then(|i| args.get(i + 1))
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
+/// CPU time (user + system) of each thread of this process, by thread id: (name, seconds).
+fn thread_cpu() -> BTreeMap<u32, (String, f64)> {
+    let tck = 100.0; // USER_HZ on Linux
+    let mut out = BTreeMap::new();
+    let Ok(dir) = std::fs::read_dir("/proc/self/task") else {
+        return out;
+    };
+    for e in dir.flatten() {
+        let Ok(tid) = e.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let Ok(stat) = std::fs::read_to_string(e.path().join("stat")) else {
+            continue;
+        };
+        // The name is in parentheses and may hold spaces: split after its closing one.
+        let (Some(open), Some(close)) = (stat.find('('), stat.rfind(')')) else {
+            continue;
+        };
+        let name = stat[open + 1..close].to_string();
+        let fields: Vec<&str> = stat[close + 2..].split(' ').collect();
+        // After the name: state is field 0, utime field 11, stime field 12.
+        let t = |i: usize| {
+            fields
+                .get(i)
+                .and_then(|v| v.parse::<f64>().ok())
+                .unwrap_or(0.0)
+        };
+        out.insert(tid, (name, (t(11) + t(12)) / tck));
+    }
+    out
+}
+
+/// Whether a thread works for the recording: secv's recorder, or one the rerun crate started.
+fn is_recording_thread(name: &str) -> bool {
+    let n = name.to_ascii_lowercase();
+    n.starts_with("secv-rec")
+        || n.contains("batcher")
+        || n.contains("file_writer")
+        || n.contains("rerun")
+        || n.contains("recording")
+}
+
+fn pj(p: &Percentiles) -> serde_json::Value {
+    serde_json::json!({ "p50": p.p50_ns, "p99": p.p99_ns, "p999": p.p999_ns, "max": p.max_ns, "count": p.count })
+}
+
+fn serve_for(
+    seconds: u64,
+    port: u16,
+    rt: RtMode,
+    scenario: &std::path::Path,
+    record: RecordConfig,
+    sampler: Option<&(dyn Fn(&AtomicBool) + Sync)>,
+) -> anyhow::Result<Summary> {
+    let mut cfg = ServeConfig::defaults(scenario.to_path_buf());
+    cfg.listen = format!("tcp/127.0.0.1:{port}");
+    cfg.rt = rt;
+    cfg.record = record;
+    cfg.duration_s = Some(seconds as f64);
+    let done = Arc::new(AtomicBool::new(false));
+    let stop = AtomicBool::new(false);
+    std::thread::scope(|s| {
+        let d = done.clone();
+        if let Some(f) = sampler {
+            s.spawn(move || f(&d));
+        }
+        let r = serve_until(&cfg, &stop);
+        done.store(true, Ordering::SeqCst);
+        r
+    })
+}
+
+fn main() -> anyhow::Result<()> {
+    let args: Vec<String> = std::env::args().collect();
+    let record_s: u64 = arg(&args, "--record-seconds", 600);
+    let off_s: u64 = arg(&args, "--off-seconds", 120);
+    let port: u16 = arg(&args, "--port", 17510);
+    let rt = match arg(&args, "--rt", "auto".to_string()).as_str() {
+        "on" => RtMode::On,
+        "off" => RtMode::Off,
+        _ => RtMode::Auto,
+    };
+    let dir = std::env::temp_dir().join("secv-record-bench");
+    std::fs::create_dir_all(&dir)?;
+    // The circle, long enough for the whole recording.
+    let longest = record_s.max(off_s) + 10;
+    let text = std::fs::read_to_string(secv_tests::scenarios_dir().join("circle-3m-1kmh.toml"))?
+        .replace(
+            "vehicle = \"vehicles/secv.toml\"",
+            &format!(
+                "vehicle = \"{}\"",
+                secv_tests::scenarios_dir()
+                    .join("vehicles/secv.toml")
+                    .display()
+            ),
+        )
+        .replace("duration_s = 40.0", &format!("duration_s = {longest}.0"));
+    let scenario = dir.join("circle-long.toml");
+    std::fs::write(&scenario, text)?;
+    let rrd = dir.join("bench.rrd");
+    let _ = std::fs::remove_file(&rrd);
+
+    let off = serve_for(off_s, port, rt, &scenario, RecordConfig::default(), None)?;
+
+    // The sampler keeps the last reading of every thread (they are gone once the run ends).
+    let last: std::sync::Mutex<BTreeMap<u32, (String, f64)>> = Default::default();
+    let sample = |done: &AtomicBool| {
+        while !done.load(Ordering::SeqCst) {
+            let now = thread_cpu();
+            let mut l = last.lock().unwrap_or_else(|p| p.into_inner());
+            for (tid, v) in now {
+                l.insert(tid, v);
+            }
+            drop(l);
+            std::thread::sleep(Duration::from_millis(1000));
+        }
+    };
+    let before = thread_cpu();
+    let started = Instant::now();
+    let on = serve_for(
+        record_s,
+        port + 1,
+        rt,
+        &scenario,
+        RecordConfig {
+            rrd: Some(rrd.clone()),
+            ..RecordConfig::default()
+        },
+        Some(&sample),
+    )?;
+    let wall_s = started.elapsed().as_secs_f64();
+    let bytes = std::fs::metadata(&rrd)?.len();
+
+    let last = last.into_inner().unwrap_or_else(|p| p.into_inner());
+    let mut threads = serde_json::Map::new();
+    let mut recording_cpu_s = 0.0;
+    let mut all_cpu_s = 0.0;
+    for (tid, (name, cpu)) in &last {
+        let cpu = cpu - before.get(tid).map_or(0.0, |b| b.1);
+        all_cpu_s += cpu;
+        if is_recording_thread(name) {
+            recording_cpu_s += cpu;
+        }
+        let e = threads
+            .entry(name.clone())
+            .or_insert(serde_json::json!(0.0));
+        *e = serde_json::json!(e.as_f64().unwrap_or(0.0) + cpu);
+    }
+    let ratio = on.lateness.p99_ns as f64 / off.lateness.p99_ns.max(1) as f64;
+    let out = serde_json::json!({
+        "machine": {
+            "cpu": std::fs::read_to_string("/proc/cpuinfo").ok().and_then(|c| c.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())),
+            "cores": std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0),
+        },
+        "scenario": "circle-3m-1kmh (moving throughout)",
+        "rate_hz": 1000,
+        "off": { "seconds": off_s, "realtime": off.realtime, "lateness_ns": pj(&off.lateness), "overruns": off.overruns },
+        "on": {
+            "seconds": record_s,
+            "realtime": on.realtime,
+            "lateness_ns": pj(&on.lateness),
+            "overruns": on.overruns,
+            "record_dropped": on.record_dropped,
+            "file": rrd.display().to_string(),
+            "file_bytes": bytes,
+            "file_mib_per_minute": bytes as f64 / (1024.0 * 1024.0) / (record_s as f64 / 60.0),
+            "recording_threads_cpu_s": recording_cpu_s,
+            "recording_cpu_share_of_one_core": recording_cpu_s / wall_s,
+            "process_cpu_s": all_cpu_s,
+            "thread_cpu_s": threads,
+        },
+        "targets": {
+            "lateness_p99_ratio_on_over_off": ratio,
+            "lateness_p99_within_1_1x": ratio <= 1.1,
+        }
+    });
+    println!("{}", serde_json::to_string_pretty(&out)?);
+    Ok(())
+}
