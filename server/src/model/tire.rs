@@ -295,7 +295,7 @@ impl Segment {
 
 impl Curve {
     /// Knots per unit of normalised slip in the fine segment; the coarse one has a sixteenth.
-    const FINE_PER_UNIT: usize = 256;
+    const FINE_PER_UNIT: usize = 512;
     /// End of the fine segment, in multiples of the peak slip.
     const FINE_END: f64 = 8.0;
     /// End of the coarse segment.
@@ -527,6 +527,7 @@ mod tests {
                 let s = 100.0 * f64::from(i) / f64::from(n);
                 worst = worst.max((curve.at(s) - shape.eval(s).0).abs());
             }
+            eprintln!("C {c} E {e}: worst difference {worst:e}");
             assert!(worst < 1e-10, "C {c} E {e}: worst difference {worst:e}");
             // The peak sits at s = 1 with unit value.
             assert!((curve.at(1.0) - 1.0).abs() < 1e-12);
