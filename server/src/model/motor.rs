@@ -22,6 +22,8 @@ pub struct DcMotor {
     pub voltage_v: f64,
     /// Terminal resistance, Ω.
     pub resistance_ohm: f64,
+    /// Its inverse, S (kept so that the current limits cost multiplications).
+    pub conductance_s: f64,
     /// Torque constant (and back-EMF constant), N·m/A = V·s/rad.
     pub torque_constant_nm_per_a: f64,
     /// No-load (friction) current, A.
@@ -51,6 +53,7 @@ impl DcMotor {
         DcMotor {
             voltage_v: m.nominal_voltage_v,
             resistance_ohm,
+            conductance_s: 1.0 / resistance_ohm,
             torque_constant_nm_per_a,
             no_load_current_a: m.no_load_current_a,
             stall_current_a,
@@ -64,8 +67,8 @@ impl DcMotor {
     /// maximum and by the voltage left over after the back-EMF.
     pub fn current_a(&self, command_a: f64, speed_radps: f64) -> f64 {
         let emf = self.torque_constant_nm_per_a * speed_radps;
-        let hi = ((self.voltage_v - emf) / self.resistance_ohm).min(self.max_current_a);
-        let lo = ((-self.voltage_v - emf) / self.resistance_ohm).max(-self.max_current_a);
+        let hi = ((self.voltage_v - emf) * self.conductance_s).min(self.max_current_a);
+        let lo = ((-self.voltage_v - emf) * self.conductance_s).max(-self.max_current_a);
         // Past the no-load speed both limits cross zero together; keep the window non-empty.
         if lo > hi {
             0.5 * (lo + hi)

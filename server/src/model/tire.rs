@@ -98,6 +98,10 @@ impl TireModel {
 pub struct MagicFormula {
     c: MagicFormulaSection,
     fz0_n: f64,
+    inv_fz0: f64,
+    /// Pneumatic trail at zero slip, m, and the inverse of the slip angle where it vanishes.
+    trail0_m: f64,
+    inv_trail_zero_rad: f64,
     /// `B·x` at the peak of the longitudinal curve.
     bx_peak_x: f64,
     /// `B·x` at the peak of the lateral curve.
@@ -106,6 +110,12 @@ pub struct MagicFormula {
     curve_x: Curve,
     /// The lateral curve over the normalised slip, tabulated.
     curve_y: Curve,
+    /// `slip_stiffness_per_load/(bx_peak_x·C_x·peak_friction)`: the inverse peak slip ratio
+    /// times `mu·L`.
+    inv_peak_x: f64,
+    /// `cornering_stiffness_per_load/(0.8·bx_peak_y·C_y·peak_friction)`: the inverse peak slip
+    /// angle times `mu·L·(1 + z²)`.
+    inv_peak_y: f64,
 }
 
 impl MagicFormula {
@@ -116,6 +126,9 @@ impl MagicFormula {
         MagicFormula {
             c: c.clone(),
             fz0_n: nominal_load_n,
+            inv_fz0: 1.0 / nominal_load_n,
+            trail0_m: c.pneumatic_trail_mm * 1e-3,
+            inv_trail_zero_rad: 1.0 / c.trail_zero_slip_angle_deg.to_radians(),
             bx_peak_x,
             bx_peak_y,
             curve_x: Curve::new(Shape {
@@ -128,12 +141,21 @@ impl MagicFormula {
                 c: c.shape_y,
                 e: c.curvature_y,
             }),
+            inv_peak_x: c.slip_stiffness_per_load / (bx_peak_x * c.shape_x * c.peak_friction),
+            inv_peak_y: c.cornering_stiffness_per_load_per_rad
+                / (0.8 * bx_peak_y * c.shape_y * c.peak_friction),
         }
     }
 
     fn peak_n(&self, fz_n: f64, mu: f64) -> f64 {
-        let dfz = (fz_n - self.fz0_n) / self.fz0_n;
-        mu * self.c.peak_friction * fz_n * (1.0 - self.c.load_sensitivity * dfz).max(0.1)
+        mu * self.c.peak_friction * fz_n * self.load_factor(fz_n)
+    }
+
+    /// The load sensitivity of the peak, `1 − load_sensitivity·dfz`, at least 0.1.
+    #[inline]
+    fn load_factor(&self, fz_n: f64) -> f64 {
+        let dfz = fz_n * self.inv_fz0 - 1.0;
+        (1.0 - self.c.load_sensitivity * dfz).max(0.1)
     }
 
     fn b_x(&self, fz_n: f64) -> f64 {
@@ -165,20 +187,22 @@ impl MagicFormula {
     /// the normalised slip alone, so it is read from the tire's [`Curve`] tables instead of
     /// costing three `atan` and two `sin` per tire.
     fn forces(&self, slip_ratio: f64, slip_angle_rad: f64, fz_n: f64, mu: f64) -> TireForces {
+        // The peak slips, from B·C·D = slip stiffness and the peak of each curve at
+        // B·x = bx_peak: kp = bx_peak_x·mu/B_x and ap = bx_peak_y·mu/B_y. With D = mu·pf·Fz·L
+        // (L the load-sensitivity factor) and the degressive cornering stiffness
+        // k·Fz/(0.8·(1 + z²)), z = Fz/(2·Fz0), the load cancels out of both but for L and
+        // 1 + z², so their inverses take one division per tire (see `inv_peak_*` in `new`).
+        // The lateral slip is normalised as an angle: at the slips where the normalisation
+        // matters (near the peak, a few degrees) angle and tangent differ by well under 1 %.
         let mu_c = mu.max(1e-3);
-        let d1 = self.peak_n(fz_n, 1.0);
-        let b_y = self.cornering_stiffness_n_per_rad(fz_n) / (self.c.shape_y * d1);
-        let b_x = self.c.slip_stiffness_per_load * fz_n / (self.c.shape_x * d1);
-        // Peak slip ratio and peak slip angle (rad). The lateral slip is normalised as an angle
-        // here: at the slips where the normalisation matters (near the peak, a few degrees)
-        // angle and tangent differ by well under 1 %, and the angle saves a `tan` and an `atan`
-        // per tire per step.
-        let kp = self.bx_peak_x * mu_c / b_x;
-        let ap = self.bx_peak_y * mu_c / b_y;
-        let sx = slip_ratio / kp;
-        let sy = slip_angle_rad / ap;
+        let load = self.load_factor(fz_n);
+        let z = 0.5 * fz_n * self.inv_fz0;
+        let zz = 1.0 + z * z;
+        let r = 1.0 / (mu_c * load * zz);
+        let sx = slip_ratio * self.inv_peak_x * r * zz;
+        let sy = slip_angle_rad * self.inv_peak_y * r;
         let s = (sx * sx + sy * sy).sqrt();
-        let d = self.peak_n(fz_n, mu);
+        let d = mu * self.c.peak_friction * fz_n * load;
         let (fx_n, fy_n) = if s < 1e-12 {
             (0.0, 0.0)
         } else {
@@ -212,8 +236,7 @@ impl MagicFormula {
     }
 
     fn trail_m(&self, alpha_rad: f64) -> f64 {
-        let a0 = self.c.trail_zero_slip_angle_deg.to_radians();
-        self.c.pneumatic_trail_mm * 1e-3 * (1.0 - alpha_rad.abs() / a0).max(0.0)
+        self.trail0_m * (1.0 - alpha_rad.abs() * self.inv_trail_zero_rad).max(0.0)
     }
 }
 
@@ -278,7 +301,7 @@ impl Segment {
     }
 
     /// Cubic Hermite reading at `s`, which the caller keeps within `[s0, s1)`.
-    #[inline]
+    #[inline(always)]
     fn at(&self, s: f64) -> f64 {
         let u = (s - self.s0) * self.inv_ds;
         let i = (u as usize).min(self.knots.len() - 2);
@@ -315,7 +338,7 @@ impl Curve {
     }
 
     /// The curve at a normalised slip `s >= 0`.
-    #[inline]
+    #[inline(always)]
     fn at(&self, s: f64) -> f64 {
         if s < self.fine.s1() {
             self.fine.at(s)
@@ -507,6 +530,7 @@ pub fn tabulate(mf: &MagicFormula, loads_n: &[f64], mu: f64) -> (TireTable, Tire
 }
 
 #[cfg(test)]
+#[allow(clippy::panic)]
 mod tests {
     use super::*;
 
@@ -531,6 +555,40 @@ mod tests {
             assert!(worst < 1e-10, "C {c} E {e}: worst difference {worst:e}");
             // The peak sits at s = 1 with unit value.
             assert!((curve.at(1.0) - 1.0).abs() < 1e-12);
+        }
+    }
+
+    /// Pure slip through the combined-slip path (peak slips from the cancelled-out algebra,
+    /// tabulated curves) equals the closed-form pure curves, on every load and road.
+    #[test]
+    fn combined_path_reproduces_the_pure_curves() {
+        let v = secv_schemas::vehicle::VehicleFile::load(
+            &std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+                .join("../scenarios/vehicles/secv.toml"),
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        let Some(c) = &v.tire.magic_formula else {
+            panic!("the shipped vehicle has a Magic Formula tire")
+        };
+        let m = MagicFormula::new(c, v.tire.nominal_load_n);
+        for fz in [5.0, 20.0, 45.0, 90.0, 200.0] {
+            for mu in [0.1, 0.3, 0.8, 1.0] {
+                let tol = 1e-9 * m.peak_n(fz, mu);
+                for i in -200..=200 {
+                    let k = f64::from(i) * 0.005;
+                    let a = f64::from(i) * 0.004;
+                    let fx = m.forces(k, 0.0, fz, mu).fx_n;
+                    let fy = m.forces(0.0, a, fz, mu).fy_n;
+                    assert!(
+                        (fx - m.pure_x(k, fz, mu)).abs() < tol,
+                        "Fx({k}, {fz} N, mu {mu})"
+                    );
+                    assert!(
+                        (fy - m.pure_y(a, fz, mu)).abs() < tol,
+                        "Fy({a}, {fz} N, mu {mu})"
+                    );
+                }
+            }
         }
     }
 }

@@ -125,6 +125,32 @@ pub struct Vehicle {
     health: Health,
     mu: f64,
     substeps: u32,
+    /// Inverses of the parameters the step divides by, computed once.
+    inv: Inverses,
+}
+
+/// Inverses of parameters, so that the step multiplies instead of dividing.
+#[derive(Debug, Clone, Copy)]
+struct Inverses {
+    spin_inertia: f64,
+    unsprung: [f64; WHEELS],
+    gear_ratio: f64,
+    total_mass: f64,
+    sprung_mass: f64,
+    inertia: [f64; 3],
+}
+
+impl Inverses {
+    fn of(p: &Params) -> Self {
+        Inverses {
+            spin_inertia: 1.0 / p.spin_inertia_kgm2,
+            unsprung: p.unsprung_kg.map(|m| 1.0 / m),
+            gear_ratio: 1.0 / p.gear_ratio,
+            total_mass: 1.0 / p.total_kg,
+            sprung_mass: 1.0 / p.sprung_kg,
+            inertia: p.inertia_kgm2.map(|i| 1.0 / i),
+        }
+    }
 }
 
 /// Stiffness of the bump and rebound stops relative to the spring.
@@ -156,6 +182,7 @@ impl Vehicle {
             tread_y_m: [0.0; WHEELS],
         };
         Vehicle {
+            inv: Inverses::of(&params),
             params,
             state,
             outputs: Outputs::default(),
@@ -266,6 +293,7 @@ impl Vehicle {
 
     fn substep(&mut self, inputs: &Inputs, h: f64, act: &ActuatorStep) {
         let p = &self.params;
+        let inv = &self.inv;
         let s = &mut self.state;
         let out = &mut self.outputs;
         let g = GRAVITY_MPS2;
@@ -280,8 +308,8 @@ impl Vehicle {
         // one sine and cosine per angle, each also used below. Its rows are the world axes in
         // body coordinates: row 2 is the world vertical, which carries the suspension forces and
         // the aligning moments.
-        let (sr, cr) = roll.sin_cos();
-        let (sp, cp_raw) = pitch.sin_cos();
+        let (sr, cr) = sin_cos_small(roll);
+        let (sp, cp_raw) = sin_cos_small(pitch);
         let (sy, cy) = yaw.sin_cos();
         let rot = Matrix3::new(
             cy * cp_raw,
@@ -345,7 +373,7 @@ impl Vehicle {
             // Contact-patch velocity in the wheel's ground frame, whose heading is yaw + steer.
             let vcx = row_x.dot(&station_vel_b) + patch_extra_w.x;
             let vcy = row_y.dot(&station_vel_b) + patch_extra_w.y;
-            let (sd, cd) = sin_cos_steer(s.steer_rad[w]);
+            let (sd, cd) = sin_cos_small(s.steer_rad[w]);
             let (sh, ch) = (sy * cd + cy * sd, cy * cd - sy * sd);
             let vx = ch * vcx + sh * vcy;
             let vy = -sh * vcx + ch * vcy;
@@ -369,9 +397,9 @@ impl Vehicle {
             let motor_speed = s.spin_radps[w] * p.gear_ratio;
             let command_a = match inputs.drive[w] {
                 Drive::CurrentA(a) => a,
-                Drive::WheelTorqueNm(t) => {
-                    p.motor.current_for_torque_a(t / p.gear_ratio, motor_speed)
-                }
+                Drive::WheelTorqueNm(t) => p
+                    .motor
+                    .current_for_torque_a(t * inv.gear_ratio, motor_speed),
             };
             let motor_torque = p.motor_table.torque_nm(command_a, motor_speed);
             let wheel_torque = motor_torque * p.gear_ratio;
@@ -379,10 +407,10 @@ impl Vehicle {
                 * fz
                 * r_eff
                 * (s.spin_radps[w] / ROLLING_FADE_RADPS).clamp(-1.0, 1.0);
-            spin_acc[w] = (wheel_torque - tf.fx_n * r_eff - rolling) / p.spin_inertia_kgm2;
+            spin_acc[w] = (wheel_torque - tf.fx_n * r_eff - rolling) * inv.spin_inertia;
 
             // Wheel hop.
-            wheel_acc[w] = (fz - f_susp) / p.unsprung_kg[w] - g;
+            wheel_acc[w] = (fz - f_susp) * inv.unsprung[w] - g;
 
             // Forces on the body: suspension along the world vertical at the station, tire forces
             // at the roll centre, aligning moment about the world vertical.
@@ -411,13 +439,15 @@ impl Vehicle {
 
         // Newton-Euler for the body.
         let gravity_b = up_b * -g;
-        let m_t = p.total_kg;
-        let m_s = p.sprung_kg;
-        let specific = Vector3::new(force_b.x / m_t, force_b.y / m_t, force_b.z / m_s);
+        let specific = Vector3::new(
+            force_b.x * inv.total_mass,
+            force_b.y * inv.total_mass,
+            force_b.z * inv.sprung_mass,
+        );
         let lin_acc = specific + gravity_b - om.cross(&v);
         let inertia = Vector3::from(p.inertia_kgm2);
         let gyro = om.cross(&inertia.component_mul(&om));
-        let ang_acc = (moment_b - gyro).component_div(&inertia);
+        let ang_acc = (moment_b - gyro).component_mul(&Vector3::from(inv.inertia));
         out.accel_mps2 = [specific.x, specific.y, specific.z];
 
         // Semi-implicit Euler: velocities first, then positions from the new velocities.
@@ -440,12 +470,13 @@ impl Vehicle {
     }
 }
 
-/// Sine and cosine of a wheel angle. Wheel angles stay within one radian (the actuators' limit
-/// is far below it), where the Taylor series to the 17th and 18th power is exact to the last
-/// bit or two and costs a handful of multiplications against the library's general routine with
-/// its range reduction; larger arguments take the library's path.
+/// Sine and cosine of an angle that stays small: a wheel angle (the actuators' limit is far
+/// below a radian), the body's roll and pitch. Within one radian the Taylor series to the 17th
+/// and 18th power is exact to the last bit or two and costs a handful of multiplications against
+/// the library's general routine with its range reduction; larger arguments take the library's
+/// path.
 #[inline]
-fn sin_cos_steer(x: f64) -> (f64, f64) {
+fn sin_cos_small(x: f64) -> (f64, f64) {
     // The series in nested (Horner) form: sin x = x·(1 − x²/(2·3)·(1 − x²/(4·5)·(1 − ...))),
     // cos x = 1 − x²/(1·2)·(1 − x²/(3·4)·(1 − ...)), innermost factor first.
     const SIN: [f64; 8] = [
@@ -486,16 +517,16 @@ fn sin_cos_steer(x: f64) -> (f64, f64) {
 
 #[cfg(test)]
 mod tests {
-    use super::sin_cos_steer;
+    use super::sin_cos_small;
 
-    /// The wheel-angle sine and cosine agree with the library's to within 2 ulp of one across
+    /// The small-angle sine and cosine agree with the library's to within 2 ulp of one across
     /// the range they are used in, and are the library's beyond it.
     #[test]
     fn steer_sin_cos_match_the_library() {
         let n = 200_000;
         for i in -n..=n {
             let x = 1.2 * f64::from(i) / f64::from(n);
-            let (s, c) = sin_cos_steer(x);
+            let (s, c) = sin_cos_small(x);
             let (s0, c0) = x.sin_cos();
             assert!((s - s0).abs() <= 2.0 * f64::EPSILON, "sin {x}: {s} vs {s0}");
             assert!((c - c0).abs() <= 2.0 * f64::EPSILON, "cos {x}: {c} vs {c0}");

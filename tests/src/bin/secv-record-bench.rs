@@ -65,12 +65,13 @@ fn thread_cpu() -> BTreeMap<u32, (String, f64)> {
 
 /// Whether a thread works for the recording: secv's recorder, or one the rerun crate started.
 fn is_recording_thread(name: &str) -> bool {
-    let n = name.to_ascii_lowercase();
-    n.starts_with("secv-rec")
-        || n.contains("batcher")
-        || n.contains("file_writer")
-        || n.contains("rerun")
-        || n.contains("recording")
+    // Thread names are cut to 15 bytes: rerun's are "ChunkBatcher::c…", "RecordingStream…" and
+    // "file_writer"; secv's is exactly "secv-rec" (this program's main thread, "secv-record-ben",
+    // is not one).
+    name == "secv-rec"
+        || name.starts_with("ChunkBatcher")
+        || name.starts_with("RecordingStream")
+        || name == "file_writer"
 }
 
 fn pj(p: &Percentiles) -> serde_json::Value {
