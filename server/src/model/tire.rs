@@ -102,10 +102,6 @@ pub struct MagicFormula {
     /// Pneumatic trail at zero slip, m, and the inverse of the slip angle where it vanishes.
     trail0_m: f64,
     inv_trail_zero_rad: f64,
-    /// `B·x` at the peak of the longitudinal curve.
-    bx_peak_x: f64,
-    /// `B·x` at the peak of the lateral curve.
-    bx_peak_y: f64,
     /// The longitudinal curve over the normalised slip, tabulated.
     curve_x: Curve,
     /// The lateral curve over the normalised slip, tabulated.
@@ -129,8 +125,6 @@ impl MagicFormula {
             inv_fz0: 1.0 / nominal_load_n,
             trail0_m: c.pneumatic_trail_mm * 1e-3,
             inv_trail_zero_rad: 1.0 / c.trail_zero_slip_angle_deg.to_radians(),
-            bx_peak_x,
-            bx_peak_y,
             curve_x: Curve::new(Shape {
                 peak_bx: bx_peak_x,
                 c: c.shape_x,
