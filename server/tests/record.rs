@@ -262,3 +262,34 @@ fn recording_survives_sigterm_and_sigkill() {
         }
     }
 }
+
+#[test]
+fn unreachable_viewer_and_bad_address_are_clear_errors() {
+    // Nothing listens on this port: refused within a few seconds, exit 2, one line naming it.
+    for (addr, expect) in [
+        (
+            "rerun+http://127.0.0.1:17499/proxy",
+            "no Rerun viewer answered",
+        ),
+        (
+            "http://127.0.0.1:17499",
+            "--rerun-connect http://127.0.0.1:17499",
+        ),
+    ] {
+        let started = Instant::now();
+        let out = bin()
+            .args(["run"])
+            .arg(common::scenarios_dir().join("straight-2kmh.toml"))
+            .args(["--rerun-connect", addr])
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{addr}: {stderr}");
+        assert!(stderr.contains(expect), "{addr}: {stderr}");
+        assert!(
+            started.elapsed() < Duration::from_secs(20),
+            "{addr}: took {:?}",
+            started.elapsed()
+        );
+    }
+}

@@ -202,7 +202,9 @@ impl RrdLog {
             let uri = addr.parse().map_err(|e| {
                 anyhow!("--rerun-connect {addr}: {e} (expected rerun+http://HOST:PORT/proxy)")
             })?;
-            sinks.push(Box::new(GrpcSink::new(uri)));
+            let sink = GrpcSink::new(uri);
+            wait_connected(&sink, addr)?;
+            sinks.push(Box::new(sink));
         }
         let rec = RecordingStreamBuilder::new("secv")
             .recording_name(o.name.clone())
@@ -558,6 +560,36 @@ impl RrdLog {
         Ok(())
     }
 }
+
+/// Waits until the viewer at `addr` has accepted the connection, so that a wrong address is an
+/// error at start rather than a recording that blocks once the sink's buffer is full.
+fn wait_connected(sink: &GrpcSink, addr: &str) -> anyhow::Result<()> {
+    use rerun::sink::GrpcSinkConnectionState as State;
+    let deadline = std::time::Instant::now() + CONNECT_TIMEOUT;
+    loop {
+        match sink.status() {
+            State::Connected => return Ok(()),
+            State::Disconnected(Err(e)) => {
+                return Err(anyhow!("--rerun-connect {addr}: {e}"));
+            }
+            State::Disconnected(Ok(())) => {
+                return Err(anyhow!(
+                    "--rerun-connect {addr}: the viewer closed the connection"
+                ));
+            }
+            State::Connecting { .. } if std::time::Instant::now() > deadline => {
+                return Err(anyhow!(
+                    "--rerun-connect {addr}: no Rerun viewer answered within {} s (start one with `rerun`)",
+                    CONNECT_TIMEOUT.as_secs()
+                ));
+            }
+            State::Connecting { .. } => std::thread::sleep(std::time::Duration::from_millis(20)),
+        }
+    }
+}
+
+/// How long `--rerun-connect` waits for the viewer.
+const CONNECT_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(3);
 
 /// How the viewer opens: the course in 3D over a close-up of the vehicle in its own frame (the
 /// camera rides with it: wheels steering and spinning, tire forces), beside the seed's plots
