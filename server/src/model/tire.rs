@@ -271,6 +271,8 @@ struct Curve {
 #[derive(Debug, Clone)]
 struct Segment {
     s0: f64,
+    /// The segment's end, `s0 + (knots − 1)·ds`.
+    s1: f64,
     inv_ds: f64,
     ds: f64,
     knots: Vec<(f64, f64)>,
@@ -283,15 +285,11 @@ impl Segment {
         let knots = (0..=n).map(|i| shape.eval(s0 + i as f64 * ds)).collect();
         Segment {
             s0,
+            s1: s0 + n as f64 * ds,
             inv_ds: 1.0 / ds,
             ds,
             knots,
         }
-    }
-
-    /// The end of the segment.
-    fn s1(&self) -> f64 {
-        self.s0 + (self.knots.len() - 1) as f64 * self.ds
     }
 
     /// Cubic Hermite reading at `s`, which the caller keeps within `[s0, s1)`.
@@ -334,9 +332,9 @@ impl Curve {
     /// The curve at a normalised slip `s >= 0`.
     #[inline(always)]
     fn at(&self, s: f64) -> f64 {
-        if s < self.fine.s1() {
+        if s < self.fine.s1 {
             self.fine.at(s)
-        } else if s < self.coarse.s1() {
+        } else if s < self.coarse.s1 {
             self.coarse.at(s)
         } else {
             self.shape.eval(s).0

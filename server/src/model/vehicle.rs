@@ -308,8 +308,8 @@ impl Vehicle {
         // one sine and cosine per angle, each also used below. Its rows are the world axes in
         // body coordinates: row 2 is the world vertical, which carries the suspension forces and
         // the aligning moments.
-        let (sr, cr) = sin_cos_small(roll);
-        let (sp, cp_raw) = sin_cos_small(pitch);
+        let (sr, cr) = roll.sin_cos();
+        let (sp, cp_raw) = pitch.sin_cos();
         let (sy, cy) = yaw.sin_cos();
         let rot = Matrix3::new(
             cy * cp_raw,
@@ -373,7 +373,7 @@ impl Vehicle {
             // Contact-patch velocity in the wheel's ground frame, whose heading is yaw + steer.
             let vcx = row_x.dot(&station_vel_b) + patch_extra_w.x;
             let vcy = row_y.dot(&station_vel_b) + patch_extra_w.y;
-            let (sd, cd) = sin_cos_small(s.steer_rad[w]);
+            let (sd, cd) = s.steer_rad[w].sin_cos();
             let (sh, ch) = (sy * cd + cy * sd, cy * cd - sy * sd);
             let vx = ch * vcx + sh * vcy;
             let vy = -sh * vcx + ch * vcy;
@@ -467,69 +467,5 @@ impl Vehicle {
             qr * cr - rr * sr,
             (qr * sr + rr * cr) / cp,
         ) * h;
-    }
-}
-
-/// Sine and cosine of an angle that stays small: a wheel angle (the actuators' limit is far
-/// below a radian), the body's roll and pitch. Within one radian the Taylor series to the 17th
-/// and 18th power is exact to the last bit or two and costs a handful of multiplications against
-/// the library's general routine with its range reduction; larger arguments take the library's
-/// path.
-#[inline]
-fn sin_cos_small(x: f64) -> (f64, f64) {
-    // The series in nested (Horner) form: sin x = x·(1 − x²/(2·3)·(1 − x²/(4·5)·(1 − ...))),
-    // cos x = 1 − x²/(1·2)·(1 − x²/(3·4)·(1 − ...)), innermost factor first.
-    const SIN: [f64; 8] = [
-        1.0 / 272.0,
-        1.0 / 210.0,
-        1.0 / 156.0,
-        1.0 / 110.0,
-        1.0 / 72.0,
-        1.0 / 42.0,
-        1.0 / 20.0,
-        1.0 / 6.0,
-    ];
-    const COS: [f64; 9] = [
-        1.0 / 306.0,
-        1.0 / 240.0,
-        1.0 / 182.0,
-        1.0 / 132.0,
-        1.0 / 90.0,
-        1.0 / 56.0,
-        1.0 / 30.0,
-        1.0 / 12.0,
-        1.0 / 2.0,
-    ];
-    if x.abs() > 1.0 {
-        return x.sin_cos();
-    }
-    let x2 = x * x;
-    let mut s = 1.0;
-    for k in SIN {
-        s = 1.0 - x2 * k * s;
-    }
-    let mut c = 1.0;
-    for k in COS {
-        c = 1.0 - x2 * k * c;
-    }
-    (x * s, c)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::sin_cos_small;
-
-    /// The small-angle sine and cosine agree with the library's to within 2 ulp of one across
-    /// the range they are used in, and are the library's beyond it.
-    #[test]
-    fn steer_sin_cos_match_the_library() {
-        let n = 200_000;
-        for i in -n..=n {
-            let x = 1.2 * f64::from(i) / f64::from(n);
-            let (s, c) = sin_cos_small(x);
-            let (s0, c0) = x.sin_cos();
-            assert!((s - s0).abs() <= 2.0 * f64::EPSILON, "sin {x}: {s} vs {s0}");
-            assert!((c - c0).abs() <= 2.0 * f64::EPSILON, "cos {x}: {c} vs {c0}");
-        }
     }
 }
