@@ -3,6 +3,46 @@
 
 use std::path::PathBuf;
 
+/// What the benchmark programs share: their argument reader and the machine's description.
+pub mod bench {
+    /// The value after `name` in `args`, parsed, or `default`.
+    pub fn arg<T: std::str::FromStr>(args: &[String], name: &str, default: T) -> T {
+        args.iter()
+            .position(|a| a == name)
+            .and_then(|i| args.get(i + 1))
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(default)
+    }
+
+    /// Lateness or round-trip percentiles as JSON, ns.
+    pub fn percentiles(p: &secv_server::serve::clock::Percentiles) -> serde_json::Value {
+        serde_json::json!({
+            "count": p.count, "p50_ns": p.p50_ns, "p99_ns": p.p99_ns, "p999_ns": p.p999_ns,
+            "max_ns": p.max_ns, "over_one_period": p.over,
+        })
+    }
+
+    /// CPU model, core count and kernel, as JSON.
+    pub fn machine() -> serde_json::Value {
+        let cpu = std::fs::read_to_string("/proc/cpuinfo")
+            .ok()
+            .and_then(|c| {
+                c.lines()
+                    .find(|l| l.starts_with("model name"))
+                    .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+            })
+            .unwrap_or_default();
+        let kernel = std::fs::read_to_string("/proc/sys/kernel/osrelease")
+            .unwrap_or_default()
+            .trim()
+            .to_string();
+        let cores = std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(0);
+        serde_json::json!({ "cpu": cpu, "cores": cores, "kernel": kernel })
+    }
+}
+
 /// The repository's `scenarios/` folder.
 pub fn scenarios_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios")

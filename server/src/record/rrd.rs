@@ -507,38 +507,21 @@ impl RrdLog {
                 TimeColumn::new_duration_secs("sim_time", b.times_s.iter().copied()),
             ]
         };
-        for (name, col) in BODY_SERIES.iter().zip(&b.body) {
-            self.rec
-                .send_columns(
-                    *name,
-                    times(),
-                    Scalars::new(col.iter().copied())
-                        .columns_of_unit_batches()
-                        .map_err(rerr)?,
-                )
+        // One chunk per entity: `per_row` values per tick (one series, or one per wheel).
+        let send = |name: &str, col: &[f64], per_row: usize| -> anyhow::Result<()> {
+            let scalars = Scalars::new(col.iter().copied())
+                .columns(std::iter::repeat_n(per_row, n))
                 .map_err(rerr)?;
+            self.rec.send_columns(name, times(), scalars).map_err(rerr)
+        };
+        for (name, col) in BODY_SERIES.iter().zip(&b.body) {
+            send(name, col, 1)?;
         }
         for (name, col) in WHEEL_SERIES.iter().zip(&b.wheels) {
-            self.rec
-                .send_columns(
-                    *name,
-                    times(),
-                    Scalars::new(col.iter().copied())
-                        .columns(std::iter::repeat_n(WHEELS, n))
-                        .map_err(rerr)?,
-                )
-                .map_err(rerr)?;
+            send(name, col, WHEELS)?;
         }
         for (name, col) in LOOP_SERIES.iter().zip(&b.looped) {
-            self.rec
-                .send_columns(
-                    *name,
-                    times(),
-                    Scalars::new(col.iter().copied())
-                        .columns_of_unit_batches()
-                        .map_err(rerr)?,
-                )
-                .map_err(rerr)?;
+            send(name, col, 1)?;
         }
         b.clear();
         Ok(())

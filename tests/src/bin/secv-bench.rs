@@ -22,19 +22,12 @@ use anyhow::{Context, anyhow};
 use secv_server::serve::clock::{self, Histogram, Percentiles};
 use secv_server::serve::rt::{self, RtMode};
 use secv_server::serve::{ServeConfig, serve_until};
+use secv_tests::bench::{arg, machine, percentiles as pj};
 use zenoh::Wait;
 
 const PERIOD_NS: u64 = 1_000_000;
 /// Payload of the raw ping-pong: the size of an encoded state message.
 const PING_BYTES: usize = 760;
-
-fn arg<T: std::str::FromStr>(args: &[String], name: &str, default: T) -> T {
-    args.iter()
-        .position(|a| a == name)
-        .and_then(|i| args.get(i + 1))
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(default)
-}
 
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().collect();
@@ -137,33 +130,6 @@ fn main() -> anyhow::Result<()> {
     });
     println!("{}", serde_json::to_string_pretty(&out)?);
     Ok(())
-}
-
-/// Percentiles as JSON (the server's types are not serde types).
-fn pj(p: &Percentiles) -> serde_json::Value {
-    serde_json::json!({
-        "count": p.count, "p50_ns": p.p50_ns, "p99_ns": p.p99_ns, "p999_ns": p.p999_ns,
-        "max_ns": p.max_ns, "over_one_period": p.over,
-    })
-}
-
-fn machine() -> serde_json::Value {
-    let cpu = std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|c| {
-            c.lines()
-                .find(|l| l.starts_with("model name"))
-                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
-        })
-        .unwrap_or_default();
-    let kernel = std::fs::read_to_string("/proc/sys/kernel/osrelease")
-        .unwrap_or_default()
-        .trim()
-        .to_string();
-    let cores = std::thread::available_parallelism()
-        .map(|n| n.get())
-        .unwrap_or(0);
-    serde_json::json!({ "cpu": cpu, "cores": cores, "kernel": kernel })
 }
 
 fn zenoh_config(connect: Option<&str>, listen: Option<&str>) -> anyhow::Result<zenoh::Config> {

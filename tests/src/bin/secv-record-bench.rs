@@ -19,17 +19,10 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use secv_server::record::RecordConfig;
-use secv_server::serve::clock::Percentiles;
+use secv_tests::bench::{arg, machine, percentiles as pj};
+
 use secv_server::serve::rt::RtMode;
 use secv_server::serve::{ServeConfig, Summary, serve_until};
-
-fn arg<T: std::str::FromStr>(args: &[String], name: &str, default: T) -> T {
-    args.iter()
-        .position(|a| a == name)
-        .and_then(|i| args.get(i + 1))
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(default)
-}
 
 /// CPU time (user + system) of each thread of this process, by thread id: (name, seconds).
 fn thread_cpu() -> BTreeMap<u32, (String, f64)> {
@@ -72,10 +65,6 @@ fn is_recording_thread(name: &str) -> bool {
         || name.starts_with("ChunkBatcher")
         || name.starts_with("RecordingStream")
         || name == "file_writer"
-}
-
-fn pj(p: &Percentiles) -> serde_json::Value {
-    serde_json::json!({ "p50": p.p50_ns, "p99": p.p99_ns, "p999": p.p999_ns, "max": p.max_ns, "count": p.count })
 }
 
 fn serve_for(
@@ -182,10 +171,7 @@ fn main() -> anyhow::Result<()> {
     }
     let ratio = on.lateness.p99_ns as f64 / off.lateness.p99_ns.max(1) as f64;
     let out = serde_json::json!({
-        "machine": {
-            "cpu": std::fs::read_to_string("/proc/cpuinfo").ok().and_then(|c| c.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())),
-            "cores": std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0),
-        },
+        "machine": machine(),
         "scenario": "circle-3m-1kmh (moving throughout)",
         "rate_hz": 1000,
         "off": { "seconds": off_s, "realtime": off.realtime, "lateness_ns": pj(&off.lateness), "overruns": off.overruns },
