@@ -15,13 +15,12 @@
 pub mod rrd;
 
 use std::io::{BufWriter, Write};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use secv_schemas::wire::{EventMsg, StateMsg};
 
-use crate::sim::Sim;
 pub use rrd::{RrdOptions, World};
 
 /// Longest time recorded data stays in memory before it goes to the files.
@@ -114,10 +113,7 @@ impl Recorder {
         if let Some(l) = self.rrd.as_mut() {
             l.push(r)?;
         }
-        if self.last_flush.elapsed() >= FLUSH_PERIOD {
-            self.flush()?;
-        }
-        Ok(())
+        self.flush_if_due()
     }
 
     /// Records what is not a state.
@@ -131,8 +127,8 @@ impl Recorder {
         Ok(())
     }
 
-    /// Flushes when the last flush is [`FLUSH_PERIOD`] ago (for a recorder that has nothing to
-    /// push for a while).
+    /// Flushes when the last flush is [`FLUSH_PERIOD`] ago (after every push, and by a recorder
+    /// that has nothing to push for a while).
     pub fn flush_if_due(&mut self) -> anyhow::Result<()> {
         if self.last_flush.elapsed() >= FLUSH_PERIOD {
             self.flush()?;
@@ -167,9 +163,4 @@ impl Recorder {
             None => "csv: cannot write".into(),
         }
     }
-}
-
-/// The world of a simulation, for its recording.
-pub fn world_of(sim: &Sim, scenario: &Path) -> World {
-    World::of(sim, scenario)
 }
