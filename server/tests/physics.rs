@@ -279,6 +279,50 @@ fn non_finite_commands_are_neutralised_and_counted() {
     );
 }
 
+/// The step runs four wheels per instruction where the CPU has AVX2 and one at a time
+/// elsewhere; the two must give the same bits, so that a run is reproducible on any machine.
+/// (On a CPU without AVX2 both vehicles below take the same path and the test proves nothing
+/// more than determinism.)
+#[test]
+fn vectorised_and_scalar_steps_give_identical_bits() {
+    let c = StepConfig::SECV_1KHZ;
+    // Wheels driven hard, half by current and half by torque, with the steering swept to its
+    // stops, on a grippy and a slippery road: the rate and angle limits are reached and slip
+    // angles pass the short path of the arctangent. (The tire's own rare path, slips past its
+    // tables' end, is checked in tire.rs.)
+    for mu in [0.8, 0.1] {
+        let mut vector =
+            Vehicle::settled(params("secv.toml"), mu, c.substeps, c.dt_s(), c.settle_s);
+        let mut scalar = vector.clone();
+        scalar.use_scalar_step();
+        for k in 0..4000 {
+            let t = f64::from(k) * c.dt_s();
+            let mut i = Inputs::ZERO;
+            for w in 0..WHEELS {
+                i.drive[w] = if w % 2 == 0 {
+                    secv_server::model::Drive::CurrentA(8.0 * (1.5 * t).sin())
+                } else {
+                    secv_server::model::Drive::WheelTorqueNm(1.5 * (1.1 * t).cos())
+                };
+                i.steer_rad[w] = 0.7 * (2.0 * t).sin() * if w < 4 { 1.0 } else { -0.5 };
+            }
+            vector.step(&i, c.dt_s());
+            scalar.step(&i, c.dt_s());
+            assert_eq!(
+                vector.state(),
+                scalar.state(),
+                "mu {mu}, step {k}: states differ"
+            );
+            assert_eq!(
+                vector.outputs(),
+                scalar.outputs(),
+                "mu {mu}, step {k}: outputs differ"
+            );
+        }
+        assert_eq!(vector.health(), scalar.health());
+    }
+}
+
 #[test]
 fn same_inputs_give_identical_states() {
     let c = StepConfig::SECV_1KHZ;

@@ -1,5 +1,6 @@
 //! The vehicle model: pure, no I/O, no clock, no allocation inside a step, cannot fail.
 
+mod lanes;
 pub mod motor;
 pub mod params;
 pub mod steering;

@@ -11,7 +11,9 @@
 //! [`MotorTable`] is that table, generated from these equations at start-up and interpolated
 //! bilinearly on each step.
 
-use secv_schemas::vehicle::MotorSection;
+use secv_schemas::vehicle::{MotorSection, WHEELS};
+
+use super::lanes::Lanes;
 
 const RPM: f64 = std::f64::consts::PI / 30.0;
 
@@ -65,16 +67,16 @@ impl DcMotor {
 
     /// The current that flows for a command at a motor speed: the command limited by the driver's
     /// maximum and by the voltage left over after the back-EMF.
+    #[inline]
     pub fn current_a(&self, command_a: f64, speed_radps: f64) -> f64 {
         let emf = self.torque_constant_nm_per_a * speed_radps;
         let hi = ((self.voltage_v - emf) * self.conductance_s).min(self.max_current_a);
         let lo = ((-self.voltage_v - emf) * self.conductance_s).max(-self.max_current_a);
         // Past the no-load speed both limits cross zero together; keep the window non-empty.
-        if lo > hi {
-            0.5 * (lo + hi)
-        } else {
-            command_a.clamp(lo, hi)
-        }
+        // Both values are computed and one taken, so that the step's loop has no branch.
+        let mid = 0.5 * (lo + hi);
+        let within = command_a.max(lo).min(hi);
+        if lo > hi { mid } else { within }
     }
 
     /// Output shaft torque for a current at a speed: electromagnetic torque less friction, N·m.
@@ -83,6 +85,7 @@ impl DcMotor {
     }
 
     /// Friction torque, the no-load current's share, faded in over the first few rad/s, N·m.
+    #[inline]
     pub fn friction_nm(&self, speed_radps: f64) -> f64 {
         self.torque_constant_nm_per_a
             * self.no_load_current_a
@@ -95,6 +98,7 @@ impl DcMotor {
     }
 
     /// The current that gives a shaft torque at a speed, before the limits.
+    #[inline]
     pub fn current_for_torque_a(&self, torque_nm: f64, speed_radps: f64) -> f64 {
         let friction =
             self.no_load_current_a * (speed_radps / FRICTION_SPEED_RADPS).clamp(-1.0, 1.0);
@@ -143,14 +147,53 @@ impl MotorTable {
 
     /// Torque for a command at a speed, interpolated; commands and speeds beyond the table are
     /// held at its edge.
-    #[inline]
+    #[inline(always)]
     pub fn torque_nm(&self, command_a: f64, speed_radps: f64) -> f64 {
-        let (i, fi) = self.currents.bracket(command_a);
-        let (j, fj) = self.speeds.bracket(speed_radps);
+        let (i, fi) = self.currents.locate(command_a);
+        let (j, fj) = self.speeds.locate(speed_radps);
+        let corners = self.corners(i, j);
+        self.interpolate(corners, fi, fj, speed_radps)
+    }
+
+    /// [`MotorTable::torque_nm`] of eight wheels, in passes that vectorise but for the one that
+    /// fetches each wheel's table cell; the same bits as eight calls of it.
+    #[inline(always)]
+    pub fn torque_lanes(&self, command_a: &Lanes, speed_radps: &Lanes, torque_nm: &mut Lanes) {
+        let mut cells = [[0.0; 4]; WHEELS];
+        for w in 0..WHEELS {
+            let (i, fi) = self.currents.locate(command_a[w]);
+            let (j, fj) = self.speeds.locate(speed_radps[w]);
+            cells[w] = [i, fi, j, fj];
+        }
+        let mut corners = [[0.0; 4]; WHEELS];
+        for w in 0..WHEELS {
+            corners[w] = self.corners(cells[w][0], cells[w][2]);
+        }
+        for w in 0..WHEELS {
+            let [_, fi, _, fj] = cells[w];
+            torque_nm[w] = self.interpolate(corners[w], fi, fj, speed_radps[w]);
+        }
+    }
+
+    /// The table's values at the corners of cell `(i, j)`, given as whole floats.
+    #[inline(always)]
+    fn corners(&self, i: f64, j: f64) -> [f64; 4] {
+        // The cells are within the axes (`Axis::locate`), so the indices are in the table.
+        let (i, j) = (i as u32 as usize, j as u32 as usize);
         let n = self.speeds.n;
-        let t = |r: usize, c: usize| self.torques_nm[r * n + c];
-        let a = t(i, j) + (t(i, j + 1) - t(i, j)) * fj;
-        let b = t(i + 1, j) + (t(i + 1, j + 1) - t(i + 1, j)) * fj;
+        let t = &self.torques_nm;
+        [
+            t[i * n + j],
+            t[i * n + j + 1],
+            t[(i + 1) * n + j],
+            t[(i + 1) * n + j + 1],
+        ]
+    }
+
+    #[inline(always)]
+    fn interpolate(&self, [a0, a1, b0, b1]: [f64; 4], fi: f64, fj: f64, speed_radps: f64) -> f64 {
+        let a = a0 + (a1 - a0) * fj;
+        let b = b0 + (b1 - b0) * fj;
         a + (b - a) * fi - self.motor.friction_nm(speed_radps)
     }
 }
@@ -180,13 +223,13 @@ impl Axis {
         self.lo + self.step * i as f64
     }
 
-    /// Index of the cell that holds `x` and the fraction across it; beyond the axis, the edge.
-    #[inline]
-    fn bracket(&self, x: f64) -> (usize, f64) {
+    /// The cell that holds `x` (its index, as a whole float) and the fraction across it; beyond
+    /// the axis, the edge. Branch-free, and kept in floats, for the vectorised step.
+    #[inline(always)]
+    fn locate(&self, x: f64) -> (f64, f64) {
         let last = (self.n - 1) as f64;
-        let u = ((x - self.lo) * self.inv_step).clamp(0.0, last);
-        // u >= 0, so truncation is the floor (a NaN x gives u = NaN, which casts to 0).
-        let i = (u as usize).min(self.n - 2);
-        (i, u - i as f64)
+        let u = ((x - self.lo) * self.inv_step).max(0.0).min(last);
+        let cell = u.floor().min(last - 1.0);
+        (cell, u - cell)
     }
 }

@@ -178,9 +178,11 @@ impl ActuatorStep {
     /// limit, then the angle limit; returns the new angle.
     #[inline]
     pub fn advance(&self, angle_rad: f64, command_rad: f64) -> f64 {
-        let target = command_rad.clamp(-self.max_angle_rad, self.max_angle_rad);
+        // max/min rather than clamp: no check of the bounds' order, so no branch in the
+        // vectorised step (the bounds are ordered by construction).
+        let (lim, step) = (self.max_angle_rad, self.max_step_rad);
+        let target = command_rad.max(-lim).min(lim);
         let lag = (target - angle_rad) * self.lag;
-        (angle_rad + lag.clamp(-self.max_step_rad, self.max_step_rad))
-            .clamp(-self.max_angle_rad, self.max_angle_rad)
+        (angle_rad + lag.max(-step).min(step)).max(-lim).min(lim)
     }
 }

@@ -19,7 +19,9 @@
 //! cannot wind it up without end.
 
 use secv_schemas::tire_table::TireTable;
-use secv_schemas::vehicle::{MagicFormulaSection, TireTableSection};
+use secv_schemas::vehicle::{MagicFormulaSection, TireTableSection, WHEELS};
+
+use super::lanes::Lanes;
 
 /// Largest transient slip ratio the deflection state may reach (full sliding).
 pub const MAX_SLIP_RATIO: f64 = 1.0;
@@ -146,7 +148,7 @@ impl MagicFormula {
     }
 
     /// The load sensitivity of the peak, `1 − load_sensitivity·dfz`, at least 0.1.
-    #[inline]
+    #[inline(always)]
     fn load_factor(&self, fz_n: f64) -> f64 {
         let dfz = fz_n * self.inv_fz0 - 1.0;
         (1.0 - self.c.load_sensitivity * dfz).max(0.1)
@@ -181,13 +183,71 @@ impl MagicFormula {
     /// the normalised slip alone, so it is read from the tire's [`Curve`] tables instead of
     /// costing three `atan` and two `sin` per tire.
     fn forces(&self, slip_ratio: f64, slip_angle_rad: f64, fz_n: f64, mu: f64) -> TireForces {
-        // The peak slips, from B·C·D = slip stiffness and the peak of each curve at
-        // B·x = bx_peak: kp = bx_peak_x·mu/B_x and ap = bx_peak_y·mu/B_y. With D = mu·pf·Fz·L
-        // (L the load-sensitivity factor) and the degressive cornering stiffness
-        // k·Fz/(0.8·(1 + z²)), z = Fz/(2·Fz0), the load cancels out of both but for L and
-        // 1 + z², so their inverses take one division per tire (see `inv_peak_*` in `new`).
-        // The lateral slip is normalised as an angle: at the slips where the normalisation
-        // matters (near the peak, a few degrees) angle and tangent differ by well under 1 %.
+        let (fx_n, fy_n, mz_nm) = self.combined(slip_ratio, slip_angle_rad, fz_n, mu);
+        TireForces { fx_n, fy_n, mz_nm }
+    }
+
+    /// The forces of eight tires at once (loads of zero or less give none), written for the
+    /// vectorised step: three passes over the tires, of which the first and last vectorise and
+    /// the middle one fetches each tire's table knots; the rare tire whose slip lies past the
+    /// tables' end (a wheel spinning at many times its peak slip) is then recomputed alone
+    /// through [`MagicFormula::forces`]. The results are the same bits as eight calls of it.
+    #[inline(always)]
+    pub fn forces_lanes(
+        &self,
+        slip_ratio: &Lanes,
+        slip_angle_rad: &Lanes,
+        fz_n: &Lanes,
+        mu: f64,
+        out: &mut [Lanes; 3],
+    ) {
+        let zero: Lanes = [0.0; WHEELS];
+        let (mut sx, mut sy, mut d, mut s) = (zero, zero, zero, zero);
+        let (mut cell, mut t) = (zero, zero);
+        for w in 0..WHEELS {
+            [sx[w], sy[w], d[w]] = self.normalise(slip_ratio[w], slip_angle_rad[w], fz_n[w], mu);
+            s[w] = (sx[w] * sx[w] + sy[w] * sy[w]).sqrt();
+            (cell[w], t[w]) = Curve::locate(s[w]);
+        }
+        let mut knots = [[[0.0; 2]; 4]; WHEELS];
+        for w in 0..WHEELS {
+            let i = (cell[w] as usize).min(Curve::KNOTS - 2);
+            knots[w] = [
+                self.curve_x.knots[i],
+                self.curve_x.knots[i + 1],
+                self.curve_y.knots[i],
+                self.curve_y.knots[i + 1],
+            ];
+        }
+        for w in 0..WHEELS {
+            let [x0, x1, y0, y1] = knots[w];
+            let cx = Curve::hermite(x0, x1, t[w]);
+            let cy = Curve::hermite(y0, y1, t[w]);
+            let (fx, fy, mz) = self.combine(slip_angle_rad[w], sx[w], sy[w], d[w], s[w], cx, cy);
+            let on = fz_n[w] > 0.0;
+            out[0][w] = if on { fx } else { 0.0 };
+            out[1][w] = if on { fy } else { 0.0 };
+            out[2][w] = if on { mz } else { 0.0 };
+        }
+        for w in 0..WHEELS {
+            if s[w] >= Curve::COARSE_END && fz_n[w] > 0.0 {
+                let f = self.forces(slip_ratio[w], slip_angle_rad[w], fz_n[w], mu);
+                (out[0][w], out[1][w], out[2][w]) = (f.fx_n, f.fy_n, f.mz_nm);
+            }
+        }
+    }
+
+    /// The slips normalised by their peak slips, `(sx, sy)`, and the load-dependent peak force.
+    ///
+    /// The peak slips follow from B·C·D = slip stiffness and the peak of each curve at
+    /// B·x = bx_peak: kp = bx_peak_x·mu/B_x and ap = bx_peak_y·mu/B_y. With D = mu·pf·Fz·L
+    /// (L the load-sensitivity factor) and the degressive cornering stiffness
+    /// k·Fz/(0.8·(1 + z²)), z = Fz/(2·Fz0), the load cancels out of both but for L and
+    /// 1 + z², so their inverses take one division per tire (see `inv_peak_*` in `new`).
+    /// The lateral slip is normalised as an angle: at the slips where the normalisation
+    /// matters (near the peak, a few degrees) angle and tangent differ by well under 1 %.
+    #[inline(always)]
+    fn normalise(&self, slip_ratio: f64, slip_angle_rad: f64, fz_n: f64, mu: f64) -> [f64; 3] {
         let mu_c = mu.max(1e-3);
         let load = self.load_factor(fz_n);
         let z = 0.5 * fz_n * self.inv_fz0;
@@ -195,18 +255,48 @@ impl MagicFormula {
         let r = 1.0 / (mu_c * load * zz);
         let sx = slip_ratio * self.inv_peak_x * r * zz;
         let sy = slip_angle_rad * self.inv_peak_y * r;
-        let s = (sx * sx + sy * sy).sqrt();
         let d = mu * self.c.peak_friction * fz_n * load;
-        let (fx_n, fy_n) = if s < 1e-12 {
-            (0.0, 0.0)
-        } else {
-            // B·κ at κ = s·kp is s·bx_peak_x, and B·α at α = s·ap is s·bx_peak_y: neither
-            // argument needs B itself, and each curve is a function of s alone.
-            let ds = d / s;
-            (self.curve_x.at(s) * ds * sx, self.curve_y.at(s) * ds * sy)
-        };
+        [sx, sy, d]
+    }
+
+    /// `(Fx, Fy, Mz)`, the curves read by [`Curve::at`].
+    #[inline(always)]
+    fn combined(
+        &self,
+        slip_ratio: f64,
+        slip_angle_rad: f64,
+        fz_n: f64,
+        mu: f64,
+    ) -> (f64, f64, f64) {
+        let [sx, sy, d] = self.normalise(slip_ratio, slip_angle_rad, fz_n, mu);
+        let s = (sx * sx + sy * sy).sqrt();
+        let (cx, cy) = (self.curve_x.at(s), self.curve_y.at(s));
+        self.combine(slip_angle_rad, sx, sy, d, s, cx, cy)
+    }
+
+    /// The forces from the normalised slips `sx`, `sy`, their length `s`, the peak force `d`
+    /// and the two curves' values at `s`.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn combine(
+        &self,
+        slip_angle_rad: f64,
+        sx: f64,
+        sy: f64,
+        d: f64,
+        s: f64,
+        curve_x: f64,
+        curve_y: f64,
+    ) -> (f64, f64, f64) {
+        // B·κ at κ = s·kp is s·bx_peak_x, and B·α at α = s·ap is s·bx_peak_y: neither
+        // argument needs B itself, and each curve is a function of s alone. At zero slip the
+        // quotient below is not finite and is not taken.
+        let ds = d / s;
+        let small = s < 1e-12;
+        let fx_n = if small { 0.0 } else { curve_x * ds * sx };
+        let fy_n = if small { 0.0 } else { curve_y * ds * sy };
         let mz_nm = -self.trail_m(slip_angle_rad) * fy_n;
-        TireForces { fx_n, fy_n, mz_nm }
+        (fx_n, fy_n, mz_nm)
     }
 
     fn pure_x(&self, kappa: f64, fz_n: f64, mu: f64) -> f64 {
@@ -229,6 +319,7 @@ impl MagicFormula {
         )
     }
 
+    #[inline(always)]
     fn trail_m(&self, alpha_rad: f64) -> f64 {
         self.trail0_m * (1.0 - alpha_rad.abs() * self.inv_trail_zero_rad).max(0.0)
     }
@@ -255,90 +346,100 @@ impl Shape {
 }
 
 /// A [`Shape`] tabulated once per tire, read by cubic Hermite interpolation between exact values
-/// and exact slopes. Two uniform segments: a fine one up to eight times the peak slip, where
-/// the curve bends, and a coarse one up to 72 times, where it flattens; past that the closed
-/// form is evaluated. The reading differs from the closed form by less than 1e-10 of the peak
-/// (a test checks it over the whole range), far below any tire data's accuracy, and it is as
-/// smooth as the formula (continuous value and slope), so the integrator sees no steps.
+/// and exact slopes. The table has two uniform parts: a fine one up to eight times the peak
+/// slip, where the curve bends, and a coarse one up to 72 times, where it flattens; past that
+/// the closed form is evaluated. The reading differs from the closed form by less than 1e-10 of
+/// the peak (a test checks it over the whole range), far below any tire data's accuracy, and it
+/// is as smooth as the formula (continuous value and slope), so the integrator sees no steps.
 #[derive(Debug, Clone)]
 struct Curve {
     shape: Shape,
-    fine: Segment,
-    coarse: Segment,
-}
-
-/// One uniform segment of a [`Curve`]: knots `(value, slope)` from `s0` in steps of `1/inv_ds`.
-#[derive(Debug, Clone)]
-struct Segment {
-    s0: f64,
-    /// The segment's end, `s0 + (knots − 1)·ds`.
-    s1: f64,
-    inv_ds: f64,
-    ds: f64,
-    knots: Vec<(f64, f64)>,
-}
-
-impl Segment {
-    fn new(shape: &Shape, s0: f64, s1: f64, per_unit: usize) -> Self {
-        let n = ((s1 - s0) * per_unit as f64).round() as usize;
-        let ds = (s1 - s0) / n as f64;
-        let knots = (0..=n).map(|i| shape.eval(s0 + i as f64 * ds)).collect();
-        Segment {
-            s0,
-            s1: s0 + n as f64 * ds,
-            inv_ds: 1.0 / ds,
-            ds,
-            knots,
-        }
-    }
-
-    /// Cubic Hermite reading at `s`, which the caller keeps within `[s0, s1)`.
-    #[inline(always)]
-    fn at(&self, s: f64) -> f64 {
-        let u = (s - self.s0) * self.inv_ds;
-        let i = (u as usize).min(self.knots.len() - 2);
-        let t = u - i as f64;
-        let (y0, m0) = self.knots[i];
-        let (y1, m1) = self.knots[i + 1];
-        let (m0, m1) = (m0 * self.ds, m1 * self.ds);
-        // Hermite basis in Horner form.
-        let c2 = 3.0 * (y1 - y0) - 2.0 * m0 - m1;
-        let c3 = 2.0 * (y0 - y1) + m0 + m1;
-        y0 + t * (m0 + t * (c2 + t * c3))
-    }
+    /// `[value, slope × knot spacing]` at each knot: the fine part's knots, then the coarse
+    /// part's (the knot at `FINE_END` is in both, with each part's spacing). A fixed length, so
+    /// that a clamped index needs no bounds check.
+    knots: Box<[[f64; 2]; Curve::KNOTS]>,
 }
 
 impl Curve {
-    /// Knots per unit of normalised slip in the fine segment; the coarse one has a sixteenth.
-    const FINE_PER_UNIT: usize = 512;
-    /// End of the fine segment, in multiples of the peak slip.
+    /// Knots per unit of normalised slip in the fine part; the coarse one has a sixteenth.
+    const FINE_PER_UNIT: f64 = 512.0;
+    const COARSE_PER_UNIT: f64 = 32.0;
+    /// End of the fine part, in multiples of the peak slip.
     const FINE_END: f64 = 8.0;
-    /// End of the coarse segment.
+    /// End of the coarse part.
     const COARSE_END: f64 = 72.0;
+    /// Intervals in each part.
+    const FINE_INTERVALS: usize = 4096;
+    const COARSE_INTERVALS: usize = 2048;
+    /// Index of the coarse part's first knot.
+    const COARSE_START: usize = Self::FINE_INTERVALS + 1;
+    const KNOTS: usize = Self::COARSE_START + Self::COARSE_INTERVALS + 1;
 
     fn new(shape: Shape) -> Self {
-        Curve {
-            shape,
-            fine: Segment::new(&shape, 0.0, Self::FINE_END, Self::FINE_PER_UNIT),
-            coarse: Segment::new(
-                &shape,
-                Self::FINE_END,
-                Self::COARSE_END,
-                Self::FINE_PER_UNIT / 16,
-            ),
-        }
+        let fine_ds = 1.0 / Self::FINE_PER_UNIT;
+        let coarse_ds = 1.0 / Self::COARSE_PER_UNIT;
+        let knots: Vec<[f64; 2]> = (0..Self::KNOTS)
+            .map(|i| {
+                let (s, ds) = if i <= Self::FINE_INTERVALS {
+                    (i as f64 * fine_ds, fine_ds)
+                } else {
+                    let j = (i - Self::COARSE_START) as f64;
+                    (Self::FINE_END + j * coarse_ds, coarse_ds)
+                };
+                let (value, slope) = shape.eval(s);
+                [value, slope * ds]
+            })
+            .collect();
+        let knots = match <Box<[[f64; 2]; Self::KNOTS]>>::try_from(knots.into_boxed_slice()) {
+            Ok(k) => k,
+            // The length is the constant the map above runs to.
+            Err(_) => unreachable!("curve table length"),
+        };
+        Curve { shape, knots }
     }
 
     /// The curve at a normalised slip `s >= 0`.
     #[inline(always)]
     fn at(&self, s: f64) -> f64 {
-        if s < self.fine.s1 {
-            self.fine.at(s)
-        } else if s < self.coarse.s1 {
-            self.coarse.at(s)
+        if s < Self::COARSE_END {
+            self.table(s)
         } else {
             self.shape.eval(s).0
         }
+    }
+
+    /// The table's reading at `s`, which the caller keeps below `COARSE_END` (beyond, the last
+    /// interval is extrapolated); branch-free.
+    #[inline(always)]
+    fn table(&self, s: f64) -> f64 {
+        let (cell, t) = Self::locate(s);
+        let i = (cell as usize).min(Self::KNOTS - 2);
+        Self::hermite(self.knots[i], self.knots[i + 1], t)
+    }
+
+    /// The interval that holds `s` (as a float, at most the last one) and the fraction of the
+    /// way across it.
+    #[inline(always)]
+    fn locate(s: f64) -> (f64, f64) {
+        let fine = s < Self::FINE_END;
+        let (base, u) = if fine {
+            (0.0, s * Self::FINE_PER_UNIT)
+        } else {
+            (
+                Self::COARSE_START as f64,
+                (s - Self::FINE_END) * Self::COARSE_PER_UNIT,
+            )
+        };
+        let cell = u.floor();
+        ((base + cell).min((Self::KNOTS - 2) as f64), u - cell)
+    }
+
+    /// Cubic Hermite between two knots at fraction `t`, in Horner form.
+    #[inline(always)]
+    fn hermite([y0, m0]: [f64; 2], [y1, m1]: [f64; 2], t: f64) -> f64 {
+        let c2 = 3.0 * (y1 - y0) - 2.0 * m0 - m1;
+        let c3 = 2.0 * (y0 - y1) + m0 + m1;
+        y0 + t * (m0 + t * (c2 + t * c3))
     }
 }
 
@@ -548,6 +649,46 @@ mod tests {
             // The peak sits at s = 1 with unit value.
             assert!((curve.at(1.0) - 1.0).abs() < 1e-12);
         }
+    }
+
+    /// Eight tires at once give the same bits as eight single calls, on the tables and past
+    /// their end.
+    #[test]
+    fn lanes_equal_single_calls() {
+        let v = secv_schemas::vehicle::VehicleFile::load(
+            &std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+                .join("../scenarios/vehicles/secv.toml"),
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        let Some(c) = &v.tire.magic_formula else {
+            panic!("the shipped vehicle has a Magic Formula tire")
+        };
+        let m = MagicFormula::new(c, v.tire.nominal_load_n);
+        let model = TireModel::MagicFormula(m.clone());
+        let mut past_end = 0;
+        for mu in [0.05, 0.8] {
+            for k in 0..2000 {
+                let x = f64::from(k);
+                let kappa: Lanes = std::array::from_fn(|w| 3.0 * (0.37 * x + w as f64).sin());
+                let alpha: Lanes = std::array::from_fn(|w| 0.8 * (0.23 * x - w as f64).cos());
+                let fz: Lanes = std::array::from_fn(|w| 60.0 * (0.11 * x + w as f64).sin());
+                let mut out = [[0.0; WHEELS]; 3];
+                m.forces_lanes(&kappa, &alpha, &fz, mu, &mut out);
+                for w in 0..WHEELS {
+                    let one = model.forces(kappa[w], alpha[w], fz[w], mu);
+                    assert_eq!(
+                        [out[0][w], out[1][w], out[2][w]],
+                        [one.fx_n, one.fy_n, one.mz_nm]
+                    );
+                    if fz[w] > 0.0
+                        && m.normalise(kappa[w], alpha[w], fz[w], mu)[0].abs() > Curve::COARSE_END
+                    {
+                        past_end += 1;
+                    }
+                }
+            }
+        }
+        assert!(past_end > 100, "only {past_end} tires past the tables' end");
     }
 
     /// Pure slip through the combined-slip path (peak slips from the cancelled-out algebra,

@@ -24,12 +24,13 @@
 //! replaced by zero, and a step whose result is not finite is undone (the state before it kept,
 //! its transient slip cleared); both are counted in [`Health`].
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::Vector3;
 use secv_schemas::vehicle::WHEELS;
 
+use super::lanes::{self, Lanes};
 use super::params::{GRAVITY_MPS2, Params};
 use super::steering::ActuatorStep;
-use super::tire::{MAX_SLIP_RATIO, MAX_TAN_SLIP_ANGLE};
+use super::tire::{MAX_SLIP_RATIO, MAX_TAN_SLIP_ANGLE, TireModel};
 
 /// What drives one wheel's motor.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -127,6 +128,9 @@ pub struct Vehicle {
     substeps: u32,
     /// Inverses of the parameters the step divides by, computed once.
     inv: Inverses,
+    /// Whether the step runs in 256-bit vectors (the CPU has AVX2); the results are the same
+    /// bits either way.
+    vector: bool,
 }
 
 /// Inverses of parameters, so that the step multiplies instead of dividing.
@@ -189,6 +193,7 @@ impl Vehicle {
             health: Health::default(),
             mu,
             substeps: substeps.max(1),
+            vector: cpu_has_avx2(),
         }
     }
 
@@ -238,60 +243,97 @@ impl Vehicle {
 
     /// Advances the model by `dt_s` (split into the sub-steps given at construction).
     pub fn step(&mut self, inputs: &Inputs, dt_s: f64) {
-        let inputs = self.sanitise(inputs);
+        let commands = self.sanitise(inputs);
         let h = dt_s / f64::from(self.substeps);
         let act = self.params.actuators.over(h);
         for _ in 0..self.substeps {
-            let before = self.state;
-            self.substep(&inputs, h, &act);
-            if !self.state_is_finite() {
-                self.state = before;
-                self.state.tread_x_m = [0.0; WHEELS];
-                self.state.tread_y_m = [0.0; WHEELS];
-                self.health.nonfinite_steps += 1;
+            #[cfg(target_arch = "x86_64")]
+            if self.vector {
+                // SAFETY: `vector` is set only when the CPU reported AVX2 (see `Vehicle::new`).
+                unsafe { self.guarded_substep_avx2(&commands, h, &act) };
+                continue;
             }
+            self.guarded_substep(&commands, h, &act);
         }
     }
 
-    fn sanitise(&mut self, inputs: &Inputs) -> Inputs {
-        let mut out = *inputs;
+    /// Makes the step run one wheel at a time even where the CPU could run four at once: for
+    /// the test that both give the same bits.
+    #[doc(hidden)]
+    pub fn use_scalar_step(&mut self) {
+        self.vector = false;
+    }
+
+    /// [`Vehicle::guarded_substep`] compiled for 256-bit vectors.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn guarded_substep_avx2(&mut self, commands: &Commands, h: f64, act: &ActuatorStep) {
+        self.guarded_substep(commands, h, act);
+    }
+
+    /// One sub-step, undone if its result is not finite.
+    #[inline(always)]
+    fn guarded_substep(&mut self, commands: &Commands, h: f64, act: &ActuatorStep) {
+        let before = self.state;
+        self.substep(commands, h, act);
+        if !self.state_is_finite() {
+            self.state = before;
+            self.state.tread_x_m = [0.0; WHEELS];
+            self.state.tread_y_m = [0.0; WHEELS];
+            self.health.nonfinite_steps += 1;
+        }
+    }
+
+    /// The inputs with non-finite values replaced by zero (and counted), drive commands split
+    /// into a value and a flag so that the step can treat all eight wheels alike.
+    fn sanitise(&mut self, inputs: &Inputs) -> Commands {
+        let mut out = Commands {
+            steer_rad: [0.0; WHEELS],
+            drive: [0.0; WHEELS],
+            by_torque: [false; WHEELS],
+        };
         let mut bad = 0;
+        let mut fix = |v: f64| {
+            if v.is_finite() {
+                v
+            } else {
+                bad += 1;
+                0.0
+            }
+        };
         for w in 0..WHEELS {
-            let fix = |v: f64, bad: &mut u64| {
-                if v.is_finite() {
-                    v
-                } else {
-                    *bad += 1;
-                    0.0
-                }
-            };
-            out.steer_rad[w] = fix(out.steer_rad[w], &mut bad);
-            out.drive[w] = match out.drive[w] {
-                Drive::CurrentA(a) => Drive::CurrentA(fix(a, &mut bad)),
-                Drive::WheelTorqueNm(t) => Drive::WheelTorqueNm(fix(t, &mut bad)),
+            out.steer_rad[w] = fix(inputs.steer_rad[w]);
+            (out.drive[w], out.by_torque[w]) = match inputs.drive[w] {
+                Drive::CurrentA(a) => (fix(a), false),
+                Drive::WheelTorqueNm(t) => (fix(t), true),
             };
         }
         self.health.nonfinite_inputs += bad;
         out
     }
 
+    /// Whether every state variable is finite: `x·0` is zero for a finite `x` and NaN
+    /// otherwise, so one sum answers for all of them without a branch per value.
+    #[inline(always)]
     fn state_is_finite(&self) -> bool {
         let s = &self.state;
-        let v3 = |v: &Vector3<f64>| v.iter().all(|x| x.is_finite());
-        let a8 = |a: &[f64; WHEELS]| a.iter().all(|x| x.is_finite());
-        v3(&s.position_m)
-            && v3(&s.attitude_rad)
-            && v3(&s.velocity_mps)
-            && v3(&s.rate_radps)
-            && a8(&s.wheel_z_m)
-            && a8(&s.wheel_vz_mps)
-            && a8(&s.spin_radps)
-            && a8(&s.steer_rad)
-            && a8(&s.tread_x_m)
-            && a8(&s.tread_y_m)
+        let mut acc: Lanes = [0.0; WHEELS];
+        for w in 0..WHEELS {
+            acc[w] = s.wheel_z_m[w] * 0.0
+                + s.wheel_vz_mps[w] * 0.0
+                + s.spin_radps[w] * 0.0
+                + s.steer_rad[w] * 0.0
+                + s.tread_x_m[w] * 0.0
+                + s.tread_y_m[w] * 0.0;
+        }
+        let body = (s.position_m + s.attitude_rad + s.velocity_mps + s.rate_radps).sum() * 0.0;
+        lanes::sum(&acc) + body == 0.0
     }
 
-    fn substep(&mut self, inputs: &Inputs, h: f64, act: &ActuatorStep) {
+    /// One integration step of `h`. Written as a few passes over the eight wheels, each a loop
+    /// the compiler vectorises (see `lanes`), around the body's Newton-Euler in the middle.
+    #[inline(always)]
+    fn substep(&mut self, commands: &Commands, h: f64, act: &ActuatorStep) {
         let p = &self.params;
         let inv = &self.inv;
         let s = &mut self.state;
@@ -299,146 +341,194 @@ impl Vehicle {
         let g = GRAVITY_MPS2;
         let inv_h = 1.0 / h;
 
-        for w in 0..WHEELS {
-            s.steer_rad[w] = act.advance(s.steer_rad[w], inputs.steer_rad[w]);
-        }
-
+        // The body's attitude. Each wheel's velocities and forces are resolved in the heading
+        // frame (world axes turned by the yaw), in which the wheel's own frame is turned by its
+        // steering angle alone: the yaw enters only where the position is integrated.
         let (roll, pitch, yaw) = (s.attitude_rad.x, s.attitude_rad.y, s.attitude_rad.z);
-        // The Z-Y-X (yaw, pitch, roll) rotation of nalgebra's `from_euler_angles`, built from
-        // one sine and cosine per angle, each also used below. Its rows are the world axes in
-        // body coordinates: row 2 is the world vertical, which carries the suspension forces and
-        // the aligning moments.
-        let (sr, cr) = roll.sin_cos();
-        let (sp, cp_raw) = pitch.sin_cos();
-        let (sy, cy) = yaw.sin_cos();
-        let rot = Matrix3::new(
-            cy * cp_raw,
-            cy * sp * sr - sy * cr,
-            cy * sp * cr + sy * sr,
-            sy * cp_raw,
-            sy * sp * sr + cy * cr,
-            sy * sp * cr - cy * sr,
-            -sp,
-            cp_raw * sr,
-            cp_raw * cr,
-        );
-        let row_x = Vector3::new(rot.m11, rot.m12, rot.m13);
-        let row_y = Vector3::new(rot.m21, rot.m22, rot.m23);
-        let up_b = Vector3::new(rot.m31, rot.m32, rot.m33);
+        let (sr, cr) = lanes::sin_cos(roll);
+        let (sp, cp_raw) = lanes::sin_cos(pitch);
+        // The heading frame's x and y axes and the world vertical in body coordinates: rows of
+        // the Z-Y-X rotation with the yaw taken out.
+        let hx = Vector3::new(cp_raw, sp * sr, sp * cr);
+        let hy = Vector3::new(0.0, cr, -sr);
+        let up = Vector3::new(-sp, cp_raw * sr, cp_raw * cr);
         let v = s.velocity_mps;
         let om = s.rate_radps;
+        let pz = s.position_m.z;
         // The contact patch lies the body's height below the suspension station of its wheel;
         // the velocity that adds to the station's is the same for every wheel.
-        let patch_extra_w = rot * om.cross(&Vector3::new(0.0, 0.0, -s.position_m.z));
+        let (ex, ey) = (-om.y * pz, om.x * pz);
         let [sig_x, sig_y] = p.relaxation_m;
         let (inv_sig_x, inv_sig_y) = (1.0 / sig_x, 1.0 / sig_y);
+        let (max_ux, max_uy) = (MAX_SLIP_RATIO * sig_x, MAX_TAN_SLIP_ANGLE * sig_y);
         let tau_h = p.carcass_damping_s * inv_h;
+        let radius = p.tire_radius_m;
+        let (k_tire, c_tire) = (p.tire_k_n_per_m, p.tire_c_n_s_per_m);
 
-        let mut tire_force_b = Vector3::zeros();
-        let mut moment_b = Vector3::zeros();
-        // Sums over the wheels of the suspension force, of its moment arms and of the aligning
-        // moments: all act along the world vertical.
-        let (mut susp_sum, mut susp_x, mut susp_y, mut mz_sum) = (0.0, 0.0, 0.0, 0.0);
-        let mut spin_acc = [0.0; WHEELS];
-        let mut wheel_acc = [0.0; WHEELS];
-
+        // Pass 1: actuators, suspension, tire load, contact-patch velocity, transient slip.
+        let mut f_susp: Lanes = [0.0; WHEELS];
+        let mut fz: Lanes = [0.0; WHEELS];
+        let mut r_eff: Lanes = [0.0; WHEELS];
+        let mut sin_steer: Lanes = [0.0; WHEELS];
+        let mut cos_steer: Lanes = [0.0; WHEELS];
+        let mut kappa: Lanes = [0.0; WHEELS];
+        let mut tan_alpha: Lanes = [0.0; WHEELS];
         for w in 0..WHEELS {
+            s.steer_rad[w] = act.advance(s.steer_rad[w], commands.steer_rad[w]);
+        }
+        lanes::sin_cos_lanes(&s.steer_rad, &mut sin_steer, &mut cos_steer);
+        for w in 0..WHEELS {
+            let (sd, cd) = (sin_steer[w], cos_steer[w]);
             let (xw, yw) = (p.wheel_x_m[w], p.wheel_y_m[w]);
 
             // Suspension: vertical distance from the body at the wheel's station to the wheel.
-            let att_b = Vector3::new(xw, yw, 0.0);
-            let station_vel_b = v + om.cross(&att_b);
-            let length = s.position_m.z + up_b.dot(&att_b) - s.wheel_z_m[w];
-            let length_rate = up_b.dot(&station_vel_b) - s.wheel_vz_mps[w];
-            let mut f_susp = p.spring_n_per_m[w] * (p.free_length_m[w] - length)
-                - p.damper_n_s_per_m[w] * length_rate;
+            let svx = v.x - om.z * yw;
+            let svy = v.y + om.z * xw;
+            let svz = v.z + om.x * yw - om.y * xw;
+            let length = pz + (up.x * xw + up.y * yw) - s.wheel_z_m[w];
+            let length_rate = (up.x * svx + up.y * svy + up.z * svz) - s.wheel_vz_mps[w];
             let travel = p.static_length_m[w] - length;
             let k_stop = STOP_STIFFNESS_RATIO * p.spring_n_per_m[w];
-            if travel > p.bump_travel_m {
-                f_susp += k_stop * (travel - p.bump_travel_m);
-            } else if -travel > p.rebound_travel_m {
-                f_susp -= k_stop * (-travel - p.rebound_travel_m);
-            }
+            let bump = (travel - p.bump_travel_m).max(0.0);
+            let rebound = (-travel - p.rebound_travel_m).max(0.0);
+            f_susp[w] = p.spring_n_per_m[w] * (p.free_length_m[w] - length)
+                - p.damper_n_s_per_m[w] * length_rate
+                + k_stop * bump
+                - k_stop * rebound;
             out.travel_m[w] = travel;
 
             // Tire vertical load: a spring-damper that can only push.
-            let deflection = p.tire_radius_m - s.wheel_z_m[w];
-            let fz = if deflection > 0.0 {
-                (p.tire_k_n_per_m * deflection - p.tire_c_n_s_per_m * s.wheel_vz_mps[w]).max(0.0)
-            } else {
-                0.0
-            };
-            let r_eff = p.tire_radius_m - deflection.clamp(0.0, 0.5 * p.tire_radius_m) / 3.0;
+            let deflection = radius - s.wheel_z_m[w];
+            let push = (k_tire * deflection - c_tire * s.wheel_vz_mps[w]).max(0.0);
+            let load = if deflection > 0.0 { push } else { 0.0 };
+            fz[w] = load;
+            r_eff[w] = radius - deflection.max(0.0).min(0.5 * radius) / 3.0;
 
-            // Contact-patch velocity in the wheel's ground frame, whose heading is yaw + steer.
-            let vcx = row_x.dot(&station_vel_b) + patch_extra_w.x;
-            let vcy = row_y.dot(&station_vel_b) + patch_extra_w.y;
-            let (sd, cd) = s.steer_rad[w].sin_cos();
-            let (sh, ch) = (sy * cd + cy * sd, cy * cd - sy * sd);
-            let vx = ch * vcx + sh * vcy;
-            let vy = -sh * vcx + ch * vcy;
+            // Contact-patch velocity in the wheel's frame.
+            let (pvx, pvy) = (svx + ex, svy + ey);
+            let vhx = hx.x * pvx + hx.y * pvy + hx.z * svz;
+            let vhy = hy.y * pvy + hy.z * svz;
+            let vx = cd * vhx + sd * vhy;
+            let vy = -sd * vhx + cd * vhy;
 
             // Transient slip: tread deflections relax toward the sliding velocity (see tire.rs).
-            let slide_x = s.spin_radps[w] * r_eff - vx;
+            let slide_x = s.spin_radps[w] * r_eff[w] - vx;
             let ux_old = s.tread_x_m[w];
             let uy_old = s.tread_y_m[w];
-            let ux = ((ux_old + slide_x * h) / (1.0 + vx.abs() * h * inv_sig_x))
-                .clamp(-MAX_SLIP_RATIO * sig_x, MAX_SLIP_RATIO * sig_x);
-            let uy = ((uy_old - vy * h) / (1.0 + vx.abs() * h * inv_sig_y))
-                .clamp(-MAX_TAN_SLIP_ANGLE * sig_y, MAX_TAN_SLIP_ANGLE * sig_y);
-            s.tread_x_m[w] = if fz > 0.0 { ux } else { 0.0 };
-            s.tread_y_m[w] = if fz > 0.0 { uy } else { 0.0 };
-            let kappa = (ux + tau_h * (ux - ux_old)) * inv_sig_x;
-            let tan_alpha = (uy + tau_h * (uy - uy_old)) * inv_sig_y;
-            let alpha = tan_alpha.atan();
-            let tf = p.tire.forces(kappa, alpha, fz, self.mu);
-
-            // Motor and wheel spin.
-            let motor_speed = s.spin_radps[w] * p.gear_ratio;
-            let command_a = match inputs.drive[w] {
-                Drive::CurrentA(a) => a,
-                Drive::WheelTorqueNm(t) => p
-                    .motor
-                    .current_for_torque_a(t * inv.gear_ratio, motor_speed),
-            };
-            let motor_torque = p.motor_table.torque_nm(command_a, motor_speed);
-            let wheel_torque = motor_torque * p.gear_ratio;
-            let rolling = p.rolling_resistance
-                * fz
-                * r_eff
-                * (s.spin_radps[w] / ROLLING_FADE_RADPS).clamp(-1.0, 1.0);
-            spin_acc[w] = (wheel_torque - tf.fx_n * r_eff - rolling) * inv.spin_inertia;
-
-            // Wheel hop.
-            wheel_acc[w] = (fz - f_susp) * inv.unsprung[w] - g;
-
-            // Forces on the body: suspension along the world vertical at the station, tire forces
-            // at the roll centre, aligning moment about the world vertical.
-            let fxw = ch * tf.fx_n - sh * tf.fy_n;
-            let fyw = sh * tf.fx_n + ch * tf.fy_n;
-            let f_tire_b = row_x * fxw + row_y * fyw;
-            let rc_b = Vector3::new(xw, yw, p.roll_centre_z_m[w]);
-            tire_force_b += f_tire_b;
-            moment_b += rc_b.cross(&f_tire_b);
-            susp_sum += f_susp;
-            susp_x += f_susp * xw;
-            susp_y += f_susp * yw;
-            mz_sum += tf.mz_nm;
-
-            out.fx_n[w] = tf.fx_n;
-            out.fy_n[w] = tf.fy_n;
-            out.fz_n[w] = fz;
-            out.mz_nm[w] = tf.mz_nm;
-            out.slip_ratio[w] = kappa;
-            out.slip_angle_rad[w] = alpha;
-            out.current_a[w] = p.motor.current_a(command_a, motor_speed);
-            out.wheel_torque_nm[w] = wheel_torque;
+            // The two implicit relaxation steps divide by 1 + |vx|·h/σ: one division for both.
+            let (den_x, den_y) = (
+                1.0 + vx.abs() * h * inv_sig_x,
+                1.0 + vx.abs() * h * inv_sig_y,
+            );
+            let inv_both = 1.0 / (den_x * den_y);
+            let ux = ((ux_old + slide_x * h) * (den_y * inv_both))
+                .max(-max_ux)
+                .min(max_ux);
+            let uy = ((uy_old - vy * h) * (den_x * inv_both))
+                .max(-max_uy)
+                .min(max_uy);
+            let grounded = load > 0.0;
+            s.tread_x_m[w] = if grounded { ux } else { 0.0 };
+            s.tread_y_m[w] = if grounded { uy } else { 0.0 };
+            kappa[w] = (ux + tau_h * (ux - ux_old)) * inv_sig_x;
+            tan_alpha[w] = (uy + tau_h * (uy - uy_old)) * inv_sig_y;
         }
-        let force_b = tire_force_b + up_b * susp_sum;
-        moment_b += Vector3::new(susp_x, susp_y, 0.0).cross(&up_b) + up_b * mz_sum;
+        let alpha = lanes::atan_lanes(&tan_alpha);
+
+        // Pass 2: tire forces.
+        let mut tire: [Lanes; 3] = [[0.0; WHEELS]; 3];
+        match &p.tire {
+            TireModel::MagicFormula(m) => m.forces_lanes(&kappa, &alpha, &fz, self.mu, &mut tire),
+            TireModel::Table(_) => {
+                for w in 0..WHEELS {
+                    let f = p.tire.forces(kappa[w], alpha[w], fz[w], self.mu);
+                    (tire[0][w], tire[1][w], tire[2][w]) = (f.fx_n, f.fy_n, f.mz_nm);
+                }
+            }
+        }
+        let [fx, fy, mz] = tire;
+
+        // Pass 3: the motors' commands and their torque from the table.
+        let mut motor_speed: Lanes = [0.0; WHEELS];
+        let mut command_a: Lanes = [0.0; WHEELS];
+        for w in 0..WHEELS {
+            motor_speed[w] = s.spin_radps[w] * p.gear_ratio;
+            let for_torque = p
+                .motor
+                .current_for_torque_a(commands.drive[w] * inv.gear_ratio, motor_speed[w]);
+            command_a[w] = if commands.by_torque[w] {
+                for_torque
+            } else {
+                commands.drive[w]
+            };
+        }
+        let mut motor_torque: Lanes = [0.0; WHEELS];
+        p.motor_table
+            .torque_lanes(&command_a, &motor_speed, &mut motor_torque);
+
+        // Pass 4: wheel spin and hop, and each wheel's force and moment on the body: suspension
+        // along the world vertical at the station, tire forces at the roll centre, aligning
+        // moment about the world vertical.
+        let mut force: [Lanes; 3] = [[0.0; WHEELS]; 3];
+        let mut moment: [Lanes; 3] = [[0.0; WHEELS]; 3];
+        let mut susp_arm: [Lanes; 2] = [[0.0; WHEELS]; 2];
+        for w in 0..WHEELS {
+            let (xw, yw, zw) = (p.wheel_x_m[w], p.wheel_y_m[w], p.roll_centre_z_m[w]);
+            let wheel_torque = motor_torque[w] * p.gear_ratio;
+            let rolling = p.rolling_resistance
+                * fz[w]
+                * r_eff[w]
+                * (s.spin_radps[w] / ROLLING_FADE_RADPS).clamp(-1.0, 1.0);
+            let spin_acc = (wheel_torque - fx[w] * r_eff[w] - rolling) * inv.spin_inertia;
+            let wheel_acc = (fz[w] - f_susp[w]) * inv.unsprung[w] - g;
+
+            let (sd, cd) = (sin_steer[w], cos_steer[w]);
+            let fhx = cd * fx[w] - sd * fy[w];
+            let fhy = sd * fx[w] + cd * fy[w];
+            let fbx = hx.x * fhx;
+            let fby = hx.y * fhx + hy.y * fhy;
+            let fbz = hx.z * fhx + hy.z * fhy;
+            force[0][w] = fbx;
+            force[1][w] = fby;
+            force[2][w] = fbz;
+            moment[0][w] = yw * fbz - zw * fby;
+            moment[1][w] = zw * fbx - xw * fbz;
+            moment[2][w] = xw * fby - yw * fbx;
+            susp_arm[0][w] = f_susp[w] * xw;
+            susp_arm[1][w] = f_susp[w] * yw;
+
+            out.fx_n[w] = fx[w];
+            out.fy_n[w] = fy[w];
+            out.fz_n[w] = fz[w];
+            out.mz_nm[w] = mz[w];
+            out.slip_ratio[w] = kappa[w];
+            out.slip_angle_rad[w] = alpha[w];
+            out.current_a[w] = p.motor.current_a(command_a[w], motor_speed[w]);
+            out.wheel_torque_nm[w] = wheel_torque;
+
+            // Semi-implicit Euler for the wheels: velocities first, then positions from the
+            // new velocities (the body's forces above used the old ones).
+            s.spin_radps[w] += spin_acc * h;
+            s.wheel_vz_mps[w] += wheel_acc * h;
+            s.wheel_z_m[w] += s.wheel_vz_mps[w] * h;
+        }
+        let susp_sum = lanes::sum(&f_susp);
+        let (susp_x, susp_y) = (lanes::sum(&susp_arm[0]), lanes::sum(&susp_arm[1]));
+        let mz_sum = lanes::sum(&mz);
+        let force_b = Vector3::new(
+            lanes::sum(&force[0]),
+            lanes::sum(&force[1]),
+            lanes::sum(&force[2]),
+        ) + up * susp_sum;
+        let moment_b = Vector3::new(
+            lanes::sum(&moment[0]),
+            lanes::sum(&moment[1]),
+            lanes::sum(&moment[2]),
+        ) + Vector3::new(susp_x, susp_y, 0.0).cross(&up)
+            + up * mz_sum;
 
         // Newton-Euler for the body.
-        let gravity_b = up_b * -g;
+        let gravity_b = up * -g;
         let specific = Vector3::new(
             force_b.x * inv.total_mass,
             force_b.y * inv.total_mass,
@@ -450,15 +540,20 @@ impl Vehicle {
         let ang_acc = (moment_b - gyro).component_mul(&Vector3::from(inv.inertia));
         out.accel_mps2 = [specific.x, specific.y, specific.z];
 
-        // Semi-implicit Euler: velocities first, then positions from the new velocities.
+        // Semi-implicit Euler for the body.
         s.velocity_mps += lin_acc * h;
         s.rate_radps += ang_acc * h;
-        for w in 0..WHEELS {
-            s.spin_radps[w] += spin_acc[w] * h;
-            s.wheel_vz_mps[w] += wheel_acc[w] * h;
-            s.wheel_z_m[w] += s.wheel_vz_mps[w] * h;
-        }
-        s.position_m += rot * s.velocity_mps * h;
+        // Body to world: the heading frame turned by the yaw (the one libm call of the step:
+        // the yaw is not bounded).
+        let (sy, cy) = yaw.sin_cos();
+        let vel = s.velocity_mps;
+        let (heading, lateral) = (hx.dot(&vel), hy.dot(&vel));
+        let world_vel = Vector3::new(
+            cy * heading - sy * lateral,
+            sy * heading + cy * lateral,
+            up.dot(&vel),
+        );
+        s.position_m += world_vel * h;
         let cp = cp_raw.max(1e-6);
         let tp = sp / cp;
         let (pr, qr, rr) = (s.rate_radps.x, s.rate_radps.y, s.rate_radps.z);
@@ -467,5 +562,25 @@ impl Vehicle {
             qr * cr - rr * sr,
             (qr * sr + rr * cr) / cp,
         ) * h;
+    }
+}
+
+/// The sanitised inputs of a step, one lane per wheel.
+#[derive(Debug, Clone, Copy)]
+struct Commands {
+    steer_rad: Lanes,
+    /// Current (A) or wheel torque (N·m), as `by_torque` says.
+    drive: Lanes,
+    by_torque: [bool; WHEELS],
+}
+
+fn cpu_has_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
     }
 }

@@ -1,0 +1,257 @@
+//! Branch-free arithmetic over the eight wheels, written so that the compiler vectorises it.
+//!
+//! The step does the same work for every wheel; laid out as loops over `[f64; WHEELS]` whose
+//! bodies have no calls, no data-dependent branches and no bounds checks, it runs four wheels per
+//! instruction on a CPU with 256-bit vectors. libm's `sin`, `cos` and `atan` are calls the loop
+//! cannot vectorise, so this module carries its own, each within a few units in the last place of
+//! libm's (tests below check them against libm over their whole range), with every branch
+//! written as a selection between two computed values.
+//!
+//! Nothing here uses fused multiply-add or reorders a sum: the results are the same bits whether
+//! a loop runs in vector registers or one value at a time, on any x86-64, so the model's
+//! determinism does not depend on the machine.
+
+use secv_schemas::vehicle::WHEELS;
+
+/// One value per wheel.
+pub type Lanes = [f64; WHEELS];
+
+/// `π/2` split in two (Cody and Waite): the high part has 33 significant bits, so its product
+/// with any multiple below 2^20 is exact and the reduction loses no digits.
+const PIO2_HI: f64 = 1.570_796_326_734_125_6;
+const PIO2_LO: f64 = 6.077_100_506_506_192e-11;
+const FRAC_2_PI: f64 = std::f64::consts::FRAC_2_PI;
+
+/// Sine and cosine, for arguments up to a few thousand radians (the wheel angles and the body's
+/// roll and pitch, which the step keeps far smaller; the unbounded yaw goes to libm).
+///
+/// The argument is reduced by the nearest multiple `k` of `π/2` to `|r| <= π/4`, where
+/// [`sin_cos_reduced`] applies, and the quadrant `k mod 4` picks the sign and which of the two
+/// series is which.
+#[inline(always)]
+pub fn sin_cos(x: f64) -> (f64, f64) {
+    let k = (x * FRAC_2_PI).round();
+    let r = (x - k * PIO2_HI) - k * PIO2_LO;
+    let (s, c) = sin_cos_reduced(r);
+    // Quadrant 0..=3 as a float: k − 4·floor(k/4).
+    let q = k - 4.0 * (k * 0.25).floor();
+    let odd = q == 1.0 || q == 3.0;
+    let (sin_r, cos_r) = if odd { (c, s) } else { (s, c) };
+    let sin_neg = q >= 2.0;
+    let cos_neg = q == 1.0 || q == 2.0;
+    (
+        if sin_neg { -sin_r } else { sin_r },
+        if cos_neg { -cos_r } else { cos_r },
+    )
+}
+
+/// Whether [`sin_cos`] reduces `x` at all: if not, it is [`sin_cos_reduced`] of `x`.
+#[inline(always)]
+fn needs_reduction(x: f64) -> bool {
+    (x * FRAC_2_PI).abs() >= 0.5
+}
+
+/// Sine and cosine for `|r| <= π/4`: Taylor series to the 17th and 16th powers, whose
+/// truncation error there is below 1e-17, the polynomials in `r²` evaluated by Estrin's scheme
+/// (pairs, then pairs of pairs) so that the steps do not all wait on one another.
+#[inline(always)]
+fn sin_cos_reduced(r: f64) -> (f64, f64) {
+    let z = r * r;
+    let z2 = z * z;
+    let z4 = z2 * z2;
+    // 1/n! for the odd powers 3..17 and the even powers 2..16.
+    let s = {
+        let a = -1.0 / 6.0 + z * (1.0 / 120.0);
+        let b = -1.0 / 5040.0 + z * (1.0 / 362_880.0);
+        let c = -1.0 / 39_916_800.0 + z * (1.0 / 6_227_020_800.0);
+        let d = -1.0 / 1_307_674_368_000.0 + z * (1.0 / 355_687_428_096_000.0);
+        r + r * z * ((a + z2 * b) + z4 * (c + z2 * d))
+    };
+    let c = {
+        let a = -0.5 + z * (1.0 / 24.0);
+        let b = -1.0 / 720.0 + z * (1.0 / 40_320.0);
+        let c = -1.0 / 3_628_800.0 + z * (1.0 / 479_001_600.0);
+        let d = -1.0 / 87_178_291_200.0 + z * (1.0 / 20_922_789_888_000.0);
+        1.0 + z * ((a + z2 * b) + z4 * (c + z2 * d))
+    };
+    (s, c)
+}
+
+/// [`sin_cos`] of eight values. Angles within `±π/4` (the wheel angles of any vehicle whose
+/// steering stops are within 45 degrees) take the short path in vectors; any others are then
+/// redone one at a time. The same bits as eight calls of [`sin_cos`].
+#[inline(always)]
+pub fn sin_cos_lanes(x: &Lanes, sin: &mut Lanes, cos: &mut Lanes) {
+    let mut far = false;
+    for w in 0..WHEELS {
+        (sin[w], cos[w]) = sin_cos_reduced(x[w]);
+        far |= needs_reduction(x[w]);
+    }
+    if far {
+        for w in 0..WHEELS {
+            if needs_reduction(x[w]) {
+                (sin[w], cos[w]) = sin_cos(x[w]);
+            }
+        }
+    }
+}
+
+/// `tan(π/8)`: the reduced argument of [`atan`] lies within it.
+const TAN_PI_8: f64 = 0.414_213_562_373_095_03;
+const FRAC_PI_4: f64 = std::f64::consts::FRAC_PI_4;
+const FRAC_PI_2: f64 = std::f64::consts::FRAC_PI_2;
+
+/// Arctangent of any `x` (±∞ gives ±π/2, NaN stays NaN).
+///
+/// `|x| > 1` is folded to `1/|x|` (`atan x = π/2 − atan(1/x)`), then values above `tan(π/8)` to
+/// `(t − 1)/(t + 1)` (`atan t = π/4 + atan((t − 1)/(t + 1))`), leaving `|t| <= tan(π/8)` for
+/// [`atan_reduced`].
+#[inline(always)]
+pub fn atan(x: f64) -> f64 {
+    let a = x.abs();
+    let folded = a > 1.0;
+    let t = if folded { 1.0 / a } else { a };
+    let shifted = t > TAN_PI_8;
+    let t = if shifted { (t - 1.0) / (t + 1.0) } else { t };
+    let r = atan_reduced(t);
+    let r = if shifted { FRAC_PI_4 + r } else { r };
+    let r = if folded { FRAC_PI_2 - r } else { r };
+    r.copysign(x)
+}
+
+/// `atan t` for `|t| <= tan(π/8)`: `t + t·z·P(z)`, `z = t²`, with `P` the degree-10 Chebyshev
+/// fit of `(atan(√z)/√z − 1)/z` on `[0, tan²(π/8)]` (fitted in 50-digit arithmetic with
+/// mpmath's `chebyfit`; its error, 3e-17, is below the rounding of the sum), evaluated by
+/// Estrin's scheme.
+#[inline(always)]
+fn atan_reduced(t: f64) -> f64 {
+    let z = t * t;
+    let z2 = z * z;
+    let z4 = z2 * z2;
+    let z8 = z4 * z4;
+    let c01 = -0.333_333_333_333_333_3 + z * 0.199_999_999_999_955_2;
+    let c23 = -0.142_857_142_846_665_42 + z * 0.111_111_110_152_563_61;
+    let c45 = -0.090_909_045_781_239_03 + z * 0.076_921_831_908_260_87;
+    let c67 = -0.066_645_114_479_819_48 + z * 0.058_581_489_128_022_1;
+    let c89 = -0.050_854_497_379_402_6 + z * 0.039_231_658_295_587_19;
+    let c10 = -0.019_176_887_119_062_26;
+    let p = (c01 + z2 * c23) + z4 * (c45 + z2 * c67) + z8 * (c89 + z2 * c10);
+    t + t * z * p
+}
+
+/// Whether [`atan`] of `x` is more than [`atan_reduced`] of `|x|` (NaN counts as more).
+#[inline(always)]
+fn beyond_reduced_atan(x: f64) -> bool {
+    x.abs().partial_cmp(&TAN_PI_8) != Some(std::cmp::Ordering::Less) && x.abs() != TAN_PI_8
+}
+
+/// [`atan`] of eight values: within `±tan(π/8)` (slip angles up to 22.5 degrees) the short
+/// path in vectors, any others then one at a time; the same bits as eight calls of [`atan`].
+#[inline(always)]
+pub fn atan_lanes(x: &Lanes) -> Lanes {
+    let mut out: Lanes = [0.0; WHEELS];
+    let mut far = false;
+    for w in 0..WHEELS {
+        out[w] = atan_reduced(x[w].abs()).copysign(x[w]);
+        far |= beyond_reduced_atan(x[w]);
+    }
+    if far {
+        for w in 0..WHEELS {
+            if beyond_reduced_atan(x[w]) {
+                out[w] = atan(x[w]);
+            }
+        }
+    }
+    out
+}
+
+/// The sum of eight values in a fixed order (pairwise, as two vectors of four would add), so
+/// that it is the same bits however it is compiled.
+#[inline(always)]
+pub fn sum(a: &Lanes) -> f64 {
+    let b = [a[0] + a[4], a[1] + a[5], a[2] + a[6], a[3] + a[7]];
+    (b[0] + b[2]) + (b[1] + b[3])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Units in the last place between `got` and `want`, measured at `want`'s magnitude.
+    fn ulps(got: f64, want: f64) -> f64 {
+        if got == want {
+            return 0.0;
+        }
+        let ulp = f64::EPSILON * want.abs().max(f64::MIN_POSITIVE);
+        (got - want).abs() / ulp
+    }
+
+    #[test]
+    fn sin_cos_match_libm() {
+        let mut worst: f64 = 0.0;
+        let n: i32 = 200_000;
+        for i in -n..=n {
+            // Wheel angles, roll and pitch: a few radians; beyond, to 100 rad.
+            let x = f64::from(i) * 5e-5 * if i32::abs(i) > n / 2 { 20.0 } else { 1.0 };
+            let (s, c) = sin_cos(x);
+            let (ls, lc) = x.sin_cos();
+            // Absolute error in units of 2^-52: what matters beside a value near 1.
+            worst = worst.max((s - ls).abs().max((c - lc).abs()) / f64::EPSILON);
+        }
+        eprintln!("sin_cos: worst absolute difference {worst} eps");
+        assert!(worst <= 2.0, "sin_cos worst {worst} eps");
+        // Exact where the quadrants meet, and odd/even.
+        assert_eq!(sin_cos(0.0), (0.0, 1.0));
+        let (s, c) = sin_cos(-0.3);
+        let (s2, c2) = sin_cos(0.3);
+        assert_eq!((s, c), (-s2, c2));
+    }
+
+    #[test]
+    fn atan_matches_libm() {
+        let mut worst: f64 = 0.0;
+        let mut x = 1e-12;
+        while x < 1e12 {
+            for v in [x, -x] {
+                worst = worst.max(ulps(atan(v), v.atan()));
+            }
+            x *= 1.000_01;
+        }
+        eprintln!("atan: worst {worst} ulp");
+        assert!(worst <= 2.0, "atan worst {worst} ulp");
+        assert_eq!(atan(0.0), 0.0);
+        assert_eq!(atan(f64::INFINITY), FRAC_PI_2);
+        assert_eq!(atan(f64::NEG_INFINITY), -FRAC_PI_2);
+        assert!(atan(f64::NAN).is_nan());
+    }
+
+    /// The eight-lane versions give the same bits as the single ones, on both of their paths.
+    #[test]
+    fn lanes_equal_single_calls() {
+        let xs: Lanes = [0.0, -0.1, 0.3, 0.78, -0.785, FRAC_PI_4, 1.2, -40.0];
+        let (mut s, mut c) = ([0.0; WHEELS], [0.0; WHEELS]);
+        for input in [xs, xs.map(|x| x * 0.5)] {
+            sin_cos_lanes(&input, &mut s, &mut c);
+            let a = atan_lanes(&input);
+            for w in 0..WHEELS {
+                assert_eq!((s[w], c[w]), sin_cos(input[w]), "sin_cos({})", input[w]);
+                assert_eq!(
+                    a[w].to_bits(),
+                    atan(input[w]).to_bits(),
+                    "atan({})",
+                    input[w]
+                );
+            }
+        }
+        assert!(atan_lanes(&[f64::NAN; WHEELS])[0].is_nan());
+    }
+
+    #[test]
+    fn sum_is_the_pairwise_sum() {
+        let a = [1.0, 1e16, -1e16, 2.0, 3.0, 4.0, 5.0, 6.0];
+        assert_eq!(
+            sum(&a),
+            ((1.0 + 3.0) + (-1e16 + 5.0)) + ((1e16 + 4.0) + (2.0 + 6.0))
+        );
+    }
+}
