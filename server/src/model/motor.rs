@@ -28,6 +28,8 @@ pub struct DcMotor {
     pub conductance_s: f64,
     /// Torque constant (and back-EMF constant), N·m/A = V·s/rad.
     pub torque_constant_nm_per_a: f64,
+    /// Its inverse, A/(N·m).
+    pub amps_per_nm: f64,
     /// No-load (friction) current, A.
     pub no_load_current_a: f64,
     /// Stall current at the supply voltage, A.
@@ -57,6 +59,7 @@ impl DcMotor {
             resistance_ohm,
             conductance_s: 1.0 / resistance_ohm,
             torque_constant_nm_per_a,
+            amps_per_nm: 1.0 / torque_constant_nm_per_a,
             no_load_current_a: m.no_load_current_a,
             stall_current_a,
             no_load_speed_radps,
@@ -102,7 +105,7 @@ impl DcMotor {
     pub fn current_for_torque_a(&self, torque_nm: f64, speed_radps: f64) -> f64 {
         let friction =
             self.no_load_current_a * (speed_radps / FRICTION_SPEED_RADPS).clamp(-1.0, 1.0);
-        torque_nm / self.torque_constant_nm_per_a + friction
+        torque_nm * self.amps_per_nm + friction
     }
 }
 

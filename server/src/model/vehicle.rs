@@ -121,7 +121,13 @@ pub struct Health {
 #[derive(Debug, Clone)]
 pub struct Vehicle {
     params: Params,
-    state: State,
+    /// The state and the buffer the next step is written into; `current` says which is which,
+    /// so that a step needs no copy of the state to be undone.
+    states: [State; 2],
+    current: usize,
+    /// The actuators' step for the sub-step length it was computed for (its exponential is
+    /// computed only when the length changes).
+    actuator_step: (f64, ActuatorStep),
     outputs: Outputs,
     health: Health,
     mu: f64,
@@ -187,8 +193,10 @@ impl Vehicle {
         };
         Vehicle {
             inv: Inverses::of(&params),
+            actuator_step: (0.0, params.actuators.over(0.0)),
             params,
-            state,
+            states: [state; 2],
+            current: 0,
             outputs: Outputs::default(),
             health: Health::default(),
             mu,
@@ -205,9 +213,10 @@ impl Vehicle {
         for _ in 0..n {
             v.step(&Inputs::ZERO, dt_s);
         }
-        v.state.position_m.x = 0.0;
-        v.state.position_m.y = 0.0;
-        v.state.attitude_rad.z = 0.0;
+        let s = &mut v.states[v.current];
+        s.position_m.x = 0.0;
+        s.position_m.y = 0.0;
+        s.attitude_rad.z = 0.0;
         v
     }
 
@@ -218,7 +227,7 @@ impl Vehicle {
 
     /// The state.
     pub fn state(&self) -> &State {
-        &self.state
+        &self.states[self.current]
     }
 
     /// What the last step computed.
@@ -238,14 +247,17 @@ impl Vehicle {
 
     /// Body-frame speed along x, m/s.
     pub fn speed_mps(&self) -> f64 {
-        self.state.velocity_mps.x
+        self.state().velocity_mps.x
     }
 
     /// Advances the model by `dt_s` (split into the sub-steps given at construction).
     pub fn step(&mut self, inputs: &Inputs, dt_s: f64) {
         let commands = self.sanitise(inputs);
         let h = dt_s / f64::from(self.substeps);
-        let act = self.params.actuators.over(h);
+        if self.actuator_step.0 != h {
+            self.actuator_step = (h, self.params.actuators.over(h));
+        }
+        let act = self.actuator_step.1;
         for _ in 0..self.substeps {
             #[cfg(target_arch = "x86_64")]
             if self.vector {
@@ -271,15 +283,33 @@ impl Vehicle {
         self.guarded_substep(commands, h, act);
     }
 
-    /// One sub-step, undone if its result is not finite.
+    /// One sub-step into the spare state buffer, which becomes the state only if it is finite.
     #[inline(always)]
     fn guarded_substep(&mut self, commands: &Commands, h: f64, act: &ActuatorStep) {
-        let before = self.state;
-        self.substep(commands, h, act);
-        if !self.state_is_finite() {
-            self.state = before;
-            self.state.tread_x_m = [0.0; WHEELS];
-            self.state.tread_y_m = [0.0; WHEELS];
+        let next = 1 - self.current;
+        let (first, second) = self.states.split_at_mut(1);
+        let (old, new) = if next == 1 {
+            (&first[0], &mut second[0])
+        } else {
+            (&second[0], &mut first[0])
+        };
+        Self::substep(
+            &self.params,
+            &self.inv,
+            self.mu,
+            old,
+            new,
+            &mut self.outputs,
+            commands,
+            h,
+            act,
+        );
+        if is_finite(new) {
+            self.current = next;
+        } else {
+            let kept = &mut self.states[self.current];
+            kept.tread_x_m = [0.0; WHEELS];
+            kept.tread_y_m = [0.0; WHEELS];
             self.health.nonfinite_steps += 1;
         }
     }
@@ -312,32 +342,22 @@ impl Vehicle {
         out
     }
 
-    /// Whether every state variable is finite: `x·0` is zero for a finite `x` and NaN
-    /// otherwise, so one sum answers for all of them without a branch per value.
+    /// One integration step of `h` from `s` into `n`, which it fills entirely. Written as a
+    /// few passes over the eight wheels, each a loop the compiler vectorises (see `lanes`),
+    /// around the body's Newton-Euler in the middle.
+    #[allow(clippy::too_many_arguments)]
     #[inline(always)]
-    fn state_is_finite(&self) -> bool {
-        let s = &self.state;
-        let mut acc: Lanes = [0.0; WHEELS];
-        for w in 0..WHEELS {
-            acc[w] = s.wheel_z_m[w] * 0.0
-                + s.wheel_vz_mps[w] * 0.0
-                + s.spin_radps[w] * 0.0
-                + s.steer_rad[w] * 0.0
-                + s.tread_x_m[w] * 0.0
-                + s.tread_y_m[w] * 0.0;
-        }
-        let body = (s.position_m + s.attitude_rad + s.velocity_mps + s.rate_radps).sum() * 0.0;
-        lanes::sum(&acc) + body == 0.0
-    }
-
-    /// One integration step of `h`. Written as a few passes over the eight wheels, each a loop
-    /// the compiler vectorises (see `lanes`), around the body's Newton-Euler in the middle.
-    #[inline(always)]
-    fn substep(&mut self, commands: &Commands, h: f64, act: &ActuatorStep) {
-        let p = &self.params;
-        let inv = &self.inv;
-        let s = &mut self.state;
-        let out = &mut self.outputs;
+    fn substep(
+        p: &Params,
+        inv: &Inverses,
+        mu: f64,
+        s: &State,
+        n: &mut State,
+        out: &mut Outputs,
+        commands: &Commands,
+        h: f64,
+        act: &ActuatorStep,
+    ) {
         let g = GRAVITY_MPS2;
         let inv_h = 1.0 / h;
 
@@ -374,9 +394,9 @@ impl Vehicle {
         let mut kappa: Lanes = [0.0; WHEELS];
         let mut tan_alpha: Lanes = [0.0; WHEELS];
         for w in 0..WHEELS {
-            s.steer_rad[w] = act.advance(s.steer_rad[w], commands.steer_rad[w]);
+            n.steer_rad[w] = act.advance(s.steer_rad[w], commands.steer_rad[w]);
         }
-        lanes::sin_cos_lanes(&s.steer_rad, &mut sin_steer, &mut cos_steer);
+        lanes::sin_cos_lanes(&n.steer_rad, &mut sin_steer, &mut cos_steer);
         for w in 0..WHEELS {
             let (sd, cd) = (sin_steer[w], cos_steer[w]);
             let (xw, yw) = (p.wheel_x_m[w], p.wheel_y_m[w]);
@@ -428,8 +448,8 @@ impl Vehicle {
                 .max(-max_uy)
                 .min(max_uy);
             let grounded = load > 0.0;
-            s.tread_x_m[w] = if grounded { ux } else { 0.0 };
-            s.tread_y_m[w] = if grounded { uy } else { 0.0 };
+            n.tread_x_m[w] = if grounded { ux } else { 0.0 };
+            n.tread_y_m[w] = if grounded { uy } else { 0.0 };
             kappa[w] = (ux + tau_h * (ux - ux_old)) * inv_sig_x;
             tan_alpha[w] = (uy + tau_h * (uy - uy_old)) * inv_sig_y;
         }
@@ -438,10 +458,10 @@ impl Vehicle {
         // Pass 2: tire forces.
         let mut tire: [Lanes; 3] = [[0.0; WHEELS]; 3];
         match &p.tire {
-            TireModel::MagicFormula(m) => m.forces_lanes(&kappa, &alpha, &fz, self.mu, &mut tire),
+            TireModel::MagicFormula(m) => m.forces_lanes(&kappa, &alpha, &fz, mu, &mut tire),
             TireModel::Table(_) => {
                 for w in 0..WHEELS {
-                    let f = p.tire.forces(kappa[w], alpha[w], fz[w], self.mu);
+                    let f = p.tire.forces(kappa[w], alpha[w], fz[w], mu);
                     (tire[0][w], tire[1][w], tire[2][w]) = (f.fx_n, f.fy_n, f.mz_nm);
                 }
             }
@@ -508,9 +528,9 @@ impl Vehicle {
 
             // Semi-implicit Euler for the wheels: velocities first, then positions from the
             // new velocities (the body's forces above used the old ones).
-            s.spin_radps[w] += spin_acc * h;
-            s.wheel_vz_mps[w] += wheel_acc * h;
-            s.wheel_z_m[w] += s.wheel_vz_mps[w] * h;
+            n.spin_radps[w] = s.spin_radps[w] + spin_acc * h;
+            n.wheel_vz_mps[w] = s.wheel_vz_mps[w] + wheel_acc * h;
+            n.wheel_z_m[w] = s.wheel_z_m[w] + n.wheel_vz_mps[w] * h;
         }
         let susp_sum = lanes::sum(&f_susp);
         let (susp_x, susp_y) = (lanes::sum(&susp_arm[0]), lanes::sum(&susp_arm[1]));
@@ -541,28 +561,46 @@ impl Vehicle {
         out.accel_mps2 = [specific.x, specific.y, specific.z];
 
         // Semi-implicit Euler for the body.
-        s.velocity_mps += lin_acc * h;
-        s.rate_radps += ang_acc * h;
+        n.velocity_mps = s.velocity_mps + lin_acc * h;
+        n.rate_radps = s.rate_radps + ang_acc * h;
         // Body to world: the heading frame turned by the yaw (the one libm call of the step:
         // the yaw is not bounded).
         let (sy, cy) = yaw.sin_cos();
-        let vel = s.velocity_mps;
+        let vel = n.velocity_mps;
         let (heading, lateral) = (hx.dot(&vel), hy.dot(&vel));
         let world_vel = Vector3::new(
             cy * heading - sy * lateral,
             sy * heading + cy * lateral,
             up.dot(&vel),
         );
-        s.position_m += world_vel * h;
+        n.position_m = s.position_m + world_vel * h;
         let cp = cp_raw.max(1e-6);
         let tp = sp / cp;
-        let (pr, qr, rr) = (s.rate_radps.x, s.rate_radps.y, s.rate_radps.z);
-        s.attitude_rad += Vector3::new(
-            pr + (qr * sr + rr * cr) * tp,
-            qr * cr - rr * sr,
-            (qr * sr + rr * cr) / cp,
-        ) * h;
+        let (pr, qr, rr) = (n.rate_radps.x, n.rate_radps.y, n.rate_radps.z);
+        n.attitude_rad = s.attitude_rad
+            + Vector3::new(
+                pr + (qr * sr + rr * cr) * tp,
+                qr * cr - rr * sr,
+                (qr * sr + rr * cr) / cp,
+            ) * h;
     }
+}
+
+/// Whether every state variable is finite: `x·0` is zero for a finite `x` and NaN otherwise, so
+/// one sum answers for all of them without a branch per value.
+#[inline(always)]
+fn is_finite(s: &State) -> bool {
+    let mut acc: Lanes = [0.0; WHEELS];
+    for w in 0..WHEELS {
+        acc[w] = s.wheel_z_m[w] * 0.0
+            + s.wheel_vz_mps[w] * 0.0
+            + s.spin_radps[w] * 0.0
+            + s.steer_rad[w] * 0.0
+            + s.tread_x_m[w] * 0.0
+            + s.tread_y_m[w] * 0.0;
+    }
+    let body = (s.position_m + s.attitude_rad + s.velocity_mps + s.rate_radps).sum() * 0.0;
+    lanes::sum(&acc) + body == 0.0
 }
 
 /// The sanitised inputs of a step, one lane per wheel.
