@@ -165,6 +165,25 @@ pub fn atan_lanes(x: &Lanes) -> Lanes {
     out
 }
 
+/// The larger of `a` and `b`, and `b` if either is not a number: one instruction (`maxpd`),
+/// where `f64::max`'s promise to pass over a NaN costs three in vectors.
+#[inline(always)]
+pub fn max(a: f64, b: f64) -> f64 {
+    if a > b { a } else { b }
+}
+
+/// The smaller of `a` and `b`, and `b` if either is not a number (`minpd`; see [`max`]).
+#[inline(always)]
+pub fn min(a: f64, b: f64) -> f64 {
+    if a < b { a } else { b }
+}
+
+/// `x` held within `[lo, hi]` (`lo` if it is not a number), by [`max`] and [`min`].
+#[inline(always)]
+pub fn clamp(x: f64, lo: f64, hi: f64) -> f64 {
+    min(max(x, lo), hi)
+}
+
 /// The sum of eight values in a fixed order (pairwise, as two vectors of four would add), so
 /// that it is the same bits however it is compiled.
 #[inline(always)]

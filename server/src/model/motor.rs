@@ -13,7 +13,7 @@
 
 use secv_schemas::vehicle::{MotorSection, WHEELS};
 
-use super::lanes::Lanes;
+use super::lanes::{self, Lanes};
 
 const RPM: f64 = std::f64::consts::PI / 30.0;
 
@@ -73,12 +73,18 @@ impl DcMotor {
     #[inline]
     pub fn current_a(&self, command_a: f64, speed_radps: f64) -> f64 {
         let emf = self.torque_constant_nm_per_a * speed_radps;
-        let hi = ((self.voltage_v - emf) * self.conductance_s).min(self.max_current_a);
-        let lo = ((-self.voltage_v - emf) * self.conductance_s).max(-self.max_current_a);
+        let hi = lanes::min(
+            (self.voltage_v - emf) * self.conductance_s,
+            self.max_current_a,
+        );
+        let lo = lanes::max(
+            (-self.voltage_v - emf) * self.conductance_s,
+            -self.max_current_a,
+        );
         // Past the no-load speed both limits cross zero together; keep the window non-empty.
         // Both values are computed and one taken, so that the step's loop has no branch.
         let mid = 0.5 * (lo + hi);
-        let within = command_a.max(lo).min(hi);
+        let within = lanes::clamp(command_a, lo, hi);
         if lo > hi { mid } else { within }
     }
 
@@ -92,7 +98,7 @@ impl DcMotor {
     pub fn friction_nm(&self, speed_radps: f64) -> f64 {
         self.torque_constant_nm_per_a
             * self.no_load_current_a
-            * (speed_radps / FRICTION_SPEED_RADPS).clamp(-1.0, 1.0)
+            * lanes::clamp(speed_radps / FRICTION_SPEED_RADPS, -1.0, 1.0)
     }
 
     /// Output torque for a commanded current, after the current limits.
@@ -104,7 +110,7 @@ impl DcMotor {
     #[inline]
     pub fn current_for_torque_a(&self, torque_nm: f64, speed_radps: f64) -> f64 {
         let friction =
-            self.no_load_current_a * (speed_radps / FRICTION_SPEED_RADPS).clamp(-1.0, 1.0);
+            self.no_load_current_a * lanes::clamp(speed_radps / FRICTION_SPEED_RADPS, -1.0, 1.0);
         torque_nm * self.amps_per_nm + friction
     }
 }
@@ -163,18 +169,21 @@ impl MotorTable {
     #[inline(always)]
     pub fn torque_lanes(&self, command_a: &Lanes, speed_radps: &Lanes, torque_nm: &mut Lanes) {
         let mut cells = [[0.0; 4]; WHEELS];
-        for w in 0..WHEELS {
+        for (w, cell) in cells.iter_mut().enumerate() {
             let (i, fi) = self.currents.locate(command_a[w]);
             let (j, fj) = self.speeds.locate(speed_radps[w]);
-            cells[w] = [i, fi, j, fj];
+            *cell = [i, fi, j, fj];
         }
-        let mut corners = [[0.0; 4]; WHEELS];
+        // One array per corner, so that the last pass reads vectors.
+        let mut corners = [[0.0; WHEELS]; 4];
         for w in 0..WHEELS {
-            corners[w] = self.corners(cells[w][0], cells[w][2]);
+            let [a0, a1, b0, b1] = self.corners(cells[w][0], cells[w][2]);
+            (corners[0][w], corners[1][w], corners[2][w], corners[3][w]) = (a0, a1, b0, b1);
         }
         for w in 0..WHEELS {
             let [_, fi, _, fj] = cells[w];
-            torque_nm[w] = self.interpolate(corners[w], fi, fj, speed_radps[w]);
+            let c = [corners[0][w], corners[1][w], corners[2][w], corners[3][w]];
+            torque_nm[w] = self.interpolate(c, fi, fj, speed_radps[w]);
         }
     }
 
@@ -231,8 +240,8 @@ impl Axis {
     #[inline(always)]
     fn locate(&self, x: f64) -> (f64, f64) {
         let last = (self.n - 1) as f64;
-        let u = ((x - self.lo) * self.inv_step).max(0.0).min(last);
-        let cell = u.floor().min(last - 1.0);
+        let u = lanes::clamp((x - self.lo) * self.inv_step, 0.0, last);
+        let cell = lanes::min(u.floor(), last - 1.0);
         (cell, u - cell)
     }
 }

@@ -20,6 +20,8 @@
 use secv_schemas::scenario::SteeringMode;
 use secv_schemas::vehicle::{AXLES, WHEELS};
 
+use super::lanes;
+
 /// Axle of each wheel, in wheel order.
 pub const AXLE_OF: [usize; WHEELS] = [0, 0, 1, 1, 2, 2, 3, 3];
 
@@ -178,11 +180,11 @@ impl ActuatorStep {
     /// limit, then the angle limit; returns the new angle.
     #[inline]
     pub fn advance(&self, angle_rad: f64, command_rad: f64) -> f64 {
-        // max/min rather than clamp: no check of the bounds' order, so no branch in the
-        // vectorised step (the bounds are ordered by construction).
+        // The model's clamp (see `lanes`): no check of the bounds' order, so no branch in the
+        // vectorised step (the bounds are ordered by construction), and one instruction each way.
         let (lim, step) = (self.max_angle_rad, self.max_step_rad);
-        let target = command_rad.max(-lim).min(lim);
+        let target = lanes::clamp(command_rad, -lim, lim);
         let lag = (target - angle_rad) * self.lag;
-        (angle_rad + lag.max(-step).min(step)).max(-lim).min(lim)
+        lanes::clamp(angle_rad + lanes::clamp(lag, -step, step), -lim, lim)
     }
 }

@@ -21,7 +21,7 @@
 use secv_schemas::tire_table::TireTable;
 use secv_schemas::vehicle::{MagicFormulaSection, TireTableSection, WHEELS};
 
-use super::lanes::Lanes;
+use super::lanes::{self, Lanes};
 
 /// Largest transient slip ratio the deflection state may reach (full sliding).
 pub const MAX_SLIP_RATIO: f64 = 1.0;
@@ -151,7 +151,7 @@ impl MagicFormula {
     #[inline(always)]
     fn load_factor(&self, fz_n: f64) -> f64 {
         let dfz = fz_n * self.inv_fz0 - 1.0;
-        (1.0 - self.c.load_sensitivity * dfz).max(0.1)
+        lanes::max(1.0 - self.c.load_sensitivity * dfz, 0.1)
     }
 
     fn b_x(&self, fz_n: f64) -> f64 {
@@ -189,7 +189,7 @@ impl MagicFormula {
 
     /// The forces of eight tires at once (loads of zero or less give none), written for the
     /// vectorised step: three passes over the tires, of which the first and last vectorise and
-    /// the middle one fetches each tire's table knots; the rare tire whose slip lies past the
+    /// the middle one fetches each tire's table cells; the rare tire whose slip lies past the
     /// tables' end (a wheel spinning at many times its peak slip) is then recomputed alone
     /// through [`MagicFormula::forces`]. The results are the same bits as eight calls of it.
     #[inline(always)]
@@ -202,61 +202,72 @@ impl MagicFormula {
         out: &mut [Lanes; 3],
     ) {
         let zero: Lanes = [0.0; WHEELS];
-        let (mut sx, mut sy, mut d, mut s) = (zero, zero, zero, zero);
+        let mut slips = [Slips::default(); WHEELS];
         let (mut cell, mut t) = (zero, zero);
+        let mut past_end = false;
         for w in 0..WHEELS {
-            [sx[w], sy[w], d[w]] = self.normalise(slip_ratio[w], slip_angle_rad[w], fz_n[w], mu);
-            s[w] = (sx[w] * sx[w] + sy[w] * sy[w]).sqrt();
-            (cell[w], t[w]) = Curve::locate(s[w]);
+            slips[w] = self.normalise(slip_ratio[w], slip_angle_rad[w], fz_n[w], mu);
+            (cell[w], t[w]) = Curve::locate(slips[w].s);
+            past_end |= slips[w].s >= Curve::COARSE_END;
         }
-        let mut knots = [[[0.0; 2]; 4]; WHEELS];
+        // The cells' cubics, fetched into one array per coefficient so that the next pass reads
+        // vectors.
+        let mut cubics = [zero; 8];
         for w in 0..WHEELS {
-            let i = (cell[w] as usize).min(Curve::KNOTS - 2);
-            knots[w] = [
-                self.curve_x.knots[i],
-                self.curve_x.knots[i + 1],
-                self.curve_y.knots[i],
-                self.curve_y.knots[i + 1],
-            ];
+            let i = (cell[w] as usize).min(Curve::CELLS - 1);
+            let [a, b, c, d] = self.curve_x.cells[i];
+            (cubics[0][w], cubics[1][w], cubics[2][w], cubics[3][w]) = (a, b, c, d);
+            let [a, b, c, d] = self.curve_y.cells[i];
+            (cubics[4][w], cubics[5][w], cubics[6][w], cubics[7][w]) = (a, b, c, d);
         }
         for w in 0..WHEELS {
-            let [x0, x1, y0, y1] = knots[w];
-            let cx = Curve::hermite(x0, x1, t[w]);
-            let cy = Curve::hermite(y0, y1, t[w]);
-            let (fx, fy, mz) = self.combine(slip_angle_rad[w], sx[w], sy[w], d[w], s[w], cx, cy);
+            let k = |j: usize| cubics[j][w];
+            let cx = Curve::read([k(0), k(1), k(2), k(3)], t[w]);
+            let cy = Curve::read([k(4), k(5), k(6), k(7)], t[w]);
+            let (fx, fy, mz) = self.combine(slip_angle_rad[w], &slips[w], cx, cy);
             let on = fz_n[w] > 0.0;
             out[0][w] = if on { fx } else { 0.0 };
             out[1][w] = if on { fy } else { 0.0 };
             out[2][w] = if on { mz } else { 0.0 };
         }
-        for w in 0..WHEELS {
-            if s[w] >= Curve::COARSE_END && fz_n[w] > 0.0 {
-                let f = self.forces(slip_ratio[w], slip_angle_rad[w], fz_n[w], mu);
-                (out[0][w], out[1][w], out[2][w]) = (f.fx_n, f.fy_n, f.mz_nm);
+        if past_end {
+            for w in 0..WHEELS {
+                if slips[w].s >= Curve::COARSE_END && fz_n[w] > 0.0 {
+                    let f = self.forces(slip_ratio[w], slip_angle_rad[w], fz_n[w], mu);
+                    (out[0][w], out[1][w], out[2][w]) = (f.fx_n, f.fy_n, f.mz_nm);
+                }
             }
         }
     }
 
-    /// The slips normalised by their peak slips, `(sx, sy)`, and the load-dependent peak force.
+    /// The slips normalised by their peak slips, with one division and one square root.
     ///
     /// The peak slips follow from B·C·D = slip stiffness and the peak of each curve at
     /// B·x = bx_peak: kp = bx_peak_x·mu/B_x and ap = bx_peak_y·mu/B_y. With D = mu·pf·Fz·L
     /// (L the load-sensitivity factor) and the degressive cornering stiffness
     /// k·Fz/(0.8·(1 + z²)), z = Fz/(2·Fz0), the load cancels out of both but for L and
-    /// 1 + z², so their inverses take one division per tire (see `inv_peak_*` in `new`).
+    /// 1 + z² (see `inv_peak_*` in `new`): the normalised slips are `(kx, ay)/m` with
+    /// `kx = κ·inv_peak_x·(1 + z²)`, `ay = α·inv_peak_y` and `m = mu·L·(1 + z²)`.
     /// The lateral slip is normalised as an angle: at the slips where the normalisation
     /// matters (near the peak, a few degrees) angle and tangent differ by well under 1 %.
     #[inline(always)]
-    fn normalise(&self, slip_ratio: f64, slip_angle_rad: f64, fz_n: f64, mu: f64) -> [f64; 3] {
-        let mu_c = mu.max(1e-3);
+    fn normalise(&self, slip_ratio: f64, slip_angle_rad: f64, fz_n: f64, mu: f64) -> Slips {
         let load = self.load_factor(fz_n);
         let z = 0.5 * fz_n * self.inv_fz0;
         let zz = 1.0 + z * z;
-        let r = 1.0 / (mu_c * load * zz);
-        let sx = slip_ratio * self.inv_peak_x * r * zz;
-        let sy = slip_angle_rad * self.inv_peak_y * r;
-        let d = mu * self.c.peak_friction * fz_n * load;
-        [sx, sy, d]
+        let kx = slip_ratio * self.inv_peak_x * zz;
+        let ay = slip_angle_rad * self.inv_peak_y;
+        let m = mu.max(1e-3) * load * zz;
+        let len2 = kx * kx + ay * ay;
+        let root = len2.sqrt();
+        // 1/(√len2·m) gives both the normalised length √len2/m and 1/√len2.
+        let inv = 1.0 / (root * m);
+        Slips {
+            kx,
+            ay,
+            s: len2 * inv,
+            peak_per_len: mu * self.c.peak_friction * fz_n * load * (m * inv),
+        }
     }
 
     /// `(Fx, Fy, Mz)`, the curves read by [`Curve::at`].
@@ -268,33 +279,34 @@ impl MagicFormula {
         fz_n: f64,
         mu: f64,
     ) -> (f64, f64, f64) {
-        let [sx, sy, d] = self.normalise(slip_ratio, slip_angle_rad, fz_n, mu);
-        let s = (sx * sx + sy * sy).sqrt();
-        let (cx, cy) = (self.curve_x.at(s), self.curve_y.at(s));
-        self.combine(slip_angle_rad, sx, sy, d, s, cx, cy)
+        let slips = self.normalise(slip_ratio, slip_angle_rad, fz_n, mu);
+        let (cx, cy) = (self.curve_x.at(slips.s), self.curve_y.at(slips.s));
+        self.combine(slip_angle_rad, &slips, cx, cy)
     }
 
-    /// The forces from the normalised slips `sx`, `sy`, their length `s`, the peak force `d`
-    /// and the two curves' values at `s`.
-    #[allow(clippy::too_many_arguments)]
+    /// The forces from the normalised slips and the two curves' values at their length.
     #[inline(always)]
     fn combine(
         &self,
         slip_angle_rad: f64,
-        sx: f64,
-        sy: f64,
-        d: f64,
-        s: f64,
+        slips: &Slips,
         curve_x: f64,
         curve_y: f64,
     ) -> (f64, f64, f64) {
         // B·κ at κ = s·kp is s·bx_peak_x, and B·α at α = s·ap is s·bx_peak_y: neither
-        // argument needs B itself, and each curve is a function of s alone. At zero slip the
-        // quotient below is not finite and is not taken.
-        let ds = d / s;
-        let small = s < 1e-12;
-        let fx_n = if small { 0.0 } else { curve_x * ds * sx };
-        let fy_n = if small { 0.0 } else { curve_y * ds * sy };
+        // argument needs B itself, and each curve is a function of s alone; the force is
+        // shared out along the slip vector. At zero slip `s` is not a number and not taken.
+        let small = slips.s < 1e-12 || slips.s.is_nan();
+        let fx_n = if small {
+            0.0
+        } else {
+            curve_x * slips.peak_per_len * slips.kx
+        };
+        let fy_n = if small {
+            0.0
+        } else {
+            curve_y * slips.peak_per_len * slips.ay
+        };
         let mz_nm = -self.trail_m(slip_angle_rad) * fy_n;
         (fx_n, fy_n, mz_nm)
     }
@@ -321,8 +333,20 @@ impl MagicFormula {
 
     #[inline(always)]
     fn trail_m(&self, alpha_rad: f64) -> f64 {
-        self.trail0_m * (1.0 - alpha_rad.abs() * self.inv_trail_zero_rad).max(0.0)
+        self.trail0_m * lanes::max(1.0 - alpha_rad.abs() * self.inv_trail_zero_rad, 0.0)
     }
+}
+
+/// A tire's slips normalised for its curves (see [`MagicFormula::normalise`]).
+#[derive(Debug, Clone, Copy, Default)]
+struct Slips {
+    /// The normalised slips times `m`.
+    kx: f64,
+    ay: f64,
+    /// Length of the normalised slip vector (not a number at zero slip).
+    s: f64,
+    /// The peak force over the length of `(kx, ay)`.
+    peak_per_len: f64,
 }
 
 /// One Magic Formula curve with unit peak as a function of the slip normalised by its peak slip:
@@ -346,7 +370,7 @@ impl Shape {
 }
 
 /// A [`Shape`] tabulated once per tire, read by cubic Hermite interpolation between exact values
-/// and exact slopes. The table has two uniform parts: a fine one up to eight times the peak
+/// and exact slopes (each interval's cubic is stored, so a reading is one Horner evaluation). The table has two uniform parts: a fine one up to eight times the peak
 /// slip, where the curve bends, and a coarse one up to 72 times, where it flattens; past that
 /// the closed form is evaluated. The reading differs from the closed form by less than 1e-10 of
 /// the peak (a test checks it over the whole range), far below any tire data's accuracy, and it
@@ -354,10 +378,11 @@ impl Shape {
 #[derive(Debug, Clone)]
 struct Curve {
     shape: Shape,
-    /// `[value, slope × knot spacing]` at each knot: the fine part's knots, then the coarse
-    /// part's (the knot at `FINE_END` is in both, with each part's spacing). A fixed length, so
-    /// that a clamped index needs no bounds check.
-    knots: Box<[[f64; 2]; Curve::KNOTS]>,
+    /// The cubic `[c0, c1, c2, c3]` in the fraction across each interval between knots: the fine
+    /// part's, then the coarse part's (the knot at `FINE_END` ends the one and starts the other,
+    /// each with its own spacing; the interval between those two copies is never read). A
+    /// fixed length, so that a clamped index needs no bounds check.
+    cells: Box<[[f64; 4]; Curve::CELLS]>,
 }
 
 impl Curve {
@@ -374,6 +399,7 @@ impl Curve {
     /// Index of the coarse part's first knot.
     const COARSE_START: usize = Self::FINE_INTERVALS + 1;
     const KNOTS: usize = Self::COARSE_START + Self::COARSE_INTERVALS + 1;
+    const CELLS: usize = Self::KNOTS - 1;
 
     fn new(shape: Shape) -> Self {
         let fine_ds = 1.0 / Self::FINE_PER_UNIT;
@@ -390,12 +416,16 @@ impl Curve {
                 [value, slope * ds]
             })
             .collect();
-        let knots = match <Box<[[f64; 2]; Self::KNOTS]>>::try_from(knots.into_boxed_slice()) {
-            Ok(k) => k,
-            // The length is the constant the map above runs to.
+        let cells: Vec<[f64; 4]> = knots
+            .windows(2)
+            .map(|k| Self::hermite(k[0], k[1]))
+            .collect();
+        let cells = match <Box<[[f64; 4]; Self::CELLS]>>::try_from(cells.into_boxed_slice()) {
+            Ok(c) => c,
+            // The length is the constant the map above runs to, less one.
             Err(_) => unreachable!("curve table length"),
         };
-        Curve { shape, knots }
+        Curve { shape, cells }
     }
 
     /// The curve at a normalised slip `s >= 0`.
@@ -413,8 +443,7 @@ impl Curve {
     #[inline(always)]
     fn table(&self, s: f64) -> f64 {
         let (cell, t) = Self::locate(s);
-        let i = (cell as usize).min(Self::KNOTS - 2);
-        Self::hermite(self.knots[i], self.knots[i + 1], t)
+        Self::read(self.cells[(cell as usize).min(Self::CELLS - 1)], t)
     }
 
     /// The interval that holds `s` (as a float, at most the last one) and the fraction of the
@@ -431,15 +460,21 @@ impl Curve {
             )
         };
         let cell = u.floor();
-        ((base + cell).min((Self::KNOTS - 2) as f64), u - cell)
+        (lanes::min(base + cell, (Self::CELLS - 1) as f64), u - cell)
     }
 
-    /// Cubic Hermite between two knots at fraction `t`, in Horner form.
-    #[inline(always)]
-    fn hermite([y0, m0]: [f64; 2], [y1, m1]: [f64; 2], t: f64) -> f64 {
+    /// The cubic Hermite between two knots `[value, slope × spacing]`, as coefficients in the
+    /// fraction across the interval.
+    fn hermite([y0, m0]: [f64; 2], [y1, m1]: [f64; 2]) -> [f64; 4] {
         let c2 = 3.0 * (y1 - y0) - 2.0 * m0 - m1;
         let c3 = 2.0 * (y0 - y1) + m0 + m1;
-        y0 + t * (m0 + t * (c2 + t * c3))
+        [y0, m0, c2, c3]
+    }
+
+    /// A cell's cubic at fraction `t`, in Horner form.
+    #[inline(always)]
+    fn read([c0, c1, c2, c3]: [f64; 4], t: f64) -> f64 {
+        c0 + t * (c1 + t * (c2 + t * c3))
     }
 }
 
@@ -681,7 +716,7 @@ mod tests {
                         [one.fx_n, one.fy_n, one.mz_nm]
                     );
                     if fz[w] > 0.0
-                        && m.normalise(kappa[w], alpha[w], fz[w], mu)[0].abs() > Curve::COARSE_END
+                        && m.normalise(kappa[w], alpha[w], fz[w], mu).s > Curve::COARSE_END
                     {
                         past_end += 1;
                     }

@@ -409,8 +409,8 @@ impl Vehicle {
             let length_rate = (up.x * svx + up.y * svy + up.z * svz) - s.wheel_vz_mps[w];
             let travel = p.static_length_m[w] - length;
             let k_stop = STOP_STIFFNESS_RATIO * p.spring_n_per_m[w];
-            let bump = (travel - p.bump_travel_m).max(0.0);
-            let rebound = (-travel - p.rebound_travel_m).max(0.0);
+            let bump = lanes::max(travel - p.bump_travel_m, 0.0);
+            let rebound = lanes::max(-travel - p.rebound_travel_m, 0.0);
             f_susp[w] = p.spring_n_per_m[w] * (p.free_length_m[w] - length)
                 - p.damper_n_s_per_m[w] * length_rate
                 + k_stop * bump
@@ -419,10 +419,12 @@ impl Vehicle {
 
             // Tire vertical load: a spring-damper that can only push.
             let deflection = radius - s.wheel_z_m[w];
-            let push = (k_tire * deflection - c_tire * s.wheel_vz_mps[w]).max(0.0);
+            let push = lanes::max(k_tire * deflection - c_tire * s.wheel_vz_mps[w], 0.0);
             let load = if deflection > 0.0 { push } else { 0.0 };
             fz[w] = load;
-            r_eff[w] = radius - deflection.max(0.0).min(0.5 * radius) / 3.0;
+            // The rolling radius drops by a third of the deflection (a multiplication by the
+            // constant's inverse: a division by 3 would cost a divider pass per wheel).
+            r_eff[w] = radius - lanes::clamp(deflection, 0.0, 0.5 * radius) * (1.0 / 3.0);
 
             // Contact-patch velocity in the wheel's frame.
             let (pvx, pvy) = (svx + ex, svy + ey);
@@ -441,12 +443,8 @@ impl Vehicle {
                 1.0 + vx.abs() * h * inv_sig_y,
             );
             let inv_both = 1.0 / (den_x * den_y);
-            let ux = ((ux_old + slide_x * h) * (den_y * inv_both))
-                .max(-max_ux)
-                .min(max_ux);
-            let uy = ((uy_old - vy * h) * (den_x * inv_both))
-                .max(-max_uy)
-                .min(max_uy);
+            let ux = lanes::clamp((ux_old + slide_x * h) * (den_y * inv_both), -max_ux, max_ux);
+            let uy = lanes::clamp((uy_old - vy * h) * (den_x * inv_both), -max_uy, max_uy);
             let grounded = load > 0.0;
             n.tread_x_m[w] = if grounded { ux } else { 0.0 };
             n.tread_y_m[w] = if grounded { uy } else { 0.0 };
@@ -498,7 +496,7 @@ impl Vehicle {
             let rolling = p.rolling_resistance
                 * fz[w]
                 * r_eff[w]
-                * (s.spin_radps[w] / ROLLING_FADE_RADPS).clamp(-1.0, 1.0);
+                * lanes::clamp(s.spin_radps[w] / ROLLING_FADE_RADPS, -1.0, 1.0);
             let spin_acc = (wheel_torque - fx[w] * r_eff[w] - rolling) * inv.spin_inertia;
             let wheel_acc = (fz[w] - f_susp[w]) * inv.unsprung[w] - g;
 
