@@ -6,6 +6,9 @@
 pub struct Path {
     points: Vec<[f64; 2]>,
     arc_m: Vec<f64>,
+    /// `1/|b − a|²` of each segment (0 for a segment of no length), so that the search the
+    /// driver runs every tick divides nothing.
+    inv_len2: Vec<f64>,
     closed: bool,
 }
 
@@ -27,9 +30,18 @@ impl Path {
             s += dist(points[i - 1], points[i]);
             arc_m.push(s);
         }
+        let inv_len2 = points
+            .windows(2)
+            .map(|ab| {
+                let (dx, dy) = (ab[1][0] - ab[0][0], ab[1][1] - ab[0][1]);
+                let len2 = dx * dx + dy * dy;
+                if len2 > 0.0 { 1.0 / len2 } else { 0.0 }
+            })
+            .collect();
         Path {
             points,
             arc_m,
+            inv_len2,
             closed,
         }
     }
@@ -81,18 +93,15 @@ impl Path {
             None => (0, segs),
             Some(h) => (h.saturating_sub(window), (h + window + 1).min(segs)),
         };
+        // Squared distances: the nearest point is the same, without a square root per segment.
         let mut best = (f64::INFINITY, 0usize, 0.0);
         let mut visit = |i: usize| {
             let (a, b) = (self.points[i], self.points[i + 1]);
             let d = [b[0] - a[0], b[1] - a[1]];
-            let len2 = d[0] * d[0] + d[1] * d[1];
-            let t = if len2 > 0.0 {
-                (((p[0] - a[0]) * d[0] + (p[1] - a[1]) * d[1]) / len2).clamp(0.0, 1.0)
-            } else {
-                0.0
-            };
-            let q = [a[0] + t * d[0], a[1] + t * d[1]];
-            let dd = dist(p, q);
+            let t = (((p[0] - a[0]) * d[0] + (p[1] - a[1]) * d[1]) * self.inv_len2[i])
+                .clamp(0.0, 1.0);
+            let (dx, dy) = (p[0] - (a[0] + t * d[0]), p[1] - (a[1] + t * d[1]));
+            let dd = dx * dx + dy * dy;
             if dd < best.0 {
                 best = (
                     dd,
