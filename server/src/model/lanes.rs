@@ -30,6 +30,9 @@ const FRAC_2_PI: f64 = std::f64::consts::FRAC_2_PI;
 /// series is which.
 #[inline(always)]
 pub fn sin_cos(x: f64) -> (f64, f64) {
+    if !needs_reduction(x) {
+        return sin_cos_reduced(x);
+    }
     let k = (x * FRAC_2_PI).round();
     let r = (x - k * PIO2_HI) - k * PIO2_LO;
     let (s, c) = sin_cos_reduced(r);
@@ -45,33 +48,35 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
     )
 }
 
-/// Whether [`sin_cos`] reduces `x` at all: if not, it is [`sin_cos_reduced`] of `x`.
+/// Whether [`sin_cos`] reduces `x` at all: if not, it is [`sin_cos_reduced`] of `x` (and
+/// returns early: the branch is for single calls, which the body's roll and pitch take; the
+/// vectorised [`sin_cos_lanes`] takes the short path for all eight values without one).
 #[inline(always)]
 fn needs_reduction(x: f64) -> bool {
     (x * FRAC_2_PI).abs() >= 0.5
 }
 
-/// Sine and cosine for `|r| <= π/4`: Taylor series to the 17th and 16th powers, whose
-/// truncation error there is below 1e-17, the polynomials in `r²` evaluated by Estrin's scheme
-/// (pairs, then pairs of pairs) so that the steps do not all wait on one another.
+/// Sine and cosine for `|r| <= π/4`: `r + r·z·S(z)` and `1 + z·C(z)`, `z = r²`, with `S` and
+/// `C` the Chebyshev fits of degree 5 and 6 of `(sin(√z)/√z − 1)/z` and `(cos(√z) − 1)/z` on
+/// `[0, (π/4)²]` (fitted in 50-digit arithmetic with mpmath's `chebyfit`; their errors there,
+/// 1e-17 and 1e-19, are below the rounding of the sums), evaluated by Estrin's scheme (pairs,
+/// then pairs of pairs) so that the steps do not all wait on one another.
 #[inline(always)]
 fn sin_cos_reduced(r: f64) -> (f64, f64) {
     let z = r * r;
     let z2 = z * z;
     let z4 = z2 * z2;
-    // 1/n! for the odd powers 3..17 and the even powers 2..16.
     let s = {
-        let a = -1.0 / 6.0 + z * (1.0 / 120.0);
-        let b = -1.0 / 5040.0 + z * (1.0 / 362_880.0);
-        let c = -1.0 / 39_916_800.0 + z * (1.0 / 6_227_020_800.0);
-        let d = -1.0 / 1_307_674_368_000.0 + z * (1.0 / 355_687_428_096_000.0);
-        r + r * z * ((a + z2 * b) + z4 * (c + z2 * d))
+        let a = -0.166_666_666_666_666_66 + z * 0.008_333_333_333_330_948;
+        let b = -0.000_198_412_698_367_585_74 + z * 2.755_731_610_255_244e-6;
+        let c = -2.505_113_184_500_362_4e-8 + z * 1.591_812_929_486_660_8e-10;
+        r + r * z * ((a + z2 * b) + z4 * c)
     };
     let c = {
-        let a = -0.5 + z * (1.0 / 24.0);
-        let b = -1.0 / 720.0 + z * (1.0 / 40_320.0);
-        let c = -1.0 / 3_628_800.0 + z * (1.0 / 479_001_600.0);
-        let d = -1.0 / 87_178_291_200.0 + z * (1.0 / 20_922_789_888_000.0);
+        let a = -0.5 + z * 0.041_666_666_666_666_64;
+        let b = -0.001_388_888_888_888_077_5 + z * 2.480_158_729_369_346e-5;
+        let c = -2.755_731_556_634_189_5e-7 + z * 2.087_588_673_804_705_2e-9;
+        let d = -1.136_799_865_402_249_4e-11;
         1.0 + z * ((a + z2 * b) + z4 * (c + z2 * d))
     };
     (s, c)

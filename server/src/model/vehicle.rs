@@ -378,6 +378,15 @@ impl Vehicle {
         // The contact patch lies the body's height below the suspension station of its wheel;
         // the velocity that adds to the station's is the same for every wheel.
         let (ex, ey) = (-om.y * pz, om.x * pz);
+        // Every velocity the wheels need is affine in the wheel's position (x, y): the station
+        // velocity is v + ω×(x, y, 0), and a·(ω×r) = r·(a×ω). So each is a constant of the step
+        // plus x and y times the components of one cross product.
+        let up_om = up.cross(&om);
+        let hx_om = hx.cross(&om);
+        let hy_om = hy.cross(&om);
+        let up_v = up.dot(&v);
+        let patch_v = v + Vector3::new(ex, ey, 0.0);
+        let (hx_v, hy_v) = (hx.dot(&patch_v), hy.dot(&patch_v));
         let [sig_x, sig_y] = p.relaxation_m;
         let (inv_sig_x, inv_sig_y) = (1.0 / sig_x, 1.0 / sig_y);
         let (max_ux, max_uy) = (MAX_SLIP_RATIO * sig_x, MAX_TAN_SLIP_ANGLE * sig_y);
@@ -402,11 +411,8 @@ impl Vehicle {
             let (xw, yw) = (p.wheel_x_m[w], p.wheel_y_m[w]);
 
             // Suspension: vertical distance from the body at the wheel's station to the wheel.
-            let svx = v.x - om.z * yw;
-            let svy = v.y + om.z * xw;
-            let svz = v.z + om.x * yw - om.y * xw;
             let length = pz + (up.x * xw + up.y * yw) - s.wheel_z_m[w];
-            let length_rate = (up.x * svx + up.y * svy + up.z * svz) - s.wheel_vz_mps[w];
+            let length_rate = (up_v + up_om.x * xw + up_om.y * yw) - s.wheel_vz_mps[w];
             let travel = p.static_length_m[w] - length;
             let k_stop = STOP_STIFFNESS_RATIO * p.spring_n_per_m[w];
             let bump = lanes::max(travel - p.bump_travel_m, 0.0);
@@ -426,10 +432,9 @@ impl Vehicle {
             // constant's inverse: a division by 3 would cost a divider pass per wheel).
             r_eff[w] = radius - lanes::clamp(deflection, 0.0, 0.5 * radius) * (1.0 / 3.0);
 
-            // Contact-patch velocity in the wheel's frame.
-            let (pvx, pvy) = (svx + ex, svy + ey);
-            let vhx = hx.x * pvx + hx.y * pvy + hx.z * svz;
-            let vhy = hy.y * pvy + hy.z * svz;
+            // Contact-patch velocity in the heading frame, then in the wheel's.
+            let vhx = hx_v + hx_om.x * xw + hx_om.y * yw;
+            let vhy = hy_v + hy_om.x * xw + hy_om.y * yw;
             let vx = cd * vhx + sd * vhy;
             let vy = -sd * vhx + cd * vhy;
 
@@ -487,8 +492,12 @@ impl Vehicle {
         // Pass 4: wheel spin and hop, and each wheel's force and moment on the body: suspension
         // along the world vertical at the station, tire forces at the roll centre, aligning
         // moment about the world vertical.
-        let mut force: [Lanes; 3] = [[0.0; WHEELS]; 3];
-        let mut moment: [Lanes; 3] = [[0.0; WHEELS]; 3];
+        // The tire forces in the heading frame, and their moments' arms: the body's moment from
+        // the tire forces at the roll centres r is Σ r×(hx·fhx + hy·fhy), which is
+        // (Σ fhx·r)×hx + (Σ fhy·r)×hy, so each wheel adds only the sums.
+        let mut force_h: [Lanes; 2] = [[0.0; WHEELS]; 2];
+        let mut arm_x: [Lanes; 3] = [[0.0; WHEELS]; 3];
+        let mut arm_y: [Lanes; 3] = [[0.0; WHEELS]; 3];
         let mut susp_arm: [Lanes; 2] = [[0.0; WHEELS]; 2];
         for w in 0..WHEELS {
             let (xw, yw, zw) = (p.wheel_x_m[w], p.wheel_y_m[w], p.roll_centre_z_m[w]);
@@ -503,15 +512,10 @@ impl Vehicle {
             let (sd, cd) = (sin_steer[w], cos_steer[w]);
             let fhx = cd * fx[w] - sd * fy[w];
             let fhy = sd * fx[w] + cd * fy[w];
-            let fbx = hx.x * fhx;
-            let fby = hx.y * fhx + hy.y * fhy;
-            let fbz = hx.z * fhx + hy.z * fhy;
-            force[0][w] = fbx;
-            force[1][w] = fby;
-            force[2][w] = fbz;
-            moment[0][w] = yw * fbz - zw * fby;
-            moment[1][w] = zw * fbx - xw * fbz;
-            moment[2][w] = xw * fby - yw * fbx;
+            force_h[0][w] = fhx;
+            force_h[1][w] = fhy;
+            (arm_x[0][w], arm_x[1][w], arm_x[2][w]) = (fhx * xw, fhx * yw, fhx * zw);
+            (arm_y[0][w], arm_y[1][w], arm_y[2][w]) = (fhy * xw, fhy * yw, fhy * zw);
             susp_arm[0][w] = f_susp[w] * xw;
             susp_arm[1][w] = f_susp[w] * yw;
 
@@ -533,16 +537,12 @@ impl Vehicle {
         let susp_sum = lanes::sum(&f_susp);
         let (susp_x, susp_y) = (lanes::sum(&susp_arm[0]), lanes::sum(&susp_arm[1]));
         let mz_sum = lanes::sum(&mz);
-        let force_b = Vector3::new(
-            lanes::sum(&force[0]),
-            lanes::sum(&force[1]),
-            lanes::sum(&force[2]),
-        ) + up * susp_sum;
-        let moment_b = Vector3::new(
-            lanes::sum(&moment[0]),
-            lanes::sum(&moment[1]),
-            lanes::sum(&moment[2]),
-        ) + Vector3::new(susp_x, susp_y, 0.0).cross(&up)
+        let sum3 =
+            |a: &[Lanes; 3]| Vector3::new(lanes::sum(&a[0]), lanes::sum(&a[1]), lanes::sum(&a[2]));
+        let force_b = hx * lanes::sum(&force_h[0]) + hy * lanes::sum(&force_h[1]) + up * susp_sum;
+        let moment_b = sum3(&arm_x).cross(&hx)
+            + sum3(&arm_y).cross(&hy)
+            + Vector3::new(susp_x, susp_y, 0.0).cross(&up)
             + up * mz_sum;
 
         // Newton-Euler for the body.

@@ -98,8 +98,8 @@ impl Path {
         let mut visit = |i: usize| {
             let (a, b) = (self.points[i], self.points[i + 1]);
             let d = [b[0] - a[0], b[1] - a[1]];
-            let t = (((p[0] - a[0]) * d[0] + (p[1] - a[1]) * d[1]) * self.inv_len2[i])
-                .clamp(0.0, 1.0);
+            let t =
+                (((p[0] - a[0]) * d[0] + (p[1] - a[1]) * d[1]) * self.inv_len2[i]).clamp(0.0, 1.0);
             let (dx, dy) = (p[0] - (a[0] + t * d[0]), p[1] - (a[1] + t * d[1]));
             let dd = dx * dx + dy * dy;
             if dd < best.0 {
