@@ -572,15 +572,13 @@ impl Vehicle {
             up.dot(&vel),
         );
         n.position_m = s.position_m + world_vel * h;
-        let cp = cp_raw.max(1e-6);
-        let tp = sp / cp;
+        // Euler-angle rates; the pitch's cosine is kept from zero (a vertical body is not a
+        // state this vehicle reaches) and divided by once.
+        let inv_cp = 1.0 / cp_raw.max(1e-6);
         let (pr, qr, rr) = (n.rate_radps.x, n.rate_radps.y, n.rate_radps.z);
-        n.attitude_rad = s.attitude_rad
-            + Vector3::new(
-                pr + (qr * sr + rr * cr) * tp,
-                qr * cr - rr * sr,
-                (qr * sr + rr * cr) / cp,
-            ) * h;
+        let yaw_rate = (qr * sr + rr * cr) * inv_cp;
+        n.attitude_rad =
+            s.attitude_rad + Vector3::new(pr + yaw_rate * sp, qr * cr - rr * sr, yaw_rate) * h;
     }
 }
 
