@@ -686,10 +686,8 @@ mod tests {
         }
     }
 
-    /// Eight tires at once give the same bits as eight single calls, on the tables and past
-    /// their end.
-    #[test]
-    fn lanes_equal_single_calls() {
+    /// The Magic Formula of the shipped vehicle.
+    fn shipped_formula() -> MagicFormula {
         let v = secv_schemas::vehicle::VehicleFile::load(
             &std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
                 .join("../scenarios/vehicles/secv.toml"),
@@ -698,7 +696,14 @@ mod tests {
         let Some(c) = &v.tire.magic_formula else {
             panic!("the shipped vehicle has a Magic Formula tire")
         };
-        let m = MagicFormula::new(c, v.tire.nominal_load_n);
+        MagicFormula::new(c, v.tire.nominal_load_n)
+    }
+
+    /// Eight tires at once give the same bits as eight single calls, on the tables and past
+    /// their end.
+    #[test]
+    fn lanes_equal_single_calls() {
+        let m = shipped_formula();
         let model = TireModel::MagicFormula(m.clone());
         let mut past_end = 0;
         for mu in [0.05, 0.8] {
@@ -730,15 +735,7 @@ mod tests {
     /// tabulated curves) equals the closed-form pure curves, on every load and road.
     #[test]
     fn combined_path_reproduces_the_pure_curves() {
-        let v = secv_schemas::vehicle::VehicleFile::load(
-            &std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-                .join("../scenarios/vehicles/secv.toml"),
-        )
-        .unwrap_or_else(|e| panic!("{e}"));
-        let Some(c) = &v.tire.magic_formula else {
-            panic!("the shipped vehicle has a Magic Formula tire")
-        };
-        let m = MagicFormula::new(c, v.tire.nominal_load_n);
+        let m = shipped_formula();
         for fz in [5.0, 20.0, 45.0, 90.0, 200.0] {
             for mu in [0.1, 0.3, 0.8, 1.0] {
                 let tol = 1e-9 * m.peak_n(fz, mu);
