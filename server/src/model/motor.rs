@@ -125,7 +125,9 @@ pub struct MotorTable {
     motor: DcMotor,
     currents: Axis,
     speeds: Axis,
-    torques_nm: Vec<f64>,
+    /// Each cell's four corners, `[t(i, j), t(i, j+1), t(i+1, j), t(i+1, j+1)]`, cells in rows
+    /// of current: a wheel's lookup is one index and one 32-byte read.
+    cells: Box<[[f64; 4]]>,
 }
 
 impl MotorTable {
@@ -139,18 +141,25 @@ impl MotorTable {
         );
         let w = 2.0 * motor.no_load_speed_radps;
         let speeds = Axis::new(-w, w, speed_points.max(2));
-        let mut torques_nm = Vec::with_capacity(currents.n * speeds.n);
-        for r in 0..currents.n {
-            for c in 0..speeds.n {
-                let (i, s) = (currents.at(r), speeds.at(c));
-                torques_nm.push(motor.torque_constant_nm_per_a * motor.current_a(i, s));
+        let torque = |r: usize, c: usize| {
+            motor.torque_constant_nm_per_a * motor.current_a(currents.at(r), speeds.at(c))
+        };
+        let mut cells = Vec::with_capacity((currents.n - 1) * (speeds.n - 1));
+        for r in 0..currents.n - 1 {
+            for c in 0..speeds.n - 1 {
+                cells.push([
+                    torque(r, c),
+                    torque(r, c + 1),
+                    torque(r + 1, c),
+                    torque(r + 1, c + 1),
+                ]);
             }
         }
         MotorTable {
             motor: *motor,
             currents,
             speeds,
-            torques_nm,
+            cells: cells.into_boxed_slice(),
         }
     }
 
@@ -161,13 +170,21 @@ impl MotorTable {
         let (i, fi) = self.currents.locate(command_a);
         let (j, fj) = self.speeds.locate(speed_radps);
         let corners = self.corners(i, j);
-        self.interpolate(corners, fi, fj, speed_radps)
+        Self::electromagnetic(corners, fi, fj) - self.motor.friction_nm(speed_radps)
     }
 
     /// [`MotorTable::torque_nm`] of eight wheels, in passes that vectorise but for the one that
-    /// fetches each wheel's table cell; the same bits as eight calls of it.
+    /// fetches each wheel's table cell; the same bits as eight calls of it. Also gives the
+    /// current that flows: the table's electromagnetic torque over the torque constant (the
+    /// command within the driver's and the voltage's limits, as the table holds them).
     #[inline(always)]
-    pub fn torque_lanes(&self, command_a: &Lanes, speed_radps: &Lanes, torque_nm: &mut Lanes) {
+    pub fn torque_lanes(
+        &self,
+        command_a: &Lanes,
+        speed_radps: &Lanes,
+        torque_nm: &mut Lanes,
+        current_a: &mut Lanes,
+    ) {
         let mut cells = [[0.0; 4]; WHEELS];
         for (w, cell) in cells.iter_mut().enumerate() {
             let (i, fi) = self.currents.locate(command_a[w]);
@@ -183,30 +200,27 @@ impl MotorTable {
         for w in 0..WHEELS {
             let [_, fi, _, fj] = cells[w];
             let c = [corners[0][w], corners[1][w], corners[2][w], corners[3][w]];
-            torque_nm[w] = self.interpolate(c, fi, fj, speed_radps[w]);
+            let em = Self::electromagnetic(c, fi, fj);
+            torque_nm[w] = em - self.motor.friction_nm(speed_radps[w]);
+            current_a[w] = em * self.motor.amps_per_nm;
         }
     }
 
     /// The table's values at the corners of cell `(i, j)`, given as whole floats.
     #[inline(always)]
     fn corners(&self, i: f64, j: f64) -> [f64; 4] {
-        // The cells are within the axes (`Axis::locate`), so the indices are in the table.
-        let (i, j) = (i as u32 as usize, j as u32 as usize);
-        let n = self.speeds.n;
-        let t = &self.torques_nm;
-        [
-            t[i * n + j],
-            t[i * n + j + 1],
-            t[(i + 1) * n + j],
-            t[(i + 1) * n + j + 1],
-        ]
+        // The cells are within the axes (`Axis::locate`), so the index is in the table; it is
+        // formed in floats (exact: both are small whole numbers) and converted once.
+        let k = i * (self.speeds.n - 1) as f64 + j;
+        self.cells[k as u32 as usize]
     }
 
+    /// The table's torque at fractions `fi`, `fj` across a cell with these corners.
     #[inline(always)]
-    fn interpolate(&self, [a0, a1, b0, b1]: [f64; 4], fi: f64, fj: f64, speed_radps: f64) -> f64 {
+    fn electromagnetic([a0, a1, b0, b1]: [f64; 4], fi: f64, fj: f64) -> f64 {
         let a = a0 + (a1 - a0) * fj;
         let b = b0 + (b1 - b0) * fj;
-        a + (b - a) * fi - self.motor.friction_nm(speed_radps)
+        a + (b - a) * fi
     }
 }
 

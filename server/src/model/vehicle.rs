@@ -98,7 +98,8 @@ pub struct Outputs {
     pub slip_ratio: [f64; WHEELS],
     /// Transient slip angle, rad (positive pushes the tire to its left).
     pub slip_angle_rad: [f64; WHEELS],
-    /// Motor current that flows, A.
+    /// Motor current that flows, A: the table's torque over the torque constant, so that it is
+    /// the current of the torque the model applies.
     pub current_a: [f64; WHEELS],
     /// Drive torque at the wheel (motor torque times gear ratio), N·m.
     pub wheel_torque_nm: [f64; WHEELS],
@@ -318,27 +319,32 @@ impl Vehicle {
     /// into a value and a flag so that the step can treat all eight wheels alike.
     fn sanitise(&mut self, inputs: &Inputs) -> Commands {
         let mut out = Commands {
-            steer_rad: [0.0; WHEELS],
+            steer_rad: inputs.steer_rad,
             drive: [0.0; WHEELS],
             by_torque: [false; WHEELS],
         };
-        let mut bad = 0;
-        let mut fix = |v: f64| {
-            if v.is_finite() {
-                v
-            } else {
-                bad += 1;
-                0.0
-            }
-        };
         for w in 0..WHEELS {
-            out.steer_rad[w] = fix(inputs.steer_rad[w]);
             (out.drive[w], out.by_torque[w]) = match inputs.drive[w] {
-                Drive::CurrentA(a) => (fix(a), false),
-                Drive::WheelTorqueNm(t) => (fix(t), true),
+                Drive::CurrentA(a) => (a, false),
+                Drive::WheelTorqueNm(t) => (t, true),
             };
         }
-        self.health.nonfinite_inputs += bad;
+        // `x·0` is zero for a finite `x` and NaN otherwise: one test for all sixteen values,
+        // and the count only when one fails.
+        let mut probe: Lanes = [0.0; WHEELS];
+        for w in 0..WHEELS {
+            probe[w] = out.steer_rad[w] * 0.0 + out.drive[w] * 0.0;
+        }
+        if lanes::sum(&probe) != 0.0 {
+            let mut bad = 0;
+            for v in out.steer_rad.iter_mut().chain(out.drive.iter_mut()) {
+                if !v.is_finite() {
+                    *v = 0.0;
+                    bad += 1;
+                }
+            }
+            self.health.nonfinite_inputs += bad;
+        }
         out
     }
 
@@ -458,19 +464,6 @@ impl Vehicle {
         }
         let alpha = lanes::atan_lanes(&tan_alpha);
 
-        // Pass 2: tire forces.
-        let mut tire: [Lanes; 3] = [[0.0; WHEELS]; 3];
-        match &p.tire {
-            TireModel::MagicFormula(m) => m.forces_lanes(&kappa, &alpha, &fz, mu, &mut tire),
-            TireModel::Table(_) => {
-                for w in 0..WHEELS {
-                    let f = p.tire.forces(kappa[w], alpha[w], fz[w], mu);
-                    (tire[0][w], tire[1][w], tire[2][w]) = (f.fx_n, f.fy_n, f.mz_nm);
-                }
-            }
-        }
-        let [fx, fy, mz] = tire;
-
         // Pass 3: the motors' commands and their torque from the table.
         let mut motor_speed: Lanes = [0.0; WHEELS];
         let mut command_a: Lanes = [0.0; WHEELS];
@@ -486,8 +479,25 @@ impl Vehicle {
             };
         }
         let mut motor_torque: Lanes = [0.0; WHEELS];
-        p.motor_table
-            .torque_lanes(&command_a, &motor_speed, &mut motor_torque);
+        p.motor_table.torque_lanes(
+            &command_a,
+            &motor_speed,
+            &mut motor_torque,
+            &mut out.current_a,
+        );
+
+        // Pass 2: tire forces.
+        let mut tire: [Lanes; 3] = [[0.0; WHEELS]; 3];
+        match &p.tire {
+            TireModel::MagicFormula(m) => m.forces_lanes(&kappa, &alpha, &fz, mu, &mut tire),
+            TireModel::Table(_) => {
+                for w in 0..WHEELS {
+                    let f = p.tire.forces(kappa[w], alpha[w], fz[w], mu);
+                    (tire[0][w], tire[1][w], tire[2][w]) = (f.fx_n, f.fy_n, f.mz_nm);
+                }
+            }
+        }
+        let [fx, fy, mz] = tire;
 
         // Pass 4: wheel spin and hop, and each wheel's force and moment on the body: suspension
         // along the world vertical at the station, tire forces at the roll centre, aligning
@@ -525,7 +535,6 @@ impl Vehicle {
             out.mz_nm[w] = mz[w];
             out.slip_ratio[w] = kappa[w];
             out.slip_angle_rad[w] = alpha[w];
-            out.current_a[w] = p.motor.current_a(command_a[w], motor_speed[w]);
             out.wheel_torque_nm[w] = wheel_torque;
 
             // Semi-implicit Euler for the wheels: velocities first, then positions from the
