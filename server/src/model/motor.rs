@@ -24,8 +24,8 @@ pub struct DcMotor {
     pub voltage_v: f64,
     /// Terminal resistance, Ω.
     pub resistance_ohm: f64,
-    /// Its inverse, S (kept so that the current limits cost multiplications).
-    pub conductance_s: f64,
+    /// Torque constant times conductance, A·s/rad: the current the back-EMF takes per rad/s.
+    pub emf_conductance: f64,
     /// Torque constant (and back-EMF constant), N·m/A = V·s/rad.
     pub torque_constant_nm_per_a: f64,
     /// Its inverse, A/(N·m).
@@ -57,7 +57,7 @@ impl DcMotor {
         DcMotor {
             voltage_v: m.nominal_voltage_v,
             resistance_ohm,
-            conductance_s: 1.0 / resistance_ohm,
+            emf_conductance: torque_constant_nm_per_a / resistance_ohm,
             torque_constant_nm_per_a,
             amps_per_nm: 1.0 / torque_constant_nm_per_a,
             no_load_current_a: m.no_load_current_a,
@@ -72,15 +72,10 @@ impl DcMotor {
     /// maximum and by the voltage left over after the back-EMF.
     #[inline]
     pub fn current_a(&self, command_a: f64, speed_radps: f64) -> f64 {
-        let emf = self.torque_constant_nm_per_a * speed_radps;
-        let hi = lanes::min(
-            (self.voltage_v - emf) * self.conductance_s,
-            self.max_current_a,
-        );
-        let lo = lanes::max(
-            (-self.voltage_v - emf) * self.conductance_s,
-            -self.max_current_a,
-        );
+        // (±U − k·ω)/R as ±U/R − ω·k/R: the back-EMF's share is one product for both limits.
+        let emf_a = speed_radps * self.emf_conductance;
+        let hi = lanes::min(self.stall_current_a - emf_a, self.max_current_a);
+        let lo = lanes::max(-self.stall_current_a - emf_a, -self.max_current_a);
         // Past the no-load speed both limits cross zero together; keep the window non-empty.
         // Both values are computed and one taken, so that the step's loop has no branch.
         let mid = 0.5 * (lo + hi);
@@ -174,35 +169,26 @@ impl MotorTable {
     }
 
     /// [`MotorTable::torque_nm`] of eight wheels, in passes that vectorise but for the one that
-    /// fetches each wheel's table cell; the same bits as eight calls of it. Also gives the
-    /// current that flows: the table's electromagnetic torque over the torque constant (the
-    /// command within the driver's and the voltage's limits, as the table holds them).
+    /// fetches each wheel's table cell; the same bits as eight calls of it.
     #[inline(always)]
-    pub fn torque_lanes(
-        &self,
-        command_a: &Lanes,
-        speed_radps: &Lanes,
-        torque_nm: &mut Lanes,
-        current_a: &mut Lanes,
-    ) {
-        let mut cells = [[0.0; 4]; WHEELS];
-        for (w, cell) in cells.iter_mut().enumerate() {
-            let (i, fi) = self.currents.locate(command_a[w]);
-            let (j, fj) = self.speeds.locate(speed_radps[w]);
-            *cell = [i, fi, j, fj];
+    pub fn torque_lanes(&self, command_a: &Lanes, speed_radps: &Lanes, torque_nm: &mut Lanes) {
+        // One array per quantity, so that the passes but the fetching one read vectors.
+        let (mut i, mut fi, mut j, mut fj) =
+            ([0.0; WHEELS], [0.0; WHEELS], [0.0; WHEELS], [0.0; WHEELS]);
+        for w in 0..WHEELS {
+            (i[w], fi[w]) = self.currents.locate(command_a[w]);
+            (j[w], fj[w]) = self.speeds.locate(speed_radps[w]);
         }
-        // One array per corner, so that the last pass reads vectors.
         let mut corners = [[0.0; WHEELS]; 4];
         for w in 0..WHEELS {
-            let [a0, a1, b0, b1] = self.corners(cells[w][0], cells[w][2]);
+            let [a0, a1, b0, b1] = self.corners(i[w], j[w]);
             (corners[0][w], corners[1][w], corners[2][w], corners[3][w]) = (a0, a1, b0, b1);
         }
         for w in 0..WHEELS {
-            let [_, fi, _, fj] = cells[w];
+            let (fi, fj) = (fi[w], fj[w]);
             let c = [corners[0][w], corners[1][w], corners[2][w], corners[3][w]];
-            let em = Self::electromagnetic(c, fi, fj);
-            torque_nm[w] = em - self.motor.friction_nm(speed_radps[w]);
-            current_a[w] = em * self.motor.amps_per_nm;
+            torque_nm[w] =
+                Self::electromagnetic(c, fi, fj) - self.motor.friction_nm(speed_radps[w]);
         }
     }
 

@@ -98,8 +98,7 @@ pub struct Outputs {
     pub slip_ratio: [f64; WHEELS],
     /// Transient slip angle, rad (positive pushes the tire to its left).
     pub slip_angle_rad: [f64; WHEELS],
-    /// Motor current that flows, A: the table's torque over the torque constant, so that it is
-    /// the current of the torque the model applies.
+    /// Motor current that flows, A.
     pub current_a: [f64; WHEELS],
     /// Drive torque at the wheel (motor torque times gear ratio), N·m.
     pub wheel_torque_nm: [f64; WHEELS],
@@ -149,6 +148,8 @@ struct Inverses {
     total_mass: f64,
     sprung_mass: f64,
     inertia: [f64; 3],
+    /// Stiffness of each wheel's bump and rebound stops, N/m (not an inverse, but as constant).
+    stop_n_per_m: [f64; WHEELS],
 }
 
 impl Inverses {
@@ -160,6 +161,7 @@ impl Inverses {
             total_mass: 1.0 / p.total_kg,
             sprung_mass: 1.0 / p.sprung_kg,
             inertia: p.inertia_kgm2.map(|i| 1.0 / i),
+            stop_n_per_m: p.spring_n_per_m.map(|k| STOP_STIFFNESS_RATIO * k),
         }
     }
 }
@@ -395,6 +397,7 @@ impl Vehicle {
         let (hx_v, hy_v) = (hx.dot(&patch_v), hy.dot(&patch_v));
         let [sig_x, sig_y] = p.relaxation_m;
         let (inv_sig_x, inv_sig_y) = (1.0 / sig_x, 1.0 / sig_y);
+        let (h_sig_x, h_sig_y) = (h * inv_sig_x, h * inv_sig_y);
         let (max_ux, max_uy) = (MAX_SLIP_RATIO * sig_x, MAX_TAN_SLIP_ANGLE * sig_y);
         let tau_h = p.carcass_damping_s * inv_h;
         let radius = p.tire_radius_m;
@@ -420,13 +423,11 @@ impl Vehicle {
             let length = pz + (up.x * xw + up.y * yw) - s.wheel_z_m[w];
             let length_rate = (up_v + up_om.x * xw + up_om.y * yw) - s.wheel_vz_mps[w];
             let travel = p.static_length_m[w] - length;
-            let k_stop = STOP_STIFFNESS_RATIO * p.spring_n_per_m[w];
             let bump = lanes::max(travel - p.bump_travel_m, 0.0);
             let rebound = lanes::max(-travel - p.rebound_travel_m, 0.0);
             f_susp[w] = p.spring_n_per_m[w] * (p.free_length_m[w] - length)
                 - p.damper_n_s_per_m[w] * length_rate
-                + k_stop * bump
-                - k_stop * rebound;
+                + inv.stop_n_per_m[w] * (bump - rebound);
             out.travel_m[w] = travel;
 
             // Tire vertical load: a spring-damper that can only push.
@@ -442,17 +443,14 @@ impl Vehicle {
             let vhx = hx_v + hx_om.x * xw + hx_om.y * yw;
             let vhy = hy_v + hy_om.x * xw + hy_om.y * yw;
             let vx = cd * vhx + sd * vhy;
-            let vy = -sd * vhx + cd * vhy;
+            let vy = cd * vhy - sd * vhx;
 
             // Transient slip: tread deflections relax toward the sliding velocity (see tire.rs).
             let slide_x = s.spin_radps[w] * r_eff[w] - vx;
             let ux_old = s.tread_x_m[w];
             let uy_old = s.tread_y_m[w];
             // The two implicit relaxation steps divide by 1 + |vx|·h/σ: one division for both.
-            let (den_x, den_y) = (
-                1.0 + vx.abs() * h * inv_sig_x,
-                1.0 + vx.abs() * h * inv_sig_y,
-            );
+            let (den_x, den_y) = (1.0 + vx.abs() * h_sig_x, 1.0 + vx.abs() * h_sig_y);
             let inv_both = 1.0 / (den_x * den_y);
             let ux = lanes::clamp((ux_old + slide_x * h) * (den_y * inv_both), -max_ux, max_ux);
             let uy = lanes::clamp((uy_old - vy * h) * (den_x * inv_both), -max_uy, max_uy);
@@ -478,13 +476,12 @@ impl Vehicle {
                 commands.drive[w]
             };
         }
+        for w in 0..WHEELS {
+            out.current_a[w] = p.motor.current_a(command_a[w], motor_speed[w]);
+        }
         let mut motor_torque: Lanes = [0.0; WHEELS];
-        p.motor_table.torque_lanes(
-            &command_a,
-            &motor_speed,
-            &mut motor_torque,
-            &mut out.current_a,
-        );
+        p.motor_table
+            .torque_lanes(&command_a, &motor_speed, &mut motor_torque);
 
         // Pass 2: tire forces.
         let mut tire: [Lanes; 3] = [[0.0; WHEELS]; 3];
