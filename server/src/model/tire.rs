@@ -240,7 +240,8 @@ impl MagicFormula {
         }
     }
 
-    /// The slips normalised by their peak slips, with one division and one square root.
+    /// The slips normalised by their peak slips, with one square root and one division that
+    /// does not wait on the slips.
     ///
     /// The peak slips follow from B·C·D = slip stiffness and the peak of each curve at
     /// B·x = bx_peak: kp = bx_peak_x·mu/B_x and ap = bx_peak_y·mu/B_y. With D = mu·pf·Fz·L
@@ -250,6 +251,11 @@ impl MagicFormula {
     /// `kx = κ·inv_peak_x·(1 + z²)`, `ay = α·inv_peak_y` and `m = mu·L·(1 + z²)`.
     /// The lateral slip is normalised as an angle: at the slips where the normalisation
     /// matters (near the peak, a few degrees) angle and tangent differ by well under 1 %.
+    ///
+    /// The force along the slip vector is `D·curve(s)`, shared out as `kx/|(kx, ay)|` and
+    /// `ay/|(kx, ay)|`; with `|(kx, ay)| = s·m` that is `(D/m)·(curve(s)/s)·(kx, ay)`, and the
+    /// tables hold `curve(s)/s` (see [`Curve`]): the one division is by `m`, which depends on
+    /// the load alone, so that it runs beside the slips' arithmetic rather than after it.
     #[inline(always)]
     fn normalise(&self, slip_ratio: f64, slip_angle_rad: f64, fz_n: f64, mu: f64) -> Slips {
         let load = self.load_factor(fz_n);
@@ -257,20 +263,16 @@ impl MagicFormula {
         let zz = 1.0 + z * z;
         let kx = slip_ratio * self.inv_peak_x * zz;
         let ay = slip_angle_rad * self.inv_peak_y;
-        let m = mu.max(1e-3) * load * zz;
-        let len2 = kx * kx + ay * ay;
-        let root = len2.sqrt();
-        // 1/(√len2·m) gives both the normalised length √len2/m and 1/√len2.
-        let inv = 1.0 / (root * m);
+        let inv_m = 1.0 / (mu.max(1e-3) * load * zz);
         Slips {
             kx,
             ay,
-            s: len2 * inv,
-            peak_per_len: mu * self.c.peak_friction * fz_n * load * (m * inv),
+            s: (kx * kx + ay * ay).sqrt() * inv_m,
+            peak_over_m: mu * self.c.peak_friction * fz_n * load * inv_m,
         }
     }
 
-    /// `(Fx, Fy, Mz)`, the curves read by [`Curve::at`].
+    /// `(Fx, Fy, Mz)`, the curves read by [`Curve::per_slip`].
     #[inline(always)]
     fn combined(
         &self,
@@ -280,33 +282,27 @@ impl MagicFormula {
         mu: f64,
     ) -> (f64, f64, f64) {
         let slips = self.normalise(slip_ratio, slip_angle_rad, fz_n, mu);
-        let (cx, cy) = (self.curve_x.at(slips.s), self.curve_y.at(slips.s));
+        let (cx, cy) = (
+            self.curve_x.per_slip(slips.s),
+            self.curve_y.per_slip(slips.s),
+        );
         self.combine(slip_angle_rad, &slips, cx, cy)
     }
 
-    /// The forces from the normalised slips and the two curves' values at their length.
+    /// The forces from the normalised slips and the two curves' values over their length
+    /// (`curve(s)/s`, finite at zero slip, where the forces are zero with the slips).
     #[inline(always)]
     fn combine(
         &self,
         slip_angle_rad: f64,
         slips: &Slips,
-        curve_x: f64,
-        curve_y: f64,
+        per_slip_x: f64,
+        per_slip_y: f64,
     ) -> (f64, f64, f64) {
         // B·κ at κ = s·kp is s·bx_peak_x, and B·α at α = s·ap is s·bx_peak_y: neither
-        // argument needs B itself, and each curve is a function of s alone; the force is
-        // shared out along the slip vector. At zero slip `s` is not a number and not taken.
-        let small = slips.s < 1e-12 || slips.s.is_nan();
-        let fx_n = if small {
-            0.0
-        } else {
-            curve_x * slips.peak_per_len * slips.kx
-        };
-        let fy_n = if small {
-            0.0
-        } else {
-            curve_y * slips.peak_per_len * slips.ay
-        };
+        // argument needs B itself, and each curve is a function of s alone.
+        let fx_n = per_slip_x * slips.peak_over_m * slips.kx;
+        let fy_n = per_slip_y * slips.peak_over_m * slips.ay;
         let mz_nm = -self.trail_m(slip_angle_rad) * fy_n;
         (fx_n, fy_n, mz_nm)
     }
@@ -343,10 +339,10 @@ struct Slips {
     /// The normalised slips times `m`.
     kx: f64,
     ay: f64,
-    /// Length of the normalised slip vector (not a number at zero slip).
+    /// Length of the normalised slip vector.
     s: f64,
-    /// The peak force over the length of `(kx, ay)`.
-    peak_per_len: f64,
+    /// The peak force over `m`.
+    peak_over_m: f64,
 }
 
 /// One Magic Formula curve with unit peak as a function of the slip normalised by its peak slip:
@@ -369,12 +365,15 @@ impl Shape {
     }
 }
 
-/// A [`Shape`] tabulated once per tire, read by cubic Hermite interpolation between exact values
-/// and exact slopes (each interval's cubic is stored, so a reading is one Horner evaluation). The table has two uniform parts: a fine one up to eight times the peak
-/// slip, where the curve bends, and a coarse one up to 72 times, where it flattens; past that
-/// the closed form is evaluated. The reading differs from the closed form by less than 1e-10 of
-/// the peak (a test checks it over the whole range), far below any tire data's accuracy, and it
-/// is as smooth as the formula (continuous value and slope), so the integrator sees no steps.
+/// A [`Shape`] over the slip, `curve(s)/s`, tabulated once per tire and read by cubic Hermite
+/// interpolation between exact values and exact slopes (each interval's cubic is stored, so a
+/// reading is one Horner evaluation). The curve is odd in `s`, so `curve(s)/s` is even and
+/// smooth, with the curve's slope as its value at zero. The table has two uniform parts: a fine
+/// one up to eight times the peak slip, where the curve bends, and a coarse one up to 72
+/// times, where it flattens; past that the closed form is evaluated. The reading times `s`
+/// differs from the closed form by less than 1e-10 of the peak (a test checks it over the whole
+/// range), far below any tire data's accuracy, and it is as smooth as the formula (continuous
+/// value and slope), so the integrator sees no steps.
 #[derive(Debug, Clone)]
 struct Curve {
     shape: Shape,
@@ -413,7 +412,13 @@ impl Curve {
                     (Self::FINE_END + j * coarse_ds, coarse_ds)
                 };
                 let (value, slope) = shape.eval(s);
-                [value, slope * ds]
+                // curve/s and its slope (curve'·s − curve)/s²; at zero, the curve's slope and,
+                // the function being even, no slope.
+                if s == 0.0 {
+                    [slope, 0.0]
+                } else {
+                    [value / s, (slope * s - value) / (s * s) * ds]
+                }
             })
             .collect();
         let cells: Vec<[f64; 4]> = knots
@@ -428,13 +433,13 @@ impl Curve {
         Curve { shape, cells }
     }
 
-    /// The curve at a normalised slip `s >= 0`.
+    /// `curve(s)/s` at a normalised slip `s >= 0`.
     #[inline(always)]
-    fn at(&self, s: f64) -> f64 {
+    fn per_slip(&self, s: f64) -> f64 {
         if s < Self::COARSE_END {
             self.table(s)
         } else {
-            self.shape.eval(s).0
+            self.shape.eval(s).0 / s
         }
     }
 
@@ -677,12 +682,12 @@ mod tests {
             let n = 400_000;
             for i in 0..=n {
                 let s = 100.0 * f64::from(i) / f64::from(n);
-                worst = worst.max((curve.at(s) - shape.eval(s).0).abs());
+                worst = worst.max((curve.per_slip(s) * s - shape.eval(s).0).abs());
             }
             eprintln!("C {c} E {e}: worst difference {worst:e}");
             assert!(worst < 1e-10, "C {c} E {e}: worst difference {worst:e}");
             // The peak sits at s = 1 with unit value.
-            assert!((curve.at(1.0) - 1.0).abs() < 1e-12);
+            assert!((curve.per_slip(1.0) - 1.0).abs() < 1e-12);
         }
     }
 
