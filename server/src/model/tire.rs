@@ -259,7 +259,8 @@ impl MagicFormula {
     #[inline(always)]
     fn normalise(&self, slip_ratio: f64, slip_angle_rad: f64, fz_n: f64, mu: f64) -> Slips {
         let load = self.load_factor(fz_n);
-        let z = 0.5 * fz_n * self.inv_fz0;
+        // Half of `load_factor`'s load ratio (the same product, computed once).
+        let z = 0.5 * (fz_n * self.inv_fz0);
         let zz = 1.0 + z * z;
         let kx = slip_ratio * self.inv_peak_x * zz;
         let ay = slip_angle_rad * self.inv_peak_y;
