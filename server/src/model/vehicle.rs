@@ -125,9 +125,8 @@ pub struct Vehicle {
     /// so that a step needs no copy of the state to be undone.
     states: [State; 2],
     current: usize,
-    /// The actuators' step for the sub-step length it was computed for (its exponential is
-    /// computed only when the length changes).
-    actuator_step: (f64, ActuatorStep),
+    /// What depends on the step's length alone.
+    step_cache: StepCache,
     outputs: Outputs,
     health: Health,
     mu: f64,
@@ -137,6 +136,15 @@ pub struct Vehicle {
     /// Whether the step runs in 256-bit vectors (the CPU has AVX2); the results are the same
     /// bits either way.
     vector: bool,
+}
+
+/// The sub-step's length for a step's length, and the actuators' step over it (whose
+/// exponential is the step's only costly call).
+#[derive(Debug, Clone, Copy)]
+struct StepCache {
+    dt_s: f64,
+    h: f64,
+    actuators: ActuatorStep,
 }
 
 /// Inverses of parameters, so that the step multiplies instead of dividing.
@@ -196,7 +204,11 @@ impl Vehicle {
         };
         Vehicle {
             inv: Inverses::of(&params),
-            actuator_step: (0.0, params.actuators.over(0.0)),
+            step_cache: StepCache {
+                dt_s: 0.0,
+                h: 0.0,
+                actuators: params.actuators.over(0.0),
+            },
             params,
             states: [state; 2],
             current: 0,
@@ -256,11 +268,17 @@ impl Vehicle {
     /// Advances the model by `dt_s` (split into the sub-steps given at construction).
     pub fn step(&mut self, inputs: &Inputs, dt_s: f64) {
         let commands = self.sanitise(inputs);
-        let h = dt_s / f64::from(self.substeps);
-        if self.actuator_step.0 != h {
-            self.actuator_step = (h, self.params.actuators.over(h));
+        // The sub-step's length and the actuators' step over it, computed again only when the
+        // step's length changes.
+        if self.step_cache.dt_s != dt_s {
+            let h = dt_s / f64::from(self.substeps);
+            self.step_cache = StepCache {
+                dt_s,
+                h,
+                actuators: self.params.actuators.over(h),
+            };
         }
-        let act = self.actuator_step.1;
+        let (h, act) = (self.step_cache.h, self.step_cache.actuators);
         for _ in 0..self.substeps {
             #[cfg(target_arch = "x86_64")]
             if self.vector {
@@ -319,6 +337,7 @@ impl Vehicle {
 
     /// The inputs with non-finite values replaced by zero (and counted), drive commands split
     /// into a value and a flag so that the step can treat all eight wheels alike.
+    #[inline(always)]
     fn sanitise(&mut self, inputs: &Inputs) -> Commands {
         let mut out = Commands {
             steer_rad: inputs.steer_rad,
@@ -326,10 +345,10 @@ impl Vehicle {
             by_torque: [false; WHEELS],
         };
         for w in 0..WHEELS {
-            (out.drive[w], out.by_torque[w]) = match inputs.drive[w] {
-                Drive::CurrentA(a) => (a, false),
-                Drive::WheelTorqueNm(t) => (t, true),
-            };
+            // Both variants carry one value: one read of it, and one test of the variant.
+            let (Drive::CurrentA(v) | Drive::WheelTorqueNm(v)) = inputs.drive[w];
+            out.drive[w] = v;
+            out.by_torque[w] = matches!(inputs.drive[w], Drive::WheelTorqueNm(_));
         }
         // `x·0` is zero for a finite `x` and NaN otherwise: one test for all sixteen values,
         // and the count only when one fails.
@@ -339,11 +358,15 @@ impl Vehicle {
         }
         if lanes::sum(&probe) != 0.0 {
             let mut bad = 0;
-            for v in out.steer_rad.iter_mut().chain(out.drive.iter_mut()) {
+            let mut fix = |v: &mut f64| {
                 if !v.is_finite() {
                     *v = 0.0;
                     bad += 1;
                 }
+            };
+            for w in 0..WHEELS {
+                fix(&mut out.steer_rad[w]);
+                fix(&mut out.drive[w]);
             }
             self.health.nonfinite_inputs += bad;
         }
