@@ -19,13 +19,20 @@ fn out_dir(name: &str) -> PathBuf {
         .join(name)
 }
 
+/// Validates a scenario into a directory of its own for this caller (tests run in parallel, and
+/// two writing one report directory would read each other's half-written files).
 fn validate_file(
     file: &str,
     measured: Option<(&Path, MeasuredLog)>,
 ) -> (ValidationMetrics, String) {
     let s = ScenarioFile::load(&scenarios_dir().join(file)).unwrap();
     let p = params_of(&s.load_vehicle().unwrap()).unwrap();
-    let out = out_dir(file);
+    let tag = if measured.is_some() {
+        "measured"
+    } else {
+        "seed"
+    };
+    let out = out_dir(&format!("{tag}-{file}"));
     let m = validate(&s, p, measured, &out).unwrap();
     for f in [
         "report.md",
