@@ -24,7 +24,7 @@ pub struct DcMotor {
     pub voltage_v: f64,
     /// Terminal resistance, Ω.
     pub resistance_ohm: f64,
-    /// Torque constant times conductance, A·s/rad: the current the back-EMF takes per rad/s.
+    /// Torque constant over resistance, A·s/rad: the current the back-EMF takes per rad/s.
     pub emf_conductance: f64,
     /// Torque constant (and back-EMF constant), N·m/A = V·s/rad.
     pub torque_constant_nm_per_a: f64,

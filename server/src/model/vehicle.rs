@@ -147,7 +147,8 @@ struct StepCache {
     actuators: ActuatorStep,
 }
 
-/// Inverses of parameters, so that the step multiplies instead of dividing.
+/// Constants derived from the parameters once: inverses, so that the step multiplies instead of
+/// dividing, and the stops' stiffness.
 #[derive(Debug, Clone, Copy)]
 struct Inverses {
     spin_inertia: f64,
@@ -156,7 +157,7 @@ struct Inverses {
     total_mass: f64,
     sprung_mass: f64,
     inertia: [f64; 3],
-    /// Stiffness of each wheel's bump and rebound stops, N/m (not an inverse, but as constant).
+    /// Stiffness of each wheel's bump and rebound stops, N/m.
     stop_n_per_m: [f64; WHEELS],
 }
 
