@@ -72,7 +72,8 @@ impl DcMotor {
     /// maximum and by the voltage left over after the back-EMF.
     #[inline]
     pub fn current_a(&self, command_a: f64, speed_radps: f64) -> f64 {
-        // (±U − k·ω)/R as ±U/R − ω·k/R: the back-EMF's share is one product for both limits.
+        // (±U − k·ω)/R as ±U/R − ω·k/R, U/R being the stall current: the back-EMF's share is
+        // one product for both limits.
         let emf_a = speed_radps * self.emf_conductance;
         let hi = lanes::min(self.stall_current_a - emf_a, self.max_current_a);
         let lo = lanes::max(-self.stall_current_a - emf_a, -self.max_current_a);

@@ -131,7 +131,7 @@ pub struct Vehicle {
     health: Health,
     mu: f64,
     substeps: u32,
-    /// Inverses of the parameters the step divides by, computed once.
+    /// Constants derived from the parameters, computed once.
     inv: Inverses,
     /// Whether the step runs in 256-bit vectors (the CPU has AVX2); the results are the same
     /// bits either way.
@@ -144,7 +144,20 @@ pub struct Vehicle {
 struct StepCache {
     dt_s: f64,
     h: f64,
+    inv_h: f64,
     actuators: ActuatorStep,
+}
+
+impl StepCache {
+    fn of(params: &Params, dt_s: f64, substeps: u32) -> Self {
+        let h = dt_s / f64::from(substeps);
+        StepCache {
+            dt_s,
+            h,
+            inv_h: 1.0 / h,
+            actuators: params.actuators.over(h),
+        }
+    }
 }
 
 /// Constants derived from the parameters once: inverses, so that the step multiplies instead of
@@ -159,6 +172,8 @@ struct Inverses {
     inertia: [f64; 3],
     /// Stiffness of each wheel's bump and rebound stops, N/m.
     stop_n_per_m: [f64; WHEELS],
+    /// Inverse relaxation lengths, longitudinal and lateral, 1/m.
+    relaxation: [f64; 2],
 }
 
 impl Inverses {
@@ -171,6 +186,7 @@ impl Inverses {
             sprung_mass: 1.0 / p.sprung_kg,
             inertia: p.inertia_kgm2.map(|i| 1.0 / i),
             stop_n_per_m: p.spring_n_per_m.map(|k| STOP_STIFFNESS_RATIO * k),
+            relaxation: p.relaxation_m.map(|l| 1.0 / l),
         }
     }
 }
@@ -205,11 +221,7 @@ impl Vehicle {
         };
         Vehicle {
             inv: Inverses::of(&params),
-            step_cache: StepCache {
-                dt_s: 0.0,
-                h: 0.0,
-                actuators: params.actuators.over(0.0),
-            },
+            step_cache: StepCache::of(&params, 0.0, 1),
             params,
             states: [state; 2],
             current: 0,
@@ -272,22 +284,17 @@ impl Vehicle {
         // The sub-step's length and the actuators' step over it, computed again only when the
         // step's length changes.
         if self.step_cache.dt_s != dt_s {
-            let h = dt_s / f64::from(self.substeps);
-            self.step_cache = StepCache {
-                dt_s,
-                h,
-                actuators: self.params.actuators.over(h),
-            };
+            self.step_cache = StepCache::of(&self.params, dt_s, self.substeps);
         }
-        let (h, act) = (self.step_cache.h, self.step_cache.actuators);
+        let step = self.step_cache;
         for _ in 0..self.substeps {
             #[cfg(target_arch = "x86_64")]
             if self.vector {
                 // SAFETY: `vector` is set only when the CPU reported AVX2 (see `Vehicle::new`).
-                unsafe { self.guarded_substep_avx2(&commands, h, &act) };
+                unsafe { self.guarded_substep_avx2(&commands, &step) };
                 continue;
             }
-            self.guarded_substep(&commands, h, &act);
+            self.guarded_substep(&commands, &step);
         }
     }
 
@@ -301,13 +308,13 @@ impl Vehicle {
     /// [`Vehicle::guarded_substep`] compiled for 256-bit vectors.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    fn guarded_substep_avx2(&mut self, commands: &Commands, h: f64, act: &ActuatorStep) {
-        self.guarded_substep(commands, h, act);
+    fn guarded_substep_avx2(&mut self, commands: &Commands, step: &StepCache) {
+        self.guarded_substep(commands, step);
     }
 
     /// One sub-step into the spare state buffer, which becomes the state only if it is finite.
     #[inline(always)]
-    fn guarded_substep(&mut self, commands: &Commands, h: f64, act: &ActuatorStep) {
+    fn guarded_substep(&mut self, commands: &Commands, step: &StepCache) {
         let next = 1 - self.current;
         let (first, second) = self.states.split_at_mut(1);
         let (old, new) = if next == 1 {
@@ -323,8 +330,7 @@ impl Vehicle {
             new,
             &mut self.outputs,
             commands,
-            h,
-            act,
+            step,
         );
         if is_finite(new) {
             self.current = next;
@@ -387,11 +393,10 @@ impl Vehicle {
         n: &mut State,
         out: &mut Outputs,
         commands: &Commands,
-        h: f64,
-        act: &ActuatorStep,
+        step: &StepCache,
     ) {
+        let (h, act) = (step.h, &step.actuators);
         let g = GRAVITY_MPS2;
-        let inv_h = 1.0 / h;
 
         // The body's attitude. Each wheel's velocities and forces are resolved in the heading
         // frame (world axes turned by the yaw), in which the wheel's own frame is turned by its
@@ -420,10 +425,10 @@ impl Vehicle {
         let patch_v = v + Vector3::new(ex, ey, 0.0);
         let (hx_v, hy_v) = (hx.dot(&patch_v), hy.dot(&patch_v));
         let [sig_x, sig_y] = p.relaxation_m;
-        let (inv_sig_x, inv_sig_y) = (1.0 / sig_x, 1.0 / sig_y);
+        let [inv_sig_x, inv_sig_y] = inv.relaxation;
         let (h_sig_x, h_sig_y) = (h * inv_sig_x, h * inv_sig_y);
         let (max_ux, max_uy) = (MAX_SLIP_RATIO * sig_x, MAX_TAN_SLIP_ANGLE * sig_y);
-        let tau_h = p.carcass_damping_s * inv_h;
+        let tau_h = p.carcass_damping_s * step.inv_h;
         let radius = p.tire_radius_m;
         let (k_tire, c_tire) = (p.tire_k_n_per_m, p.tire_c_n_s_per_m);
 
