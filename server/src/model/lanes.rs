@@ -22,8 +22,8 @@ const PIO2_HI: f64 = 1.570_796_326_734_125_6;
 const PIO2_LO: f64 = 6.077_100_506_506_192e-11;
 const FRAC_2_PI: f64 = std::f64::consts::FRAC_2_PI;
 
-/// Sine and cosine, for arguments up to a few thousand radians (the wheel angles and the body's
-/// roll and pitch, which the step keeps far smaller; the unbounded yaw goes to libm).
+/// Sine and cosine, for arguments within a million radians (the wheel angles, the body's roll
+/// and pitch, and through [`sin_cos_unbounded`] its yaw).
 ///
 /// The argument is reduced by the nearest multiple `k` of `π/2` to `|r| <= π/4`, where
 /// [`sin_cos_reduced`] applies, and the quadrant `k mod 4` picks the sign and which of the two
@@ -46,6 +46,24 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
         if sin_neg { -sin_r } else { sin_r },
         if cos_neg { -cos_r } else { cos_r },
     )
+}
+
+/// Below this magnitude [`sin_cos_unbounded`] is [`sin_cos`]: the reduction is exact while the
+/// multiple of `π/2` is below 2^20 (see [`PIO2_HI`]), which holds up to about 1.6 million rad.
+const SIN_COS_LIMIT: f64 = 1.0e6;
+
+/// Sine and cosine of any `x`: [`sin_cos`] within a million radians (the yaw of a vehicle that
+/// has turned 160 000 times), libm's beyond it and for non-finite `x`. The step takes the yaw's
+/// this way: a libm call costs it about 25 ns (much of it libm saving and restoring the rounding
+/// mode), and libm's last bit may differ between its builds for different CPUs, where this
+/// series gives the same bits on every x86-64.
+#[inline(always)]
+pub fn sin_cos_unbounded(x: f64) -> (f64, f64) {
+    if x.abs() < SIN_COS_LIMIT {
+        sin_cos(x)
+    } else {
+        x.sin_cos()
+    }
 }
 
 /// Whether [`sin_cos`] reduces `x` at all: if not, it is [`sin_cos_reduced`] of `x` (and
@@ -170,6 +188,19 @@ pub fn atan_lanes(x: &Lanes) -> Lanes {
     out
 }
 
+/// `1.5·2^52`: added to a whole float of magnitude below 2^51, it leaves the number in the low
+/// bits of the sum's mantissa.
+const WHOLE_TO_BITS: f64 = 6_755_399_441_055_744.0;
+
+/// A whole float from 0 to `u32::MAX` as an index, by the bits of `x + 1.5·2^52`: an addition
+/// and a move that a loop does four at a time in vectors, where `as usize` (saturating, and
+/// NaN to zero) takes a dozen scalar instructions per value. Other values give some index,
+/// which the caller bounds.
+#[inline(always)]
+pub fn whole_to_index(x: f64) -> usize {
+    (x + WHOLE_TO_BITS).to_bits() as u32 as usize
+}
+
 /// The larger of `a` and `b`, and `b` if either is not a number: one instruction (`maxpd`),
 /// where `f64::max`'s promise to pass over a NaN costs three in vectors.
 #[inline(always)]
@@ -222,6 +253,18 @@ mod tests {
             // Absolute error in units of 2^-52: what matters beside a value near 1.
             worst = worst.max((s - ls).abs().max((c - lc).abs()) / f64::EPSILON);
         }
+        // Yaw-sized arguments, up to where the unbounded version hands over to libm, and past.
+        let mut x = 100.0;
+        while x < 1e7 {
+            for v in [x, -x] {
+                let (s, c) = sin_cos_unbounded(v);
+                let (ls, lc) = v.sin_cos();
+                worst = worst.max((s - ls).abs().max((c - lc).abs()) / f64::EPSILON);
+            }
+            x *= 1.000_3;
+        }
+        assert!(sin_cos_unbounded(f64::NAN).0.is_nan());
+        assert!(sin_cos_unbounded(f64::INFINITY).1.is_nan());
         eprintln!("sin_cos: worst absolute difference {worst} eps");
         assert!(worst <= 2.0, "sin_cos worst {worst} eps");
         // Exact where the quadrants meet, and odd/even.
@@ -268,6 +311,13 @@ mod tests {
             }
         }
         assert!(atan_lanes(&[f64::NAN; WHEELS])[0].is_nan());
+    }
+
+    #[test]
+    fn whole_floats_become_their_index() {
+        for i in [0_u32, 1, 2, 4095, 4096, 6143, 1 << 20, u32::MAX] {
+            assert_eq!(whole_to_index(f64::from(i)), i as usize);
+        }
     }
 
     #[test]

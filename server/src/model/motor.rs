@@ -165,7 +165,7 @@ impl MotorTable {
     pub fn torque_nm(&self, command_a: f64, speed_radps: f64) -> f64 {
         let (i, fi) = self.currents.locate(command_a);
         let (j, fj) = self.speeds.locate(speed_radps);
-        let corners = self.corners(i, j);
+        let corners = self.cells[self.cell(i, j)];
         Self::electromagnetic(corners, fi, fj) - self.motor.friction_nm(speed_radps)
     }
 
@@ -174,15 +174,16 @@ impl MotorTable {
     #[inline(always)]
     pub fn torque_lanes(&self, command_a: &Lanes, speed_radps: &Lanes, torque_nm: &mut Lanes) {
         // One array per quantity, so that the passes but the fetching one read vectors.
-        let (mut i, mut fi, mut j, mut fj) =
-            ([0.0; WHEELS], [0.0; WHEELS], [0.0; WHEELS], [0.0; WHEELS]);
+        let (mut k, mut fi, mut fj) = ([0; WHEELS], [0.0; WHEELS], [0.0; WHEELS]);
         for w in 0..WHEELS {
-            (i[w], fi[w]) = self.currents.locate(command_a[w]);
-            (j[w], fj[w]) = self.speeds.locate(speed_radps[w]);
+            let (i, j);
+            (i, fi[w]) = self.currents.locate(command_a[w]);
+            (j, fj[w]) = self.speeds.locate(speed_radps[w]);
+            k[w] = self.cell(i, j);
         }
         let mut corners = [[0.0; WHEELS]; 4];
         for w in 0..WHEELS {
-            let [a0, a1, b0, b1] = self.corners(i[w], j[w]);
+            let [a0, a1, b0, b1] = self.cells[k[w]];
             (corners[0][w], corners[1][w], corners[2][w], corners[3][w]) = (a0, a1, b0, b1);
         }
         for w in 0..WHEELS {
@@ -193,13 +194,12 @@ impl MotorTable {
         }
     }
 
-    /// The table's values at the corners of cell `(i, j)`, given as whole floats.
+    /// The index in `cells` of cell `(i, j)`, given as whole floats. The cells are within the
+    /// axes (`Axis::locate`), so the index is in the table; it is formed in floats (exact: both
+    /// are small whole numbers) and converted once (see [`lanes::whole_to_index`]).
     #[inline(always)]
-    fn corners(&self, i: f64, j: f64) -> [f64; 4] {
-        // The cells are within the axes (`Axis::locate`), so the index is in the table; it is
-        // formed in floats (exact: both are small whole numbers) and converted once.
-        let k = i * (self.speeds.n - 1) as f64 + j;
-        self.cells[k as u32 as usize]
+    fn cell(&self, i: f64, j: f64) -> usize {
+        lanes::whole_to_index(i * (self.speeds.n - 1) as f64 + j)
     }
 
     /// The table's torque at fractions `fi`, `fj` across a cell with these corners.

@@ -203,18 +203,19 @@ impl MagicFormula {
     ) {
         let zero: Lanes = [0.0; WHEELS];
         let mut slips = [Slips::default(); WHEELS];
-        let (mut cell, mut t) = (zero, zero);
+        let (mut cell, mut t) = ([0; WHEELS], zero);
         let mut past_end = false;
         for w in 0..WHEELS {
             slips[w] = self.normalise(slip_ratio[w], slip_angle_rad[w], fz_n[w], mu);
-            (cell[w], t[w]) = Curve::locate(slips[w].s);
+            let (c, f) = Curve::locate(slips[w].s);
+            (cell[w], t[w]) = (lanes::whole_to_index(c), f);
             past_end |= slips[w].s >= Curve::COARSE_END;
         }
         // The cells' cubics, fetched into one array per coefficient so that the next pass reads
         // vectors.
         let mut cubics = [zero; 8];
         for w in 0..WHEELS {
-            let i = (cell[w] as usize).min(Curve::CELLS - 1);
+            let i = cell[w].min(Curve::CELLS - 1);
             let [a, b, c, d] = self.curve_x.cells[i];
             (cubics[0][w], cubics[1][w], cubics[2][w], cubics[3][w]) = (a, b, c, d);
             let [a, b, c, d] = self.curve_y.cells[i];
@@ -449,11 +450,15 @@ impl Curve {
     #[inline(always)]
     fn table(&self, s: f64) -> f64 {
         let (cell, t) = Self::locate(s);
-        Self::read(self.cells[(cell as usize).min(Self::CELLS - 1)], t)
+        Self::read(
+            self.cells[lanes::whole_to_index(cell).min(Self::CELLS - 1)],
+            t,
+        )
     }
 
     /// The interval that holds `s` (as a float, at most the last one) and the fraction of the
-    /// way across it.
+    /// way across it. The interval's index is a whole float from 0 to the last cell's, which
+    /// the callers convert by [`lanes::whole_to_index`].
     #[inline(always)]
     fn locate(s: f64) -> (f64, f64) {
         let fine = s < Self::FINE_END;

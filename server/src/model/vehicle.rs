@@ -596,9 +596,8 @@ impl Vehicle {
         // Semi-implicit Euler for the body.
         n.velocity_mps = s.velocity_mps + lin_acc * h;
         n.rate_radps = s.rate_radps + ang_acc * h;
-        // Body to world: the heading frame turned by the yaw (the one libm call of the step:
-        // the yaw is not bounded).
-        let (sy, cy) = yaw.sin_cos();
+        // Body to world: the heading frame turned by the yaw (which is not bounded).
+        let (sy, cy) = lanes::sin_cos_unbounded(yaw);
         let vel = n.velocity_mps;
         let (heading, lateral) = (hx.dot(&vel), hy.dot(&vel));
         let world_vel = Vector3::new(
