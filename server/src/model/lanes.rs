@@ -54,7 +54,7 @@ const SIN_COS_LIMIT: f64 = 1.0e6;
 
 /// Sine and cosine of any `x`: [`sin_cos`] within a million radians (the yaw of a vehicle that
 /// has turned 160 000 times), libm's beyond it and for non-finite `x`. The step takes the yaw's
-/// this way: a libm call costs it about 25 ns (much of it libm saving and restoring the rounding
+/// this way: a libm call cost it about 20 ns (much of it libm saving and restoring the rounding
 /// mode), and libm's last bit may differ between its builds for different CPUs, where this
 /// series gives the same bits on every x86-64.
 #[inline(always)]
