@@ -616,21 +616,23 @@ impl Vehicle {
     }
 }
 
-/// Whether every state variable is finite: `x·0` is zero for a finite `x` and NaN otherwise, so
-/// one sum answers for all of them without a branch per value.
+/// Whether every state variable is finite: their sum is NaN or infinite if one of them is, and
+/// finite otherwise, so one sum (additions only) answers for all of them without a branch per
+/// value. A state whose values are finite but so large that their sum overflows (beyond 1e307)
+/// counts as not finite, which for a vehicle's state it is in all but name.
 #[inline(always)]
 fn is_finite(s: &State) -> bool {
     let mut acc: Lanes = [0.0; WHEELS];
     for w in 0..WHEELS {
-        acc[w] = s.wheel_z_m[w] * 0.0
-            + s.wheel_vz_mps[w] * 0.0
-            + s.spin_radps[w] * 0.0
-            + s.steer_rad[w] * 0.0
-            + s.tread_x_m[w] * 0.0
-            + s.tread_y_m[w] * 0.0;
+        acc[w] = s.wheel_z_m[w]
+            + s.wheel_vz_mps[w]
+            + s.spin_radps[w]
+            + s.steer_rad[w]
+            + s.tread_x_m[w]
+            + s.tread_y_m[w];
     }
-    let body = (s.position_m + s.attitude_rad + s.velocity_mps + s.rate_radps).sum() * 0.0;
-    lanes::sum(&acc) + body == 0.0
+    let body = (s.position_m + s.attitude_rad + s.velocity_mps + s.rate_radps).sum();
+    (lanes::sum(&acc) + body).is_finite()
 }
 
 /// The sanitised inputs of a step, one lane per wheel.
