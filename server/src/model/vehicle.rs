@@ -494,16 +494,25 @@ impl Vehicle {
         // Pass 3: the motors' commands and their torque from the table.
         let mut motor_speed: Lanes = [0.0; WHEELS];
         let mut command_a: Lanes = [0.0; WHEELS];
+        // Currents as commanded; the torque commands' currents only if there are any (the
+        // built-in powertrain and most controllers command currents: 6 ns of the step). The
+        // eight flags are tested at once as the bytes of one word.
+        let any_by_torque = u64::from_ne_bytes(commands.by_torque.map(u8::from)) != 0;
         for w in 0..WHEELS {
             motor_speed[w] = s.spin_radps[w] * p.gear_ratio;
-            let for_torque = p
-                .motor
-                .current_for_torque_a(commands.drive[w] * inv.gear_ratio, motor_speed[w]);
-            command_a[w] = if commands.by_torque[w] {
-                for_torque
-            } else {
-                commands.drive[w]
-            };
+            command_a[w] = commands.drive[w];
+        }
+        if any_by_torque {
+            for w in 0..WHEELS {
+                let for_torque = p
+                    .motor
+                    .current_for_torque_a(commands.drive[w] * inv.gear_ratio, motor_speed[w]);
+                command_a[w] = if commands.by_torque[w] {
+                    for_torque
+                } else {
+                    commands.drive[w]
+                };
+            }
         }
         for w in 0..WHEELS {
             out.current_a[w] = p.motor.current_a(command_a[w], motor_speed[w]);
