@@ -43,6 +43,13 @@ fn main() {
     };
     let dt = StepConfig::SECV_1KHZ.dt_s();
     let model_ns = best_ns(5, 200_000, || vehicle.step(black_box(&inputs), dt));
+    // The same by wheel torque commands, which the step turns into currents first.
+    let mut by_torque = sim.vehicle().clone();
+    let torque_inputs = Inputs {
+        drive: [Drive::WheelTorqueNm(0.1); 8],
+        ..inputs
+    };
+    let torque_ns = best_ns(5, 200_000, || by_torque.step(black_box(&torque_inputs), dt));
     let mut sim2 = sim.clone();
     let tick_ns = best_ns(5, 50_000, || {
         black_box(sim2.step());
@@ -73,6 +80,7 @@ fn main() {
         "substeps_per_tick": StepConfig::SECV_1KHZ.substeps,
         "model_step_1ms_ns": model_ns,
         "model_real_time_factor": 1e6 / model_ns,
+        "model_step_1ms_torque_commands_ns": torque_ns,
         "sim_tick_ns": tick_ns,
         "sim_real_time_factor": 1e6 / tick_ns,
         "run_60s_dlc_s": run_s,
