@@ -663,3 +663,63 @@ fn cpu_has_avx2() -> bool {
         false
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn resting() -> State {
+        State {
+            position_m: Vector3::new(12.0, -3.0, 0.2),
+            attitude_rad: Vector3::new(0.01, -0.02, 7.0),
+            velocity_mps: Vector3::new(0.5, 0.0, 0.0),
+            rate_radps: Vector3::zeros(),
+            wheel_z_m: [0.05; WHEELS],
+            wheel_vz_mps: [0.0; WHEELS],
+            spin_radps: [-4.0; WHEELS],
+            steer_rad: [0.1; WHEELS],
+            tread_x_m: [1e-4; WHEELS],
+            tread_y_m: [-1e-4; WHEELS],
+        }
+    }
+
+    /// One NaN or infinity anywhere in the state makes it not finite; opposite infinities do not
+    /// cancel out, and large finite values (a long run's position) pass.
+    #[test]
+    fn one_non_finite_value_anywhere_is_caught() {
+        assert!(is_finite(&resting()));
+        let mut far = resting();
+        far.position_m.x = 1e12;
+        far.attitude_rad.z = -1e9;
+        assert!(is_finite(&far));
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            for k in 0..(6 * WHEELS + 12) {
+                let mut s = resting();
+                let (field, w) = (k / WHEELS, k % WHEELS);
+                match field {
+                    0 => s.wheel_z_m[w] = bad,
+                    1 => s.wheel_vz_mps[w] = bad,
+                    2 => s.spin_radps[w] = bad,
+                    3 => s.steer_rad[w] = bad,
+                    4 => s.tread_x_m[w] = bad,
+                    5 => s.tread_y_m[w] = bad,
+                    _ => {
+                        let i = k - 6 * WHEELS;
+                        let body = [
+                            &mut s.position_m,
+                            &mut s.attitude_rad,
+                            &mut s.velocity_mps,
+                            &mut s.rate_radps,
+                        ];
+                        body[i / 3][i % 3] = bad;
+                    }
+                }
+                assert!(!is_finite(&s), "value {k} = {bad}");
+            }
+        }
+        let mut both = resting();
+        both.spin_radps[0] = f64::INFINITY;
+        both.spin_radps[1] = f64::NEG_INFINITY;
+        assert!(!is_finite(&both));
+    }
+}
