@@ -6,7 +6,7 @@
 use std::hint::black_box;
 use std::time::Instant;
 
-use secv_server::model::{Drive, Inputs};
+use secv_server::model::{Drive, Inputs, StepIsa};
 use secv_server::sim::{Sim, StepConfig};
 
 fn scenarios() -> std::path::PathBuf {
@@ -50,6 +50,14 @@ fn main() {
         ..inputs
     };
     let torque_ns = best_ns(5, 200_000, || by_torque.step(black_box(&torque_inputs), dt));
+    // The same step in each instruction set the CPU has (the figures above use the widest).
+    let mut per_isa = serde_json::Map::new();
+    for isa in StepIsa::available() {
+        let mut v = sim.vehicle().clone();
+        v.use_isa(isa);
+        let ns = best_ns(5, 100_000, || v.step(black_box(&inputs), dt));
+        per_isa.insert(isa.name().to_string(), serde_json::json!(ns));
+    }
     let mut sim2 = sim.clone();
     let tick_ns = best_ns(5, 50_000, || {
         black_box(sim2.step());
@@ -78,9 +86,11 @@ fn main() {
     let out = serde_json::json!({
         "machine": { "cpu": cpu, "cores": std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0) },
         "substeps_per_tick": StepConfig::SECV_1KHZ.substeps,
+        "step_isa": vehicle.isa().name(),
         "model_step_1ms_ns": model_ns,
         "model_real_time_factor": 1e6 / model_ns,
         "model_step_1ms_torque_commands_ns": torque_ns,
+        "model_step_1ms_ns_by_isa": per_isa,
         "sim_tick_ns": tick_ns,
         "sim_real_time_factor": 1e6 / tick_ns,
         "run_60s_dlc_s": run_s,

@@ -7,7 +7,7 @@ mod common;
 use common::{Sample, mean, params, run, scenario, settled};
 use secv_schemas::vehicle::WHEELS;
 use secv_server::model::params::GRAVITY_MPS2;
-use secv_server::model::{Inputs, Vehicle};
+use secv_server::model::{Inputs, StepIsa, Vehicle};
 use secv_server::sim::StepConfig;
 
 const DT: f64 = 0.001;
@@ -281,10 +281,21 @@ fn non_finite_commands_are_neutralised_and_counted() {
 
 /// The step runs four wheels per instruction where the CPU has AVX2 and one at a time
 /// elsewhere; the two must give the same bits, so that a run is reproducible on any machine.
-/// (On a CPU without AVX2 both vehicles below take the same path and the test proves nothing
-/// more than determinism.)
+/// Every instruction set this CPU has is checked against the scalar step. (On a CPU without AVX2
+/// there is only the scalar one, and the test proves nothing more than determinism.)
 #[test]
 fn vectorised_and_scalar_steps_give_identical_bits() {
+    let isas = StepIsa::available();
+    eprintln!(
+        "instruction sets checked against scalar: {:?}",
+        isas.iter().map(|i| i.name()).collect::<Vec<_>>()
+    );
+    for isa in isas {
+        vector_step_matches_scalar(isa);
+    }
+}
+
+fn vector_step_matches_scalar(isa: StepIsa) {
     let c = StepConfig::SECV_1KHZ;
     // Wheels driven hard, half by current and half by torque, with the steering swept to its
     // stops, on a grippy and a slippery road: the rate and angle limits are reached and slip
@@ -293,8 +304,10 @@ fn vectorised_and_scalar_steps_give_identical_bits() {
     for mu in [0.8, 0.1] {
         let mut vector =
             Vehicle::settled(params("secv.toml"), mu, c.substeps, c.dt_s(), c.settle_s);
+        vector.use_isa(isa);
+        assert_eq!(vector.isa(), isa);
         let mut scalar = vector.clone();
-        scalar.use_scalar_step();
+        scalar.use_isa(StepIsa::Scalar);
         for k in 0..4000 {
             let t = f64::from(k) * c.dt_s();
             let mut i = Inputs::ZERO;
@@ -311,12 +324,12 @@ fn vectorised_and_scalar_steps_give_identical_bits() {
             assert_eq!(
                 vector.state(),
                 scalar.state(),
-                "mu {mu}, step {k}: states differ"
+                "{isa:?}, mu {mu}, step {k}: states differ"
             );
             assert_eq!(
                 vector.outputs(),
                 scalar.outputs(),
-                "mu {mu}, step {k}: outputs differ"
+                "{isa:?}, mu {mu}, step {k}: outputs differ"
             );
         }
         assert_eq!(vector.health(), scalar.health());

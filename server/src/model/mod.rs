@@ -8,4 +8,4 @@ pub mod tire;
 pub mod vehicle;
 
 pub use params::Params;
-pub use vehicle::{Drive, Health, Inputs, Outputs, State, Vehicle};
+pub use vehicle::{Drive, Health, Inputs, Outputs, State, StepIsa, Vehicle};

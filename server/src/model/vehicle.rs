@@ -133,9 +133,53 @@ pub struct Vehicle {
     substeps: u32,
     /// Constants derived from the parameters, computed once.
     inv: Inverses,
-    /// Whether the step runs in 256-bit vectors (the CPU has AVX2); the results are the same
-    /// bits either way.
-    vector: bool,
+    /// The instructions the step is compiled for, the widest the CPU has; the results are the
+    /// same bits on each.
+    isa: StepIsa,
+}
+
+/// The instruction sets the step is compiled for. The eight wheels fill two 256-bit vectors of
+/// `f64` or eight scalar registers; every operation of the step is an exactly rounded IEEE one
+/// (no fused multiply-add, no reordered sum), so both give the same bits. Ordered by width.
+///
+/// There is no AVX-512 variant: compiled for `avx512f`, the step filled one 512-bit vector with
+/// the eight wheels but took 224 ns against AVX2's 191 on an AVX-512 Xeon (best of 15 runs each).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum StepIsa {
+    /// One wheel at a time (x86-64's baseline SSE2, or any other architecture).
+    Scalar,
+    /// Four wheels per instruction.
+    Avx2,
+}
+
+impl StepIsa {
+    /// The widest the running CPU has.
+    pub fn detect() -> StepIsa {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                return StepIsa::Avx2;
+            }
+        }
+        StepIsa::Scalar
+    }
+
+    /// Every one the running CPU has, narrowest first.
+    pub fn available() -> Vec<StepIsa> {
+        let widest = StepIsa::detect();
+        [StepIsa::Scalar, StepIsa::Avx2]
+            .into_iter()
+            .filter(|&isa| isa <= widest)
+            .collect()
+    }
+
+    /// Its name, as benches and tests print it.
+    pub fn name(self) -> &'static str {
+        match self {
+            StepIsa::Scalar => "scalar",
+            StepIsa::Avx2 => "avx2",
+        }
+    }
 }
 
 /// The sub-step's length for a step's length, and the actuators' step over it (whose
@@ -229,7 +273,7 @@ impl Vehicle {
             health: Health::default(),
             mu,
             substeps: substeps.max(1),
-            vector: cpu_has_avx2(),
+            isa: StepIsa::detect(),
         }
     }
 
@@ -288,21 +332,26 @@ impl Vehicle {
         }
         let step = self.step_cache;
         for _ in 0..self.substeps {
-            #[cfg(target_arch = "x86_64")]
-            if self.vector {
-                // SAFETY: `vector` is set only when the CPU reported AVX2 (see `Vehicle::new`).
-                unsafe { self.guarded_substep_avx2(&commands, &step) };
-                continue;
+            match self.isa {
+                // SAFETY: `isa` is only ever an instruction set that `StepIsa::detect` found on
+                // this CPU (see `Vehicle::new` and `Vehicle::use_isa`).
+                #[cfg(target_arch = "x86_64")]
+                StepIsa::Avx2 => unsafe { self.guarded_substep_avx2(&commands, &step) },
+                _ => self.guarded_substep(&commands, &step),
             }
-            self.guarded_substep(&commands, &step);
         }
     }
 
-    /// Makes the step run one wheel at a time even where the CPU could run four at once: for
-    /// the test that both give the same bits.
+    /// The instruction set the step runs in.
+    pub fn isa(&self) -> StepIsa {
+        self.isa
+    }
+
+    /// Makes the step run in `isa`, or in the widest the CPU has if it lacks `isa`: for the
+    /// benches and for the test that every one gives the same bits.
     #[doc(hidden)]
-    pub fn use_scalar_step(&mut self) {
-        self.vector = false;
+    pub fn use_isa(&mut self, isa: StepIsa) {
+        self.isa = isa.min(StepIsa::detect());
     }
 
     /// [`Vehicle::guarded_substep`] compiled for 256-bit vectors.
@@ -651,17 +700,6 @@ struct Commands {
     /// Current (A) or wheel torque (N·m), as `by_torque` says.
     drive: Lanes,
     by_torque: [bool; WHEELS],
-}
-
-fn cpu_has_avx2() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::arch::is_x86_feature_detected!("avx2")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
 }
 
 #[cfg(test)]
