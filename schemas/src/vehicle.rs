@@ -111,6 +111,15 @@ pub struct SuspensionSection {
     pub bump_travel_mm: f64,
     /// Travel from the static position to the rebound stop (extension), mm.
     pub rebound_travel_mm: f64,
+    /// Anti-dive of the axles ahead of the sprung-mass centre, as a fraction in the two-axle
+    /// convention: each such wheel's link carries its longitudinal force along a line sloping at
+    /// `anti_dive · h_cg / wheelbase`, so that a braking force lifts the body there instead of
+    /// compressing the spring. 0 (the default) sends the whole pitch moment through the springs.
+    #[serde(default)]
+    pub anti_dive: f64,
+    /// Anti-squat of the axles behind the sprung-mass centre, as `anti_dive` for a driving force.
+    #[serde(default)]
+    pub anti_squat: f64,
 }
 
 /// Which horizontal tire model to use.
@@ -335,6 +344,8 @@ impl VehicleFile {
                 s.damper_kn_s_per_m[i],
             );
         }
+        c.within("suspension.anti_dive", s.anti_dive, 0.0, 1.5);
+        c.within("suspension.anti_squat", s.anti_squat, 0.0, 1.5);
         c.positive("suspension.bump_travel_mm", s.bump_travel_mm);
         c.positive("suspension.rebound_travel_mm", s.rebound_travel_mm);
         let t = &self.tire;

@@ -30,9 +30,18 @@ pub struct Params {
     pub wheel_x_m: [f64; WHEELS],
     /// See `wheel_x_m`.
     pub wheel_y_m: [f64; WHEELS],
-    /// Body-frame height of each wheel's roll centre relative to the sprung-mass centre, m
-    /// (negative: below). Tire horizontal forces reach the body there.
-    pub roll_centre_z_m: [f64; WHEELS],
+    /// Height of each wheel's roll centre above the ground, m. The wheel's link carries the
+    /// tire's lateral force along the line from the contact patch through the roll centre (on
+    /// the vehicle's centre line), so a lateral force moves load between the wheel and the body
+    /// through the link itself: the geometric load transfer.
+    pub roll_centre_height_m: [f64; WHEELS],
+    /// Inverse of each contact patch's lateral distance from the vehicle's centre line (positive
+    /// on the left), 1/m: the lever of the link's vertical reaction in roll.
+    pub inv_patch_y_m: [f64; WHEELS],
+    /// Slope of each wheel's link in pitch (vertical reaction on the body per newton of
+    /// longitudinal force through the link): `-anti_dive · h_cg / wheelbase` ahead of the
+    /// sprung-mass centre, `anti_squat · h_cg / wheelbase` behind it, 0 by default.
+    pub pitch_link_slope: [f64; WHEELS],
     /// Spring rate at each wheel, N/m.
     pub spring_n_per_m: [f64; WHEELS],
     /// Damper rate at each wheel, N·s/m.
@@ -96,7 +105,10 @@ impl Params {
             std::array::from_fn(|a| cg_x - v.axles.x_from_axle1_mm[a] * mm);
         let mut wheel_x_m = [0.0; WHEELS];
         let mut wheel_y_m = [0.0; WHEELS];
-        let mut roll_centre_z_m = [0.0; WHEELS];
+        let mut roll_centre_height_m = [0.0; WHEELS];
+        let mut inv_patch_y_m = [0.0; WHEELS];
+        let mut pitch_link_slope = [0.0; WHEELS];
+        let wheelbase_m = (v.axles.x_from_axle1_mm[AXLES - 1] - v.axles.x_from_axle1_mm[0]) * mm;
         let mut unsprung_kg = [0.0; WHEELS];
         let mut spring_n_per_m = [0.0; WHEELS];
         let mut damper_n_s_per_m = [0.0; WHEELS];
@@ -105,7 +117,16 @@ impl Params {
             let side = if w % 2 == 0 { 1.0 } else { -1.0 };
             wheel_x_m[w] = axle_x_m[a];
             wheel_y_m[w] = side * 0.5 * v.axles.track_mm[a] * mm - cg_y;
-            roll_centre_z_m[w] = v.axles.roll_center_height_mm[a] * mm - cg_h;
+            roll_centre_height_m[w] = v.axles.roll_center_height_mm[a] * mm;
+            inv_patch_y_m[w] = 1.0 / (side * 0.5 * v.axles.track_mm[a] * mm);
+            let anti = if axle_x_m[a] > 0.0 {
+                -v.suspension.anti_dive
+            } else if axle_x_m[a] < 0.0 {
+                v.suspension.anti_squat
+            } else {
+                0.0
+            };
+            pitch_link_slope[w] = anti * cg_h / wheelbase_m;
             unsprung_kg[w] = 0.5 * v.mass.axle_unsprung_kg[a];
             spring_n_per_m[w] = v.suspension.spring_n_per_mm[a] * 1e3;
             damper_n_s_per_m[w] = v.suspension.damper_kn_s_per_m[a] * 1e3;
@@ -155,7 +176,9 @@ impl Params {
             cg_height_m: cg_h,
             wheel_x_m,
             wheel_y_m,
-            roll_centre_z_m,
+            roll_centre_height_m,
+            inv_patch_y_m,
+            pitch_link_slope,
             spring_n_per_m,
             damper_n_s_per_m,
             bump_travel_m: v.suspension.bump_travel_mm * mm,

@@ -5,14 +5,22 @@
 //!
 //! The body's velocities are in its own frame (x forward, y left, z up, ISO 8855) and obey
 //! Newton-Euler: `m·(v̇ + ω×v) = F`, `I·ω̇ + ω×(I·ω) = M`. The unsprung masses move horizontally
-//! with the body, so the total mass resists x and y and the sprung mass alone z; the yaw inertia
+//! with the body, so the total mass resists x and y (under the tires' horizontal forces, their
+//! vertical support and the whole weight) and the sprung mass alone z; the yaw inertia
 //! includes the wheels'. Each wheel centre moves vertically in the world under its tire's load,
-//! its suspension force and its weight. The suspension force acts along the vertical between the
-//! body at the wheel's station and the wheel centre; the tire's horizontal forces reach the body
-//! at the axle's roll centre, so the roll and pitch arms are the height of the mass centre over
-//! the roll centre (27.5 mm on the SECV). Each wheel spins under its drive torque (motor times
-//! gear), the tire's longitudinal force times the rolling radius and rolling resistance, with the
-//! wheel's inertia plus the rotor's reflected through the gear, as in the seed's §2.3.3.
+//! its suspension force, its link's vertical reaction and its weight.
+//!
+//! Load reaches the body through each wheel's spring (along the vertical between the body at
+//! the wheel's station and the wheel centre) and its link. The link passes on the tire's
+//! horizontal force, less what the wheel's own mass needs to follow the body, and reacts
+//! vertically by its geometry: in roll along the line from the contact patch through the axle's
+//! roll centre (the geometric load transfer, `F_y·h_rc / (t/2)` per wheel, with the wheel's own
+//! `m_u·a_y·h_u`), in pitch by the anti-dive or anti-squat slope (0 unless the vehicle file says
+//! otherwise). So in a steady turn or a steady acceleration the wheel loads carry the whole
+//! moment `Σ m·a·h` of the masses, split between springs and links as the geometry says. Each
+//! wheel spins under its drive torque (motor times gear), the tire's longitudinal force times
+//! the rolling radius and rolling resistance, with the wheel's inertia plus the rotor's reflected
+//! through the gear, as in the seed's §2.3.3.
 //!
 //! The twenty-third degree of freedom, the steering system, is here eight position-controlled
 //! actuators (first-order lag, rate- and angle-limited) rather than a single steering column,
@@ -205,7 +213,7 @@ impl StepCache {
 }
 
 /// Constants derived from the parameters once: inverses, so that the step multiplies instead of
-/// dividing, and the stops' stiffness.
+/// dividing, the stops' stiffness, and the wheels' mass distribution.
 #[derive(Debug, Clone, Copy)]
 struct Inverses {
     spin_inertia: f64,
@@ -218,6 +226,10 @@ struct Inverses {
     stop_n_per_m: [f64; WHEELS],
     /// Inverse relaxation lengths, longitudinal and lateral, 1/m.
     relaxation: [f64; 2],
+    /// The wheels' mass, kg, and its first moments about the sprung-mass centre, kg·m.
+    unsprung_kg: f64,
+    unsprung_x: f64,
+    unsprung_y: f64,
 }
 
 impl Inverses {
@@ -231,6 +243,9 @@ impl Inverses {
             inertia: p.inertia_kgm2.map(|i| 1.0 / i),
             stop_n_per_m: p.spring_n_per_m.map(|k| STOP_STIFFNESS_RATIO * k),
             relaxation: p.relaxation_m.map(|l| 1.0 / l),
+            unsprung_kg: p.unsprung_kg.iter().sum(),
+            unsprung_x: (0..WHEELS).map(|w| p.unsprung_kg[w] * p.wheel_x_m[w]).sum(),
+            unsprung_y: (0..WHEELS).map(|w| p.unsprung_kg[w] * p.wheel_y_m[w]).sum(),
         }
     }
 }
@@ -583,35 +598,18 @@ impl Vehicle {
         }
         let [fx, fy, mz] = tire;
 
-        // Pass 4: wheel spin and hop, and each wheel's force and moment on the body: suspension
-        // along the world vertical at the station, tire forces at the roll centre, aligning
-        // moment about the world vertical.
-        // The tire forces in the heading frame, and their moments' arms: the body's moment from
-        // the tire forces at the roll centres r is Σ r×(hx·fhx + hy·fhy), which is
-        // (Σ fhx·r)×hx + (Σ fhy·r)×hy, so each wheel adds only the sums.
+        // Pass 4: wheel spin, and each tire's horizontal force in the heading frame.
         let mut force_h: [Lanes; 2] = [[0.0; WHEELS]; 2];
-        let mut arm_x: [Lanes; 3] = [[0.0; WHEELS]; 3];
-        let mut arm_y: [Lanes; 3] = [[0.0; WHEELS]; 3];
-        let mut susp_arm: [Lanes; 2] = [[0.0; WHEELS]; 2];
         for w in 0..WHEELS {
-            let (xw, yw, zw) = (p.wheel_x_m[w], p.wheel_y_m[w], p.roll_centre_z_m[w]);
             let wheel_torque = motor_torque[w] * p.gear_ratio;
             let rolling = p.rolling_resistance
                 * fz[w]
                 * r_eff[w]
                 * lanes::clamp(s.spin_radps[w] / ROLLING_FADE_RADPS, -1.0, 1.0);
             let spin_acc = (wheel_torque - fx[w] * r_eff[w] - rolling) * inv.spin_inertia;
-            let wheel_acc = (fz[w] - f_susp[w]) * inv.unsprung[w] - g;
-
             let (sd, cd) = (sin_steer[w], cos_steer[w]);
-            let fhx = cd * fx[w] - sd * fy[w];
-            let fhy = sd * fx[w] + cd * fy[w];
-            force_h[0][w] = fhx;
-            force_h[1][w] = fhy;
-            (arm_x[0][w], arm_x[1][w], arm_x[2][w]) = (fhx * xw, fhx * yw, fhx * zw);
-            (arm_y[0][w], arm_y[1][w], arm_y[2][w]) = (fhy * xw, fhy * yw, fhy * zw);
-            susp_arm[0][w] = f_susp[w] * xw;
-            susp_arm[1][w] = f_susp[w] * yw;
+            force_h[0][w] = cd * fx[w] - sd * fy[w];
+            force_h[1][w] = sd * fx[w] + cd * fy[w];
 
             out.fx_n[w] = fx[w];
             out.fy_n[w] = fy[w];
@@ -620,30 +618,77 @@ impl Vehicle {
             out.slip_ratio[w] = kappa[w];
             out.slip_angle_rad[w] = alpha[w];
             out.wheel_torque_nm[w] = wheel_torque;
+            n.spin_radps[w] = s.spin_radps[w] + spin_acc * h;
+        }
+        // The horizontal acceleration every mass shares (the wheels move horizontally with the
+        // body): the tires' horizontal forces over the whole mass, in the heading frame, where
+        // neither gravity nor the tires' support has a horizontal part.
+        let (fh_x, fh_y) = (lanes::sum(&force_h[0]), lanes::sum(&force_h[1]));
+        let (acc_hx, acc_hy) = (fh_x * inv.total_mass, fh_y * inv.total_mass);
 
+        // Pass 5: each wheel's link. It passes on to the body the tire's horizontal force less
+        // what the wheel's own mass needs to follow the body, and reacts vertically by the
+        // link's geometry: in roll along the line from the contact patch through the roll
+        // centre, plus the couple of the wheel's own inertia at its centre's height; in pitch
+        // by the anti-dive or anti-squat slope. That reaction pushes the body up and the wheel
+        // down; the spring acts between them along the world vertical at the wheel's station.
+        let mut lift: Lanes = [0.0; WHEELS];
+        let mut arm_x: [Lanes; 2] = [[0.0; WHEELS]; 2];
+        let mut arm_y: [Lanes; 2] = [[0.0; WHEELS]; 2];
+        let mut susp_arm: [Lanes; 2] = [[0.0; WHEELS]; 2];
+        let mut unsprung_z: Lanes = [0.0; WHEELS];
+        for w in 0..WHEELS {
+            let (xw, yw) = (p.wheel_x_m[w], p.wheel_y_m[w]);
+            let m_u = p.unsprung_kg[w];
+            let (fhx, fhy) = (force_h[0][w], force_h[1][w]);
+            let link_x = fhx - m_u * acc_hx;
+            let link_y = fhy - m_u * acc_hy;
+            let v_link = link_x * p.pitch_link_slope[w]
+                - (link_y * p.roll_centre_height_m[w] + m_u * acc_hy * s.wheel_z_m[w])
+                    * p.inv_patch_y_m[w];
+            let up_force = f_susp[w] + v_link;
+            lift[w] = up_force;
+            unsprung_z[w] = m_u * s.wheel_z_m[w];
+            (arm_x[0][w], arm_x[1][w]) = (fhx * xw, fhx * yw);
+            (arm_y[0][w], arm_y[1][w]) = (fhy * xw, fhy * yw);
+            susp_arm[0][w] = up_force * xw;
+            susp_arm[1][w] = up_force * yw;
+
+            let wheel_acc = (fz[w] - up_force) * inv.unsprung[w] - g;
             // Semi-implicit Euler for the wheels: velocities first, then positions from the
             // new velocities (the body's forces above used the old ones).
-            n.spin_radps[w] = s.spin_radps[w] + spin_acc * h;
             n.wheel_vz_mps[w] = s.wheel_vz_mps[w] + wheel_acc * h;
             n.wheel_z_m[w] = s.wheel_z_m[w] + n.wheel_vz_mps[w] * h;
         }
-        let susp_sum = lanes::sum(&f_susp);
-        let (susp_x, susp_y) = (lanes::sum(&susp_arm[0]), lanes::sum(&susp_arm[1]));
+        let lift_sum = lanes::sum(&lift);
+        let (lift_x, lift_y) = (lanes::sum(&susp_arm[0]), lanes::sum(&susp_arm[1]));
+        let support = lanes::sum(&fz);
         let mz_sum = lanes::sum(&mz);
-        let sum3 =
-            |a: &[Lanes; 3]| Vector3::new(lanes::sum(&a[0]), lanes::sum(&a[1]), lanes::sum(&a[2]));
-        let force_b = hx * lanes::sum(&force_h[0]) + hy * lanes::sum(&force_h[1]) + up * susp_sum;
-        let moment_b = sum3(&arm_x).cross(&hx)
-            + sum3(&arm_y).cross(&hy)
-            + Vector3::new(susp_x, susp_y, 0.0).cross(&up)
+        let sum2 = |a: &[Lanes; 2]| (lanes::sum(&a[0]), lanes::sum(&a[1]));
+        let horizontal = hx * fh_x + hy * fh_y;
+        // The tires' horizontal forces act at the contact patches, the body's height below
+        // the stations.
+        let (ax0, ax1) = sum2(&arm_x);
+        let (ay0, ay1) = sum2(&arm_y);
+        let arms_x = Vector3::new(ax0, ax1, -pz * fh_x);
+        let arms_y = Vector3::new(ay0, ay1, -pz * fh_y);
+        // The wheels' horizontal inertia acts at their centres: Σ m_u·r_c × (−a).
+        let wheel_z_moment = lanes::sum(&unsprung_z) - inv.unsprung_kg * pz;
+        let unsprung_arm = Vector3::new(inv.unsprung_x, inv.unsprung_y, wheel_z_moment);
+        let acc_h = hx * acc_hx + hy * acc_hy;
+        let moment_b = arms_x.cross(&hx) + arms_y.cross(&hy) - unsprung_arm.cross(&acc_h)
+            + Vector3::new(lift_x, lift_y, 0.0).cross(&up)
             + up * mz_sum;
 
-        // Newton-Euler for the body.
+        // Newton-Euler for the body: the whole mass in x and y, under the tires' forces and
+        // their support against the whole weight; the sprung mass alone in z, carried by the
+        // springs and links.
         let gravity_b = up * -g;
+        let xy = horizontal + up * support;
         let specific = Vector3::new(
-            force_b.x * inv.total_mass,
-            force_b.y * inv.total_mass,
-            force_b.z * inv.sprung_mass,
+            xy.x * inv.total_mass,
+            xy.y * inv.total_mass,
+            (horizontal.z + up.z * lift_sum) * inv.sprung_mass,
         );
         let lin_acc = specific + gravity_b - om.cross(&v);
         let inertia = Vector3::from(p.inertia_kgm2);
