@@ -79,7 +79,9 @@ impl TireModel {
     fn pure_x(&self, kappa: f64, fz_n: f64, mu: f64) -> f64 {
         match self {
             TireModel::MagicFormula(m) => m.pure_x(kappa, fz_n, mu),
-            TireModel::Table(t) => t.lookup(&t.fx, kappa, fz_n) * mu / t.measured_mu,
+            TireModel::Table(t) => {
+                t.lookup(&t.fx, kappa * t.slip_stretch(mu), fz_n) * mu / t.measured_mu
+            }
         }
     }
 
@@ -87,7 +89,8 @@ impl TireModel {
         match self {
             TireModel::MagicFormula(m) => m.pure_y(alpha_rad, fz_n, mu),
             TireModel::Table(t) => {
-                t.lookup(&t.fy, alpha_rad.to_degrees(), fz_n) * mu / t.measured_mu
+                t.lookup(&t.fy, (alpha_rad * t.slip_stretch(mu)).to_degrees(), fz_n) * mu
+                    / t.measured_mu
             }
         }
     }
@@ -560,6 +563,9 @@ impl TableTire {
     /// Combined-slip forces (see [`TireModel::forces`]) from the tables.
     fn forces(&self, slip_ratio: f64, slip_angle_rad: f64, fz_n: f64, mu: f64) -> TireForces {
         let scale = mu / self.measured_mu;
+        // On another road the curve keeps its slope at zero slip and reaches its (scaled) peak
+        // at a slip scaled alike: the table is read at the slip stretched by measured_mu / mu.
+        let stretch = self.slip_stretch(mu);
         let sx = slip_ratio / self.peak_slip_ratio;
         let sy = slip_angle_rad / self.peak_slip_angle_rad;
         // The slips are bounded by the tread-deflection clamps: no overflow to guard against,
@@ -568,16 +574,27 @@ impl TableTire {
         let (fx_n, fy_n) = if s < 1e-12 {
             (0.0, 0.0)
         } else {
-            let fx0 = self.lookup(&self.fx, s * self.peak_slip_ratio, fz_n) * scale;
-            let fy0 =
-                self.lookup(&self.fy, (s * self.peak_slip_angle_rad).to_degrees(), fz_n) * scale;
+            let s_read = s * stretch;
+            let fx0 = self.lookup(&self.fx, s_read * self.peak_slip_ratio, fz_n) * scale;
+            let fy0 = self.lookup(
+                &self.fy,
+                (s_read * self.peak_slip_angle_rad).to_degrees(),
+                fz_n,
+            ) * scale;
             (fx0 * sx / s, fy0 * sy / s)
         };
         let mz_nm = match &self.mz {
-            Some(tab) => self.lookup(tab, slip_angle_rad.to_degrees(), fz_n) * scale,
+            Some(tab) => self.lookup(tab, (slip_angle_rad * stretch).to_degrees(), fz_n) * scale,
             None => 0.0,
         };
         TireForces { fx_n, fy_n, mz_nm }
+    }
+
+    /// How much farther along its slip axis the table is read on a road of `mu`: the measured
+    /// road's mu over this one's (the similarity method: a slippery road lowers the peak and
+    /// brings it to a smaller slip, and leaves the slip stiffness as measured).
+    fn slip_stretch(&self, mu: f64) -> f64 {
+        self.measured_mu / mu.max(1e-3)
     }
 
     /// Bilinear in slip and load; slip beyond the table holds its edge; loads outside it scale the
@@ -765,6 +782,43 @@ mod tests {
                     );
                 }
             }
+        }
+    }
+
+    /// A table measured on one road, used on another: the similarity method keeps the slip
+    /// stiffness (as the Magic Formula does) and scales the peak by the roads' mu. A table
+    /// tabulated from the formula on mu 1 gives the formula's stiffness and peak on mu 0.3.
+    #[test]
+    fn table_on_another_road_keeps_its_stiffness_and_scales_its_peak() {
+        let m = shipped_formula();
+        let (fx, fy, mz) = tabulate(&m, &[10.0, 25.0, 45.0, 70.0, 100.0], 1.0);
+        let section = TireTableSection {
+            fx_csv: "fx.csv".into(),
+            fy_csv: "fy.csv".into(),
+            mz_csv: Some("mz.csv".into()),
+            measured_mu: 1.0,
+        };
+        let table = TireModel::Table(Box::new(TableTire::new(fx, fy, Some(mz), &section, 45.3)));
+        let formula = TireModel::MagicFormula(m.clone());
+        for mu in [1.0, 0.3] {
+            let (kx_t, ky_t) = table.stiffnesses(45.3, mu);
+            let (kx_f, ky_f) = formula.stiffnesses(45.3, mu);
+            for (t, f, what) in [(kx_t, kx_f, "slip"), (ky_t, ky_f, "cornering")] {
+                assert!(
+                    (t - f).abs() < 0.03 * f,
+                    "mu {mu}: table {what} stiffness {t:.2} against the formula's {f:.2}"
+                );
+            }
+            let peak = |tm: &TireModel| {
+                (0..=400)
+                    .map(|i| tm.forces(0.0, f64::from(i) * 0.001, 45.3, mu).fy_n.abs())
+                    .fold(0.0, f64::max)
+            };
+            let (pt, pf) = (peak(&table), peak(&formula));
+            assert!(
+                (pt - pf).abs() < 0.03 * pf,
+                "mu {mu}: table peak {pt:.2} N against the formula's {pf:.2} N"
+            );
         }
     }
 }
