@@ -21,10 +21,7 @@ fn out_dir(name: &str) -> PathBuf {
 
 /// Validates a scenario into a directory of its own for this caller (tests run in parallel, and
 /// two writing one report directory would read each other's half-written files).
-fn validate_file(
-    file: &str,
-    measured: Option<(&Path, MeasuredLog)>,
-) -> (ValidationMetrics, String) {
+fn validate_file(file: &str, measured: Option<(&Path, MeasuredLog)>) -> ValidationMetrics {
     let s = ScenarioFile::load(&scenarios_dir().join(file)).unwrap();
     let p = params_of(&s.load_vehicle().unwrap()).unwrap();
     let tag = if measured.is_some() {
@@ -48,21 +45,74 @@ fn validate_file(
     let back: ValidationMetrics =
         serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
     assert_eq!(back, m, "metrics.json does not hold what was measured");
-    (m, std::fs::read_to_string(out.join("report.md")).unwrap())
+    m
 }
 
-/// The run's figures lie within a factor of 1.5 of the seed's, or the report says why.
-fn check_against_seed(m: &ValidationMetrics, report: &str) {
-    for c in m.seed.iter().filter(|c| c.source == "simulation") {
-        if !c.within_factor_1_5 {
-            assert!(
-                report.contains("outside a factor of 1.5") && report.contains("**The course.**"),
-                "{} off by {:.2}x with no reason given",
-                c.signal,
-                c.ratio
-            );
-        }
+/// Peak curvature of a course's reference path, 1/m, from the circle through every three points
+/// a few centimetres apart (geometry alone, no vehicle).
+fn path_peak_curvature(points: &[[f64; 2]]) -> f64 {
+    let step = 5;
+    let mut peak: f64 = 0.0;
+    for i in step..points.len().saturating_sub(step) {
+        let (a, b, c) = (points[i - step], points[i], points[i + step]);
+        let (ab, bc, ca) = (
+            (b[0] - a[0]).hypot(b[1] - a[1]),
+            (c[0] - b[0]).hypot(c[1] - b[1]),
+            (a[0] - c[0]).hypot(a[1] - c[1]),
+        );
+        let cross = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
+        peak = peak.max(2.0 * cross.abs() / (ab * bc * ca));
     }
+    peak
+}
+
+/// Where the run's peak yaw rate is outside a factor of 1.5 of the seed's simulation, the
+/// numbers must say why: the run is kinematic (the tires barely slip), its vehicle drives the
+/// curvature of its course's path, and the seed's yaw rate over its speed implies a path whose
+/// curvature differs from that course's by the same ratio as the yaw rates. A vehicle model that
+/// lagged, overshot or slid would fail the second; a discrepancy that the course does not
+/// explain would fail the third.
+fn check_against_seed(file: &str, m: &ValidationMetrics) {
+    let s = ScenarioFile::load(&scenarios_dir().join(file)).unwrap();
+    let (_, sim) = run_traced(&s, params_of(&s.load_vehicle().unwrap()).unwrap());
+    let course = path_peak_curvature(sim.course().unwrap().path.points());
+    let seed = s.seed.as_ref().unwrap();
+    let (seed_yaw, seed_speed) = (
+        seed.sim_peak_yaw_rate_deg_s.unwrap(),
+        seed.sim_mean_speed_kmh.unwrap(),
+    );
+    let seed_curvature = seed_yaw.to_radians() / (seed_speed / 3.6);
+    let yaw = m
+        .seed
+        .iter()
+        .find(|c| c.source == "simulation" && c.signal.contains("yaw rate"))
+        .unwrap();
+    eprintln!(
+        "{file}: course peak curvature {course:.3} 1/m, driven {:.3}, seed's implied {seed_curvature:.3}; yaw rate {:.2} deg/s against the seed's {seed_yaw}",
+        m.run.peak_path_curvature_per_m, m.run.peak_yaw_rate_deg_s
+    );
+    if yaw.within_factor_1_5 {
+        return;
+    }
+    assert!(
+        m.run.peak_lateral_accel_mps2 < 0.05 * 9.81,
+        "{file}: lateral acceleration peaks at {:.3} m/s²: not kinematic",
+        m.run.peak_lateral_accel_mps2
+    );
+    let follows = m.run.peak_path_curvature_per_m / course;
+    assert!(
+        (follows - 1.0).abs() < 0.25,
+        "{file}: the vehicle drove a peak curvature {:.3} 1/m on a path of {course:.3} 1/m",
+        m.run.peak_path_curvature_per_m
+    );
+    let explained = yaw.ratio / (course / seed_curvature);
+    assert!(
+        (explained - 1.0).abs() < 0.25,
+        "{file}: the yaw rate is {:.2}x the seed's, the course's curvature {:.2}x the seed's \
+         implied: the course does not explain the gap",
+        yaw.ratio,
+        course / seed_curvature
+    );
 }
 
 /// The seed's scenario with the physically consistent vehicle file instead of the seed's.
@@ -75,8 +125,8 @@ fn corrected(file: &str) -> ValidationMetrics {
 
 #[test]
 fn the_seeds_double_lane_changes_run_clean_and_stay_kinematic() {
-    let (m1, r1) = validate_file("dlc-1kmh.toml", None);
-    let (m2, r2) = validate_file("dlc-2kmh.toml", None);
+    let m1 = validate_file("dlc-1kmh.toml", None);
+    let m2 = validate_file("dlc-2kmh.toml", None);
     let (c1, c2) = (corrected("dlc-1kmh.toml"), corrected("dlc-2kmh.toml"));
     for (m, target) in [(&m1, 1.0), (&m2, 2.0), (&c1, 1.0), (&c2, 2.0)] {
         assert_eq!(
@@ -99,16 +149,21 @@ fn the_seeds_double_lane_changes_run_clean_and_stay_kinematic() {
         (ratio - 2.0).abs() < 0.2,
         "corrected vehicle: 2 km/h peak yaw rate is {ratio:.3} times the 1 km/h peak"
     );
-    // The seed's impossible yaw inertia lags the yaw; the report must say so.
+    // The seed's yaw inertia (a radius of gyration beyond the body's half-diagonal) lags the yaw
+    // at 2 km/h; where the ratio is off, that inertia must be the one the file has.
     let seed_ratio = m2.run.peak_yaw_rate_deg_s / m1.run.peak_yaw_rate_deg_s;
     if (seed_ratio - 2.0).abs() >= 0.2 {
+        let s = ScenarioFile::load(&scenarios_dir().join("dlc-2kmh.toml")).unwrap();
+        let p = params_of(&s.load_vehicle().unwrap()).unwrap();
+        let [len, wid, _] = p.body_size_m;
+        let k_yaw = (p.inertia_kgm2[2] / p.total_kg).sqrt();
         assert!(
-            r2.contains("**The yaw inertia.**"),
-            "seed vehicle ratio {seed_ratio:.3} with no reason given"
+            k_yaw > 0.5 * len.hypot(wid),
+            "seed vehicle ratio {seed_ratio:.3} with a plausible yaw inertia (k {k_yaw:.3} m)"
         );
     }
-    check_against_seed(&m1, &r1);
-    check_against_seed(&m2, &r2);
+    check_against_seed("dlc-1kmh.toml", &m1);
+    check_against_seed("dlc-2kmh.toml", &m2);
     // Every steering mode was driven through the course and compared.
     assert_eq!(m1.modes.len(), 5);
     for md in &m1.modes {
@@ -125,7 +180,6 @@ fn the_seeds_double_lane_changes_run_clean_and_stay_kinematic() {
         "crab steering yawed {} deg",
         crab.peak_yaw_deg
     );
-    assert!(r1.contains("| crab |"));
 }
 
 /// A small deterministic noise source (xorshift64* and Box-Muller) for synthetic logs.
@@ -195,6 +249,8 @@ fn a_measured_log_made_from_a_run_gives_back_its_shift_and_noise() {
         wheel.rmse
     );
     // And through the report path.
-    let (m, report) = validate_file("dlc-2kmh.toml", Some((&path, log)));
-    assert!(m.measured.is_some() && report.contains("Against the measured log"));
+    let m = validate_file("dlc-2kmh.toml", Some((&path, log)));
+    let back = m.measured.unwrap();
+    assert_eq!(back.rows, trace.t_s.len().div_ceil(100));
+    assert!((back.shift_s - shift).abs() < 0.03);
 }
