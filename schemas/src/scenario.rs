@@ -239,6 +239,13 @@ pub struct DriverSection {
     #[serde(default = "default_kp")]
     pub speed_kp_a_per_mps: f64,
     /// Integral gain, A per m of accumulated speed error; 0 gives the seed's pure PD.
+    ///
+    /// The default is not 0, on purpose. A pure PD holds a speed only by an error: at 1 km/h the
+    /// SECV needs about 0.4 A a motor against rolling resistance and the motors' no-load
+    /// current, which a proportional gain of 40 A per m/s buys with an error of 0.01 m/s, 3.6 %
+    /// of 0.28 m/s. The seed's TruckSim run held 1.00 and 2.00 km/h exactly (TARGETS.md), which
+    /// its PD cannot have done without a feed-forward or integral part it does not describe;
+    /// the integral term stands in for it. Set 0 here for the seed's controller as written.
     #[serde(default = "default_ki")]
     pub speed_ki_a_per_m: f64,
     /// Derivative gain, A per m/s² of error rate.
