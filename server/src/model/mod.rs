@@ -3,6 +3,7 @@
 mod lanes;
 pub mod motor;
 pub mod params;
+mod reference;
 pub mod steering;
 pub mod tire;
 pub mod vehicle;

@@ -144,6 +144,8 @@ pub struct Vehicle {
     /// The instructions the step is compiled for, the widest the CPU has; the results are the
     /// same bits on each.
     isa: StepIsa,
+    /// Whether the readable reference step (`reference.rs`) runs instead of the fast one.
+    reference: bool,
 }
 
 /// The instruction sets the step is compiled for. The eight wheels fill two 256-bit vectors of
@@ -193,11 +195,11 @@ impl StepIsa {
 /// The sub-step's length for a step's length, and the actuators' step over it (whose
 /// exponential is the step's only costly call).
 #[derive(Debug, Clone, Copy)]
-struct StepCache {
+pub(super) struct StepCache {
     dt_s: f64,
-    h: f64,
+    pub(super) h: f64,
     inv_h: f64,
-    actuators: ActuatorStep,
+    pub(super) actuators: ActuatorStep,
 }
 
 impl StepCache {
@@ -251,7 +253,7 @@ impl Inverses {
 }
 
 /// Stiffness of the bump and rebound stops relative to the spring.
-const STOP_STIFFNESS_RATIO: f64 = 10.0;
+pub(super) const STOP_STIFFNESS_RATIO: f64 = 10.0;
 /// Speed below which rolling resistance fades in, rad/s of wheel spin.
 const ROLLING_FADE_RADPS: f64 = 0.5;
 
@@ -289,6 +291,7 @@ impl Vehicle {
             mu,
             substeps: substeps.max(1),
             isa: StepIsa::detect(),
+            reference: false,
         }
     }
 
@@ -346,13 +349,19 @@ impl Vehicle {
             self.step_cache = StepCache::of(&self.params, dt_s, self.substeps);
         }
         let step = self.step_cache;
+        if self.reference {
+            for _ in 0..self.substeps {
+                self.guarded_substep::<true>(&commands, &step);
+            }
+            return;
+        }
         for _ in 0..self.substeps {
             match self.isa {
                 // SAFETY: `isa` is only ever an instruction set that `StepIsa::detect` found on
                 // this CPU (see `Vehicle::new` and `Vehicle::use_isa`).
                 #[cfg(target_arch = "x86_64")]
                 StepIsa::Avx2 => unsafe { self.guarded_substep_avx2(&commands, &step) },
-                _ => self.guarded_substep(&commands, &step),
+                _ => self.guarded_substep::<false>(&commands, &step),
             }
         }
     }
@@ -373,12 +382,25 @@ impl Vehicle {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     fn guarded_substep_avx2(&mut self, commands: &Commands, step: &StepCache) {
-        self.guarded_substep(commands, step);
+        self.guarded_substep::<false>(commands, step);
     }
 
-    /// One sub-step into the spare state buffer, which becomes the state only if it is finite.
+    /// Makes the vehicle step by the readable reference step (`reference.rs`: one wheel at a
+    /// time, libm's trigonometry) instead of the fast one, or back: for the test that checks
+    /// the one against the other, and for anyone changing the physics.
+    pub fn use_reference_step(&mut self, on: bool) {
+        self.reference = on;
+    }
+
+    /// Whether the reference step runs.
+    pub fn uses_reference_step(&self) -> bool {
+        self.reference
+    }
+
+    /// One sub-step (the reference one if `REFERENCE`) into the spare state buffer, which
+    /// becomes the state only if it is finite.
     #[inline(always)]
-    fn guarded_substep(&mut self, commands: &Commands, step: &StepCache) {
+    fn guarded_substep<const REFERENCE: bool>(&mut self, commands: &Commands, step: &StepCache) {
         let next = 1 - self.current;
         let (first, second) = self.states.split_at_mut(1);
         let (old, new) = if next == 1 {
@@ -386,16 +408,28 @@ impl Vehicle {
         } else {
             (&second[0], &mut first[0])
         };
-        Self::substep(
-            &self.params,
-            &self.inv,
-            self.mu,
-            old,
-            new,
-            &mut self.outputs,
-            commands,
-            step,
-        );
+        if REFERENCE {
+            super::reference::substep(
+                &self.params,
+                self.mu,
+                old,
+                new,
+                &mut self.outputs,
+                commands,
+                step,
+            );
+        } else {
+            Self::substep(
+                &self.params,
+                &self.inv,
+                self.mu,
+                old,
+                new,
+                &mut self.outputs,
+                commands,
+                step,
+            );
+        }
         if is_finite(new) {
             self.current = next;
         } else {
@@ -740,11 +774,11 @@ fn is_finite(s: &State) -> bool {
 
 /// The sanitised inputs of a step, one lane per wheel.
 #[derive(Debug, Clone, Copy)]
-struct Commands {
-    steer_rad: Lanes,
+pub(super) struct Commands {
+    pub(super) steer_rad: Lanes,
     /// Current (A) or wheel torque (N·m), as `by_torque` says.
-    drive: Lanes,
-    by_torque: [bool; WHEELS],
+    pub(super) drive: Lanes,
+    pub(super) by_torque: [bool; WHEELS],
 }
 
 #[cfg(test)]

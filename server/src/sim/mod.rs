@@ -373,6 +373,12 @@ impl Sim {
         &self.vehicle
     }
 
+    /// Steps the vehicle by the model's readable reference step instead of the fast one (see
+    /// [`Vehicle::use_reference_step`]).
+    pub fn use_reference_step(&mut self, on: bool) {
+        self.vehicle.use_reference_step(on);
+    }
+
     /// The built-in driver.
     pub fn driver(&self) -> &Driver {
         &self.driver
