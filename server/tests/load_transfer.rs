@@ -72,6 +72,24 @@ impl Moments {
         self.samples += 1;
     }
 
+    /// The loads' moment against the masses' and the body's rocking, to 3 % of the masses'
+    /// (the loads on the side that the acceleration leaves behind carry it: the moment's sign
+    /// is opposite to the lever's).
+    fn check_balance(&self, what: &str, axis: &str) {
+        let need = self.masses_nm + self.rocking_nm;
+        let err = (-self.wheels_nm - need).abs() / self.masses_nm;
+        assert!(
+            err < 0.03,
+            "{what}: wheel loads carry {:.3} N·m of {axis} moment, the masses need {:.3} N·m at \
+             {:.3} m/s² and the body's rocking {:.3} ({:.1} % off)",
+            -self.wheels_nm,
+            self.masses_nm,
+            self.accel_mps2,
+            self.rocking_nm,
+            err * 100.0
+        );
+    }
+
     /// The window's means; `dt_s` is the time between samples.
     fn mean(mut self, dt_s: f64) -> Self {
         let n = f64::from(self.samples);
@@ -109,18 +127,7 @@ fn steady_turn_wheel_loads_carry_the_masses_roll_moment() {
             m.accel_mps2
         );
         // A left turn loads the right (negative y) wheels.
-        let need = m.masses_nm + m.rocking_nm;
-        let err = (-m.wheels_nm - need).abs() / m.masses_nm;
-        assert!(
-            err < 0.03,
-            "{file}: wheel loads carry {:.3} N·m of roll moment, the masses need {:.3} N·m at \
-             a_y {:.3} m/s² and the body's rocking {:.3} ({:.1} % off)",
-            -m.wheels_nm,
-            m.masses_nm,
-            m.rocking_nm,
-            m.accel_mps2,
-            err * 100.0
-        );
+        m.check_balance(file, "roll");
         assert!(
             m.attitude_rad > 0.0,
             "{file}: the body rolls {:.5} rad in a left turn (ISO 8855: positive, right side down)",
@@ -132,8 +139,8 @@ fn steady_turn_wheel_loads_carry_the_masses_roll_moment() {
 /// The springs alone carry the sprung mass's moment about the roll centre, so the body rolls on
 /// them by `m_s·a_y·(h_s − h_rc) / K_s`, with `K_s = Σ k·y²` of the eight springs, and with the
 /// tires, which carry the whole moment, by `Σ m·a_y·h / K_t` more. A model that sent the whole
-/// moment through the springs (no links) would roll about four times as far. Checked to 10 %;
-/// the loads, below and above, to 3 % (the model balances them to about 1 %).
+/// moment through the springs (no links) would roll about four times as far. Checked to 3 %,
+/// as the loads are (the model meets both to about 1 %).
 #[test]
 fn steady_turn_roll_angle_is_the_springs_share() {
     let file = "secv-corrected.toml";
@@ -200,18 +207,7 @@ fn acceleration_wheel_loads_carry_the_masses_pitch_moment() {
             m.accel_mps2
         );
         // Accelerating forward loads the rear (negative x) wheels.
-        let need = m.masses_nm + m.rocking_nm;
-        let err = (-m.wheels_nm - need).abs() / m.masses_nm;
-        assert!(
-            err < 0.03,
-            "{file}: wheel loads carry {:.3} N·m of pitch moment, the masses need {:.3} N·m at \
-             a_x {:.3} m/s² and the body's rocking {:.3} ({:.1} % off)",
-            -m.wheels_nm,
-            m.masses_nm,
-            m.rocking_nm,
-            m.accel_mps2,
-            err * 100.0
-        );
+        m.check_balance(file, "pitch");
         assert!(
             m.attitude_rad < 0.0,
             "{file}: the body pitches {:.5} rad when driving (ISO 8855: negative, nose up)",
@@ -256,10 +252,5 @@ fn anti_pitch_geometry_takes_the_pitch_off_the_springs() {
         full.attitude_rad,
         none.attitude_rad
     );
-    let err = (-full.wheels_nm - full.masses_nm - full.rocking_nm).abs() / full.masses_nm;
-    assert!(
-        err < 0.03,
-        "anti-pitch 1: loads off the masses' moment by {:.1} %",
-        err * 100.0
-    );
+    full.check_balance("anti-dive and anti-squat 1", "pitch");
 }
