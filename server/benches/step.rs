@@ -1,5 +1,6 @@
-//! The model's cost: one 1 ms step of the full 23-DOF vehicle, and a 60 s manoeuvre as
-//! `secv-server run` does it (driver, powertrain, cone checks; no CSV). Prints JSON.
+//! The model's cost: one 1 ms step of the full 23-DOF vehicle, a 60 s manoeuvre and a 600 s
+//! straight as `secv-server run` does them (driver, powertrain, course, cone checks; no CSV),
+//! and the run's real-time factor over the step's, all in one sitting. Prints JSON.
 //!
 //! `cargo bench -p secv-server --bench step`
 
@@ -75,6 +76,29 @@ fn main() {
         run.step();
     }
     let run_s = t.elapsed().as_secs_f64();
+    // The whole `run` of a 600 s scenario against the step measured above: what the shell
+    // around the model (driver, powertrain, path search, cone checks) costs on top of it.
+    let text = "vehicle = \"vehicles/secv.toml\"\nduration_s = 600.0\n[road]\nmu = 0.8\n[maneuver]\nkind = \"straight\"\nlength_m = 400.0\n[driver]\nspeed_kmh = 2.0\n";
+    let load = || -> anyhow::Result<_> {
+        let s = secv_schemas::scenario::ScenarioFile::parse(
+            &scenarios().join("straight-600s.toml"),
+            text,
+        )?;
+        let p = secv_server::sim::params_of(&s.load_vehicle()?)?;
+        Ok((s, p))
+    };
+    let straight = load().unwrap_or_else(|e| {
+        eprintln!("{e:#}");
+        std::process::exit(2)
+    });
+    let mut long = Sim::new(&straight.0, straight.1, StepConfig::SECV_1KHZ);
+    let ticks = long.duration_ticks();
+    let t = Instant::now();
+    for _ in 0..ticks {
+        black_box(long.step());
+    }
+    let long_s = t.elapsed().as_secs_f64();
+    let long_factor = 600.0 / long_s;
     let cpu = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
         .and_then(|c| {
@@ -96,6 +120,9 @@ fn main() {
         "run_60s_dlc_s": run_s,
         "run_60s_dlc_real_time_factor": 60.0 / run_s,
         "scenario_build_s": build_s,
+        "run_600s_straight_s": long_s,
+        "run_600s_straight_real_time_factor": long_factor,
+        "run_over_step_real_time_factor": long_factor / (1e6 / model_ns),
     });
     println!("{}", serde_json::to_string_pretty(&out).unwrap_or_default());
 }
