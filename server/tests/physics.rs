@@ -28,6 +28,40 @@ fn at_rest_tire_loads_carry_the_weight_and_the_vehicle_stands_still() {
             "{file}: tire loads sum to {sum_fz:.3} N against m·g = {weight:.3} N ({:.3} %)",
             err * 100.0
         );
+        // Each wheel's load: its share of the sprung weight on equal springs under a body whose
+        // mass centre is where Table 1 puts it (307 mm behind axle 1), plus its own weight; the
+        // loads' moment about the mass centre vanishes, and left equals right.
+        let p = v.params();
+        let expect = p.static_wheel_loads_n();
+        let fz = v.outputs().fz_n;
+        for w in 0..WHEELS {
+            let err = (fz[w] - expect[w]).abs() / expect[w];
+            assert!(
+                err < 0.005,
+                "{file}: wheel {w} carries {:.3} N, its static share is {:.3} N",
+                fz[w],
+                expect[w]
+            );
+            if w % 2 == 0 {
+                assert!(
+                    (fz[w] - fz[w + 1]).abs() < 1e-6 * fz[w],
+                    "{file}: axle {} left {} N, right {} N",
+                    w / 2 + 1,
+                    fz[w],
+                    fz[w + 1]
+                );
+            }
+        }
+        let pitch_moment: f64 = (0..WHEELS).map(|w| fz[w] * p.wheel_x_m[w]).sum();
+        assert!(
+            pitch_moment.abs() < 1e-3 * weight * 0.614,
+            "{file}: the loads' moment about the mass centre is {pitch_moment:.4} N·m"
+        );
+        let yawed = v.state().attitude_rad.z;
+        assert!(
+            yawed.abs() < 1e-6,
+            "{file}: yawed {yawed:.2e} rad in 10 s at rest"
+        );
         let moved = (v.state().position_m - start).xy().norm();
         assert!(
             moved < 1e-3,
