@@ -39,6 +39,10 @@ pub struct RunMetrics {
     pub peak_lateral_accel_mps2: f64,
     /// Largest |yaw rate / speed| while moving, 1/m.
     pub peak_path_curvature_per_m: f64,
+    /// Largest curvature of the course's reference path (geometry alone), 1/m, for a course
+    /// manoeuvre.
+    #[serde(default)]
+    pub course_peak_curvature_per_m: Option<f64>,
     /// Cones struck.
     pub cones_struck: u32,
     /// Each strike: cone index and time, s.

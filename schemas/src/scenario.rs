@@ -123,9 +123,13 @@ pub enum Maneuver {
         standard: DlcStandard,
         /// Total course length, m (required for `iso3888-2-scaled`; 20.16 for the seed).
         length_m: Option<f64>,
-        /// Lateral displacement of the side lane's centre line, m (required for
-        /// `iso3888-2-scaled`; 1.8 for the seed).
+        /// Lateral displacement of the side lane, m (required for `iso3888-2-scaled`; 1.8 for
+        /// the seed), read as `offset_is` says.
         offset_m: Option<f64>,
+        /// What `offset_m` measures: the shift of the lanes' centre lines (the default), or the
+        /// span of the course across its outer cone rows.
+        #[serde(default)]
+        offset_is: OffsetReading,
         /// Straight run-up before the first gate, m (default 4 m: the vehicle reaches its speed).
         #[serde(default = "default_run_up")]
         run_up_m: f64,
@@ -179,6 +183,19 @@ pub enum Maneuver {
 
 fn default_run_up() -> f64 {
     4.0
+}
+
+/// What a double lane change's `offset_m` measures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum OffsetReading {
+    /// The lateral shift between the entry lane's centre line and the side lane's.
+    #[default]
+    CentreLine,
+    /// The span across the course from the entry lane's outer cone row (the side away from the
+    /// side lane) to the side lane's outer cone row: the centre lines then lie half of each
+    /// lane's width closer together.
+    ConeSpan,
 }
 
 /// Cone layouts of the double lane change.
@@ -344,6 +361,7 @@ impl ScenarioFile {
                 length_m,
                 offset_m,
                 run_up_m,
+                ..
             } => {
                 match (standard, length_m, offset_m) {
                     (DlcStandard::Iso3888_2Scaled, None, _) => c.fail(

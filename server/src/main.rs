@@ -37,10 +37,12 @@ enum Command {
         #[arg(long)]
         rerun_connect: Option<String>,
     },
-    /// Run a scenario and write a validation report against the seed and a measured log.
+    /// Run scenarios and write a validation report against the seed and a measured log (with
+    /// several scenarios: one report each in OUT/<name>/ and their comparison in OUT/report.md).
     Validate {
-        /// Scenario file.
-        scenario: PathBuf,
+        /// Scenario files.
+        #[arg(required = true)]
+        scenario: Vec<PathBuf>,
         /// A measured log to compare with (CSV: t_s, speed, yaw rate, wheel angles).
         #[arg(long)]
         measured: Option<PathBuf>,
@@ -273,23 +275,47 @@ fn run(scenario: &Path, record: &RecordConfig) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-fn validate(scenario: &Path, measured: Option<&Path>, out: &Path) -> anyhow::Result<ExitCode> {
-    let s = secv_schemas::scenario::ScenarioFile::load(scenario)?;
-    let params = params_of(&s.load_vehicle()?)?;
-    let log = match measured {
-        Some(p) => Some((p, secv_schemas::measured::MeasuredLog::load(p)?)),
-        None => None,
-    };
-    let m = secv_server::validate::validate(&s, params, log, out)?;
-    println!(
-        "{}: mean speed {:.3} km/h, peak yaw rate {:.3} deg/s, peak wheel angle 1l {:.3} deg, cones struck {}; report in {}",
-        scenario.display(),
-        m.run.mean_speed_kmh,
-        m.run.peak_yaw_rate_deg_s,
-        m.run.peak_wheel_angle_1l_deg,
-        m.run.cones_struck,
-        out.join("report.md").display()
-    );
+fn validate(
+    scenarios: &[PathBuf],
+    measured: Option<&Path>,
+    out: &Path,
+) -> anyhow::Result<ExitCode> {
+    let several = scenarios.len() > 1;
+    let mut all = Vec::new();
+    for scenario in scenarios {
+        let s = secv_schemas::scenario::ScenarioFile::load(scenario)?;
+        let params = params_of(&s.load_vehicle()?)?;
+        let log = match measured {
+            Some(p) => Some((p, secv_schemas::measured::MeasuredLog::load(p)?)),
+            None => None,
+        };
+        let dir = if several {
+            out.join(scenario.file_stem().unwrap_or_default())
+        } else {
+            out.to_path_buf()
+        };
+        let m = secv_server::validate::validate(&s, params, log, &dir)?;
+        println!(
+            "{}: mean speed {:.3} km/h, peak yaw rate {:.3} deg/s, peak wheel angle 1l {:.3} deg, cones struck {}; report in {}",
+            scenario.display(),
+            m.run.mean_speed_kmh,
+            m.run.peak_yaw_rate_deg_s,
+            m.run.peak_wheel_angle_1l_deg,
+            m.run.cones_struck,
+            dir.join("report.md").display()
+        );
+        all.push(m);
+    }
+    if several {
+        let file = out.join("report.md");
+        std::fs::write(&file, secv_server::validate::comparison(&all))
+            .map_err(|e| anyhow::anyhow!("{}: cannot write: {e}", file.display()))?;
+        println!(
+            "comparison of {} scenarios in {}",
+            all.len(),
+            file.display()
+        );
+    }
     Ok(ExitCode::SUCCESS)
 }
 

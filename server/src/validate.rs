@@ -12,7 +12,7 @@ use secv_schemas::report::{
     MeasuredComparison, ModeMetrics, RunMetrics, SeedComparison, SignalComparison,
     ValidationMetrics,
 };
-use secv_schemas::scenario::{Maneuver, ScenarioFile, SeedReference, SteeringMode};
+use secv_schemas::scenario::{Maneuver, OffsetReading, ScenarioFile, SeedReference, SteeringMode};
 use secv_schemas::vehicle::{WHEEL_NAMES, WHEELS};
 
 use crate::model::Params;
@@ -117,6 +117,9 @@ pub fn run_metrics(trace: &Trace, sim: &Sim) -> RunMetrics {
         peak_side_slip_deg: side_slip.to_degrees(),
         peak_lateral_accel_mps2: peak(&trace.ay_mps2),
         peak_path_curvature_per_m: curvature,
+        course_peak_curvature_per_m: sim
+            .course()
+            .map(|c| c.path.peak_curvature_per_m(COURSE_CHORD_M)),
         cones_struck: sim.cones_struck(),
         cone_strikes: sim.cone_strikes().map(|s| (s.cone, s.t_s)).collect(),
     }
@@ -358,6 +361,10 @@ pub fn mode_metrics(scenario: &ScenarioFile, params: &Params) -> Vec<ModeMetrics
         .collect()
 }
 
+/// Chord over which a course path's curvature is read, m: a tenth of a lane change of the seed's
+/// course, long against the path's 2 cm point spacing.
+const COURSE_CHORD_M: f64 = 0.2;
+
 /// Runs the whole validation and writes the report into `out`.
 pub fn validate(
     scenario: &ScenarioFile,
@@ -400,6 +407,65 @@ pub fn validate(
     std::fs::write(out.join("report.md"), report(scenario, &metrics, &sim))
         .with_context(|| format!("{}: cannot write", out.display()))?;
     Ok(metrics)
+}
+
+/// The comparison of several validated scenarios: each against the seed's data set its
+/// `[seed]` names, and what the peak curvatures say about the paths driven.
+pub fn comparison(all: &[ValidationMetrics]) -> String {
+    let mut r = String::new();
+    let _ = writeln!(r, "# Validation against the seed\n");
+    let _ = writeln!(
+        r,
+        "Each scenario is compared with the seed's data set that drove its course: the road-test scenarios with the experiment, the TruckSim scenarios with the seed's simulation. Each has its own report beside this one.\n"
+    );
+    let _ = writeln!(
+        r,
+        "| scenario | vehicle | against | signal | seed | secv | ratio | within 1.5x |\n| --- | --- | --- | --- | --- | --- | --- | --- |"
+    );
+    for m in all {
+        for c in &m.seed {
+            let _ = writeln!(
+                r,
+                "| {} | {} | {} | {} | {:.3} {} | {:.3} {} | {:.2} | {} |",
+                m.scenario,
+                m.vehicle,
+                c.source,
+                c.signal,
+                c.seed,
+                c.unit,
+                c.secv,
+                c.unit,
+                c.ratio,
+                if c.within_factor_1_5 { "yes" } else { "no" }
+            );
+        }
+    }
+    let _ = writeln!(r, "\n## The paths driven\n");
+    let _ = writeln!(
+        r,
+        "At 1-2 km/h the SECV turns kinematically: yaw rate = speed × path curvature. A data set's peak yaw rate over its speed is the peak curvature of the path it drove, which one course has at any low speed; the course's own reference path has a peak curvature of its geometry, which the driver, previewing it, rounds off a little.\n"
+    );
+    let _ = writeln!(
+        r,
+        "| scenario | course path peak (1/m) | driven peak (1/m) | cones struck |\n| --- | --- | --- | --- |"
+    );
+    for m in all {
+        let _ = writeln!(
+            r,
+            "| {} | {} | {:.3} | {} |",
+            m.scenario,
+            m.run
+                .course_peak_curvature_per_m
+                .map_or("—".to_string(), |k| format!("{k:.3}")),
+            m.run.peak_path_curvature_per_m,
+            m.run.cones_struck
+        );
+    }
+    let _ = writeln!(
+        r,
+        "\nThe seed's simulation implies 1.85 deg/s / 0.278 m/s = 0.116 1/m and 3.8 / 0.556 = 0.119 1/m; its road test 4.1 / 0.247 = 0.29 and 7.5 / 0.519 = 0.25 1/m (TARGETS.md). The two differ by a factor of about 2.3 at both speeds: they drove different paths, and no one course can reproduce both. The TruckSim scenarios lay out the full-size course scaled 1:6, the road-test scenarios the taped course with its displacement read as the cone span; each scenario's report sets out the other reading."
+    );
+    r
 }
 
 /// Every `k`-th sample as plot points (a plot of 90 000 points per line is no clearer).
@@ -547,9 +613,15 @@ fn report(scenario: &ScenarioFile, m: &ValidationMetrics, sim: &Sim) -> String {
     );
     let _ = writeln!(
         r,
-        "| peak path curvature (yaw rate / speed) | {:.4} 1/m |",
+        "| peak path curvature driven (yaw rate / speed) | {:.4} 1/m |",
         run.peak_path_curvature_per_m
     );
+    if let Some(k) = run.course_peak_curvature_per_m {
+        let _ = writeln!(
+            r,
+            "| peak curvature of the course's reference path | {k:.4} 1/m |"
+        );
+    }
     let _ = writeln!(
         r,
         "| cones struck | {} of {} |",
@@ -674,11 +746,6 @@ fn seed_discussion(m: &ValidationMetrics, scenario: &ScenarioFile, params: &Para
     let off: Vec<&SeedComparison> = m.seed.iter().filter(|c| !c.within_factor_1_5).collect();
     let run = &m.run;
     let v = run.mean_speed_kmh / 3.6;
-    let seed_curv = scenario
-        .seed
-        .as_ref()
-        .and_then(|s| s.sim_peak_yaw_rate_deg_s.zip(s.sim_mean_speed_kmh))
-        .map(|(r, v)| r.to_radians() / (v / 3.6));
     let _ = writeln!(
         r,
         "At these speeds the SECV is in its kinematic regime: lateral acceleration peaks at {:.3} m/s² ({:.4} g), the tires barely slip, and the yaw rate is the speed times the curvature of the path driven. The run's peak path curvature is {:.3} 1/m at {:.3} m/s.",
@@ -687,12 +754,69 @@ fn seed_discussion(m: &ValidationMetrics, scenario: &ScenarioFile, params: &Para
         run.peak_path_curvature_per_m,
         v
     );
-    if let Some(k) = seed_curv {
+    if let Some(k) = run.course_peak_curvature_per_m {
         let _ = writeln!(
             r,
-            "The seed's simulated peak yaw rate and speed give a peak curvature of {k:.3} 1/m: the seed's vehicle drove a path {:.1} times gentler than secv's.",
+            "The course's reference path, as the scenario lays it out, peaks at {k:.3} 1/m; the driver, who previews the path, drove {:.2} of it.",
             run.peak_path_curvature_per_m / k
         );
+    }
+    // Both readings of the course's displacement, side by side.
+    if let Maneuver::DoubleLaneChange {
+        standard,
+        length_m,
+        offset_m: Some(offset),
+        offset_is,
+        run_up_m,
+    } = &scenario.maneuver
+    {
+        let width = params.body_size_m[1];
+        let peak = |reading| {
+            crate::sim::course::double_lane_change(
+                *standard,
+                *length_m,
+                Some(*offset),
+                reading,
+                *run_up_m,
+                width,
+            )
+            .path
+            .peak_curvature_per_m(COURSE_CHORD_M)
+        };
+        let centre = peak(OffsetReading::CentreLine);
+        let span = peak(OffsetReading::ConeSpan);
+        let _ = writeln!(
+            r,
+            "Read as the shift of the lanes' centre lines, the {offset} m displacement gives a path of {centre:.3} 1/m peak curvature; read as the span across the outer cone rows, {span:.3} 1/m. This scenario reads it as {}.",
+            match offset_is {
+                OffsetReading::CentreLine => "the centre-line shift",
+                OffsetReading::ConeSpan => "the cone span",
+            }
+        );
+    }
+    // What each seed data set's peak yaw rate over its speed says about the path it drove.
+    if let Some(s) = scenario.seed.as_ref() {
+        for (source, yaw, speed) in [
+            (
+                "simulation",
+                s.sim_peak_yaw_rate_deg_s,
+                s.sim_mean_speed_kmh,
+            ),
+            (
+                "experiment",
+                s.exp_peak_yaw_rate_deg_s,
+                s.exp_mean_speed_kmh,
+            ),
+        ] {
+            if let (Some(yaw), Some(speed)) = (yaw, speed) {
+                let k = yaw.to_radians() / (speed / 3.6);
+                let _ = writeln!(
+                    r,
+                    "The seed's {source} ({yaw} deg/s at {speed} km/h) implies a peak path curvature of {k:.3} 1/m: {:.2} times the curvature this run drove.",
+                    k / run.peak_path_curvature_per_m.max(1e-9)
+                );
+            }
+        }
     }
     if off.is_empty() {
         let _ = writeln!(
@@ -706,19 +830,12 @@ fn seed_discussion(m: &ValidationMetrics, scenario: &ScenarioFile, params: &Para
         "\n{} value(s) lie outside a factor of 1.5 of the seed's; the model was not tuned to close the gap. Why they differ:\n",
         off.len()
     );
-    if let Maneuver::DoubleLaneChange {
-        length_m, offset_m, ..
-    } = &scenario.maneuver
+    if let (Maneuver::DoubleLaneChange { .. }, Some(k)) =
+        (&scenario.maneuver, run.course_peak_curvature_per_m)
     {
-        let len = length_m.unwrap_or(61.0);
-        let off_m = offset_m.unwrap_or(0.0);
-        let change = len * 13.5 / 61.0;
         let _ = writeln!(
             r,
-            "- **The course.** The seed's cone layout (its Figure 3-1) is not in its text. secv builds the course from ISO 3888-2's section proportions, which leave {change:.2} m for each {off_m:.2} m lane change. A path that changes lanes by {off_m:.2} m at the seed's peak curvature ({}) needs two arcs of about {:.1} m each, about {:.1} m per lane change: the seed's course cannot have had the standard's proportions at 20.16 m. With secv's course the driver must turn more sharply, and yaw rate and wheel angle scale with that curvature.",
-            seed_curv.map_or("unknown".to_string(), |k| format!("{k:.3} 1/m")),
-            seed_curv.map_or(0.0, |k| (off_m / k).sqrt()),
-            seed_curv.map_or(0.0, |k| 2.0 * (off_m / k).sqrt())
+            "- **The course.** A vehicle on one path has one curvature at any low speed. This course peaks at {k:.3} 1/m; where the seed's figures imply a different curvature above, the seed drove a different line, and yaw rate and wheel angle scale with the curvature, not with the vehicle. `dlc-*kmh.toml` lay out the road test's taped course, `dlc-*kmh-trucksim.toml` the seed's TruckSim course (the full-size layout scaled 1:6); each is compared with the data set that drove it."
         );
     }
     let _ = writeln!(

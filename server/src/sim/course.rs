@@ -15,7 +15,7 @@
 //! (W = 0.59 m) this gives lanes of 0.732, 0.920 and 0.991 m.
 
 use super::path::Path;
-use secv_schemas::scenario::DlcStandard;
+use secv_schemas::scenario::{DlcStandard, OffsetReading};
 
 /// Radius of a cone's base, m: a 0.35 m-based traffic cone at 1:6.
 pub const CONE_RADIUS_M: f64 = 0.03;
@@ -95,6 +95,7 @@ pub fn double_lane_change(
     standard: DlcStandard,
     length_m: Option<f64>,
     offset_m: Option<f64>,
+    offset_is: OffsetReading,
     run_up_m: f64,
     width_m: f64,
 ) -> Course {
@@ -103,9 +104,16 @@ pub fn double_lane_change(
     let s = length_m.map_or(1.0, |len| len / full);
     let width = |(k, margin, min): (f64, f64, f64)| (k * width_m + margin * s).max(min * s);
     let w = [width(l.widths[0]), width(l.widths[1]), width(l.widths[2])];
-    let offset = offset_m
-        .or(l.offset_m.map(|o| o * s))
-        .unwrap_or(0.5 * w[0] + l.edge_gap_m * s + 0.5 * w[1]);
+    let offset = match (offset_m, offset_is) {
+        // The outer cone rows lie half a lane's width beyond each centre line (kept from
+        // crossing: a span narrower than the two half-widths leaves the lanes side by side).
+        (Some(span), OffsetReading::ConeSpan) => (span - 0.5 * (w[0] + w[1])).max(0.0),
+        (Some(centre), OffsetReading::CentreLine) => centre,
+        (None, _) => l
+            .offset_m
+            .map(|o| o * s)
+            .unwrap_or(0.5 * w[0] + l.edge_gap_m * s + 0.5 * w[1]),
+    };
     let mut x = run_up_m;
     let mut bounds = [0.0; 6];
     bounds[0] = x;

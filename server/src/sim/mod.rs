@@ -177,10 +177,12 @@ impl Sim {
                 standard,
                 length_m,
                 offset_m,
+                offset_is,
                 run_up_m,
             } => {
-                let c =
-                    course::double_lane_change(*standard, *length_m, *offset_m, *run_up_m, width_m);
+                let c = course::double_lane_change(
+                    *standard, *length_m, *offset_m, *offset_is, *run_up_m, width_m,
+                );
                 (Steer::Follow(c.path.clone()), Some(c.end_m), Some(c))
             }
             Maneuver::Slalom {

@@ -80,6 +80,23 @@ impl Path {
         self.closed
     }
 
+    /// Largest curvature along the path, 1/m: the circle through every three points about
+    /// `chord_m` apart along it (geometry alone; the chord smooths the polyline's corners).
+    pub fn peak_curvature_per_m(&self, chord_m: f64) -> f64 {
+        let spacing = self.length_m() / (self.points.len() - 1).max(1) as f64;
+        let k = ((0.5 * chord_m / spacing.max(1e-9)).round() as usize).max(1);
+        let mut peak: f64 = 0.0;
+        for i in k..self.points.len().saturating_sub(k) {
+            let (a, b, c) = (self.points[i - k], self.points[i], self.points[i + k]);
+            let cross = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
+            let sides = dist(a, b) * dist(b, c) * dist(c, a);
+            if sides > 0.0 {
+                peak = peak.max(2.0 * cross.abs() / sides);
+            }
+        }
+        peak
+    }
+
     /// The points, for drawing.
     pub fn points(&self) -> &[[f64; 2]] {
         &self.points
