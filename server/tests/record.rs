@@ -135,10 +135,12 @@ fn short_dlc(dir: &Path, seconds: f64) -> PathBuf {
     let text = std::fs::read_to_string(common::scenarios_dir().join("dlc-1kmh.toml"))
         .unwrap()
         .replace(
-            "vehicle = \"vehicles/secv.toml\"",
+            "vehicle = \"vehicles/secv-corrected.toml\"",
             &format!(
                 "vehicle = \"{}\"",
-                common::scenarios_dir().join("vehicles/secv.toml").display()
+                common::scenarios_dir()
+                    .join("vehicles/secv-corrected.toml")
+                    .display()
             ),
         )
         .replace("duration_s = 100.0", &format!("duration_s = {seconds}"));

@@ -48,113 +48,138 @@ fn validate_file(file: &str, measured: Option<(&Path, MeasuredLog)>) -> Validati
     m
 }
 
-/// Peak curvature of a course's reference path, 1/m, from the circle through every three points
-/// a few centimetres apart (geometry alone, no vehicle).
-fn path_peak_curvature(points: &[[f64; 2]]) -> f64 {
-    let step = 5;
-    let mut peak: f64 = 0.0;
-    for i in step..points.len().saturating_sub(step) {
-        let (a, b, c) = (points[i - step], points[i], points[i + step]);
-        let (ab, bc, ca) = (
-            (b[0] - a[0]).hypot(b[1] - a[1]),
-            (c[0] - b[0]).hypot(c[1] - b[1]),
-            (a[0] - c[0]).hypot(a[1] - c[1]),
-        );
-        let cross = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
-        peak = peak.max(2.0 * cross.abs() / (ab * bc * ca));
-    }
-    peak
-}
-
-/// Where the run's peak yaw rate is outside a factor of 1.5 of the seed's simulation, the
-/// numbers must say why: the run is kinematic (the tires barely slip), its vehicle drives the
-/// curvature of its course's path, and the seed's yaw rate over its speed implies a path whose
-/// curvature differs from that course's by the same ratio as the yaw rates. A vehicle model that
-/// lagged, overshot or slid would fail the second; a discrepancy that the course does not
-/// explain would fail the third.
+/// Where a run's figure is outside a factor of 1.5 of the seed data set it is compared with,
+/// the numbers must say why: the run is kinematic (the tires barely slip), its vehicle drives
+/// the curvature of its course's path, and the seed's yaw rate over its speed implies a path
+/// whose curvature differs from that course's by the same ratio as the yaw rates. A vehicle
+/// model that lagged, overshot or slid would fail the second; a discrepancy that the course
+/// does not explain would fail the third.
 fn check_against_seed(file: &str, m: &ValidationMetrics) {
     let s = ScenarioFile::load(&scenarios_dir().join(file)).unwrap();
-    let (_, sim) = run_traced(&s, params_of(&s.load_vehicle().unwrap()).unwrap());
-    let course = path_peak_curvature(sim.course().unwrap().path.points());
+    let course = m.run.course_peak_curvature_per_m.unwrap();
     let seed = s.seed.as_ref().unwrap();
-    let (seed_yaw, seed_speed) = (
-        seed.sim_peak_yaw_rate_deg_s.unwrap(),
-        seed.sim_mean_speed_kmh.unwrap(),
-    );
-    let seed_curvature = seed_yaw.to_radians() / (seed_speed / 3.6);
-    let yaw = m
-        .seed
-        .iter()
-        .find(|c| c.source == "simulation" && c.signal.contains("yaw rate"))
-        .unwrap();
-    eprintln!(
-        "{file}: course peak curvature {course:.3} 1/m, driven {:.3}, seed's implied {seed_curvature:.3}; yaw rate {:.2} deg/s against the seed's {seed_yaw}",
-        m.run.peak_path_curvature_per_m, m.run.peak_yaw_rate_deg_s
-    );
-    if yaw.within_factor_1_5 {
-        return;
+    for c in &m.seed {
+        let (yaw, speed) = match c.source.as_str() {
+            "simulation" => (seed.sim_peak_yaw_rate_deg_s, seed.sim_mean_speed_kmh),
+            _ => (seed.exp_peak_yaw_rate_deg_s, seed.exp_mean_speed_kmh),
+        };
+        let implied = yaw.unwrap().to_radians() / (speed.unwrap() / 3.6);
+        eprintln!(
+            "{file}: {} {}: {:.3} against {:.3} ({:.2}x); course {course:.3} 1/m, driven {:.3}, \
+             the seed's implied {implied:.3}",
+            c.source, c.signal, c.secv, c.seed, c.ratio, m.run.peak_path_curvature_per_m
+        );
+        if c.within_factor_1_5 {
+            continue;
+        }
+        assert!(
+            c.signal == "peak yaw rate",
+            "{file}: {} {} off by {:.2}x",
+            c.source,
+            c.signal,
+            c.ratio
+        );
+        assert!(
+            m.run.peak_lateral_accel_mps2 < 0.05 * 9.81,
+            "{file}: lateral acceleration peaks at {:.3} m/s²: not kinematic",
+            m.run.peak_lateral_accel_mps2
+        );
+        let follows = m.run.peak_path_curvature_per_m / course;
+        assert!(
+            (follows - 1.0).abs() < 0.25,
+            "{file}: the vehicle drove a peak curvature {:.3} 1/m on a path of {course:.3} 1/m",
+            m.run.peak_path_curvature_per_m
+        );
+        let explained = c.ratio / (course / implied);
+        assert!(
+            (explained - 1.0).abs() < 0.25,
+            "{file}: the yaw rate is {:.2}x the seed's, the course's curvature {:.2}x the seed's \
+             implied: the course does not explain the gap",
+            c.ratio,
+            course / implied
+        );
     }
-    assert!(
-        m.run.peak_lateral_accel_mps2 < 0.05 * 9.81,
-        "{file}: lateral acceleration peaks at {:.3} m/s²: not kinematic",
-        m.run.peak_lateral_accel_mps2
-    );
-    let follows = m.run.peak_path_curvature_per_m / course;
-    assert!(
-        (follows - 1.0).abs() < 0.25,
-        "{file}: the vehicle drove a peak curvature {:.3} 1/m on a path of {course:.3} 1/m",
-        m.run.peak_path_curvature_per_m
-    );
-    let explained = yaw.ratio / (course / seed_curvature);
-    assert!(
-        (explained - 1.0).abs() < 0.25,
-        "{file}: the yaw rate is {:.2}x the seed's, the course's curvature {:.2}x the seed's \
-         implied: the course does not explain the gap",
-        yaw.ratio,
-        course / seed_curvature
-    );
 }
 
-/// The seed's scenario with the physically consistent vehicle file instead of the seed's.
-fn corrected(file: &str) -> ValidationMetrics {
+/// A shipped scenario with the seed's vehicle file as published instead of the corrected one.
+fn as_published(file: &str) -> ValidationMetrics {
     let mut s = ScenarioFile::load(&scenarios_dir().join(file)).unwrap();
-    s.vehicle = PathBuf::from("vehicles/secv-corrected.toml");
+    s.vehicle = PathBuf::from("vehicles/secv.toml");
     let p = params_of(&s.load_vehicle().unwrap()).unwrap();
-    validate(&s, p, None, &out_dir(&format!("corrected-{file}"))).unwrap()
+    validate(&s, p, None, &out_dir(&format!("published-{file}"))).unwrap()
 }
 
+/// The seed's double lane changes: the road test's course against the experiment, the
+/// TruckSim course against the seed's simulation, every steering mode through the road test's
+/// course clean, and the published vehicle file beside the corrected one.
 #[test]
 fn the_seeds_double_lane_changes_run_clean_and_stay_kinematic() {
-    let m1 = validate_file("dlc-1kmh.toml", None);
-    let m2 = validate_file("dlc-2kmh.toml", None);
-    let (c1, c2) = (corrected("dlc-1kmh.toml"), corrected("dlc-2kmh.toml"));
-    for (m, target) in [(&m1, 1.0), (&m2, 2.0), (&c1, 1.0), (&c2, 2.0)] {
+    let road = [("dlc-1kmh.toml", 1.0), ("dlc-2kmh.toml", 2.0)];
+    let trucksim = [
+        ("dlc-1kmh-trucksim.toml", 1.0),
+        ("dlc-2kmh-trucksim.toml", 2.0),
+    ];
+    let mut by_file = Vec::new();
+    for (file, target) in road.iter().chain(&trucksim) {
+        let m = validate_file(file, None);
         assert_eq!(
             m.run.cones_struck, 0,
-            "{}: cones struck at {:?}",
-            m.scenario, m.run.cone_strikes
+            "{file}: cones struck at {:?}",
+            m.run.cone_strikes
         );
         let err = (m.run.mean_speed_kmh - target).abs() / target;
         assert!(
             err < 0.01,
-            "{}: mean speed {:.4} km/h against {target}",
-            m.scenario,
+            "{file}: mean speed {:.4} km/h against {target}",
             m.run.mean_speed_kmh
         );
+        check_against_seed(file, &m);
+        by_file.push(m);
     }
-    // The same path at twice the speed: twice the yaw rate, for a vehicle whose inertias a body
-    // of its size can have.
-    let ratio = c2.run.peak_yaw_rate_deg_s / c1.run.peak_yaw_rate_deg_s;
-    assert!(
-        (ratio - 2.0).abs() < 0.2,
-        "corrected vehicle: 2 km/h peak yaw rate is {ratio:.3} times the 1 km/h peak"
+    // The road test's course is compared with the experiment, the TruckSim course with the
+    // simulation, and the road-test scenarios are within 1.5x of every figure.
+    for (m, source) in by_file
+        .iter()
+        .zip(["experiment", "experiment", "simulation", "simulation"])
+    {
+        assert!(!m.seed.is_empty() && m.seed.iter().all(|c| c.source == source));
+    }
+    for m in &by_file[..2] {
+        for c in &m.seed {
+            assert!(
+                c.within_factor_1_5,
+                "{}: {} {:.3} against the experiment's {:.3}",
+                m.scenario, c.signal, c.secv, c.seed
+            );
+        }
+    }
+    // The same path at twice the speed: twice the yaw rate.
+    for pair in [&by_file[0..2], &by_file[2..4]] {
+        let ratio = pair[1].run.peak_yaw_rate_deg_s / pair[0].run.peak_yaw_rate_deg_s;
+        assert!(
+            (ratio - 2.0).abs() < 0.2,
+            "{}: 2 km/h peak yaw rate is {ratio:.3} times the 1 km/h peak",
+            pair[0].scenario
+        );
+    }
+    // The published vehicle file: its yaw inertia (a radius of gyration beyond the body's
+    // half-diagonal) lags the yaw at 2 km/h; where the speed ratio is off, that is the file's.
+    let (p1, p2) = (as_published("dlc-1kmh.toml"), as_published("dlc-2kmh.toml"));
+    let seed_ratio = p2.run.peak_yaw_rate_deg_s / p1.run.peak_yaw_rate_deg_s;
+    eprintln!(
+        "published vehicle: peak yaw rate {:.3} / {:.3} deg/s (corrected {:.3} / {:.3}), cones {} / {}",
+        p1.run.peak_yaw_rate_deg_s,
+        p2.run.peak_yaw_rate_deg_s,
+        by_file[0].run.peak_yaw_rate_deg_s,
+        by_file[1].run.peak_yaw_rate_deg_s,
+        p1.run.cones_struck,
+        p2.run.cones_struck
     );
-    // The seed's yaw inertia (a radius of gyration beyond the body's half-diagonal) lags the yaw
-    // at 2 km/h; where the ratio is off, that inertia must be the one the file has.
-    let seed_ratio = m2.run.peak_yaw_rate_deg_s / m1.run.peak_yaw_rate_deg_s;
     if (seed_ratio - 2.0).abs() >= 0.2 {
         let s = ScenarioFile::load(&scenarios_dir().join("dlc-2kmh.toml")).unwrap();
-        let p = params_of(&s.load_vehicle().unwrap()).unwrap();
+        let mut v = s.load_vehicle().unwrap();
+        v = secv_schemas::vehicle::VehicleFile::load(&v.path.with_file_name("secv.toml")).unwrap();
+        let p = params_of(&v).unwrap();
         let [len, wid, _] = p.body_size_m;
         let k_yaw = (p.inertia_kgm2[2] / p.total_kg).sqrt();
         assert!(
@@ -162,12 +187,12 @@ fn the_seeds_double_lane_changes_run_clean_and_stay_kinematic() {
             "seed vehicle ratio {seed_ratio:.3} with a plausible yaw inertia (k {k_yaw:.3} m)"
         );
     }
-    check_against_seed("dlc-1kmh.toml", &m1);
-    check_against_seed("dlc-2kmh.toml", &m2);
-    // Every steering mode was driven through the course and compared.
+    // Every steering mode was driven through the road test's course, clean.
+    let m1 = &by_file[0];
     assert_eq!(m1.modes.len(), 5);
     for md in &m1.modes {
         assert!(md.completed, "{} did not finish the course", md.mode);
+        assert_eq!(md.cones_struck, 0, "{} struck cones", md.mode);
     }
     let crab = m1.modes.iter().find(|md| md.mode == "crab").unwrap();
     let conventional = m1
