@@ -736,6 +736,28 @@ fn report(scenario: &ScenarioFile, m: &ValidationMetrics, sim: &Sim) -> String {
             r,
             "\nCrab steering turns every wheel to the same angle: the body translates without yawing, so it changes lanes with a yaw rate near zero and a side-slip angle equal to the wheel angle. The other modes yaw about the turn centre of their layout (see `server/src/model/steering.rs`).\n"
         );
+        // Crab steering's direction of travel is its wheels' angle, so it can follow a path no
+        // steeper than the actuators' limit.
+        if let Some(c) = sim.course() {
+            let steepest = c
+                .path
+                .points()
+                .windows(2)
+                .map(|ab| (ab[1][1] - ab[0][1]).atan2(ab[1][0] - ab[0][0]).abs())
+                .fold(0.0, f64::max);
+            let limit = sim.vehicle().params().steering.max_wheel_angle_rad;
+            let _ = writeln!(
+                r,
+                "The course's reference path is at its steepest {:.1}° off the straight; crab steering travels at its wheels' angle, which the actuators limit to {:.1}°: {}.\n",
+                steepest.to_degrees(),
+                limit.to_degrees(),
+                if steepest <= limit {
+                    "it can follow the path"
+                } else {
+                    "it cannot follow the path where it is steeper, and must cut across the lanes there"
+                }
+            );
+        }
     }
     r
 }
