@@ -1,12 +1,14 @@
 //! `secv-server`: the SECV vehicle model and the programs around it.
 //!
-//! [`model`] is the vehicle, a pure function of state, parameters and inputs. [`sim`] builds a
+//! [`model`] (the crate `secv-model`, re-exported) is the vehicle, a pure function of state,
+//! parameters and inputs. [`sim`] builds a
 //! model from a scenario and drives it with the scenario's built-in driver; [`csv`] writes its
 //! signals; [`serve`] is the 1 kHz daemon and its Zenoh front. The binary `secv-server` puts these behind the command line of CONTRACT.md.
 
+pub use secv_model as model;
+
 pub mod check;
 pub mod csv;
-pub mod model;
 pub mod plot;
 pub mod record;
 pub mod serve;

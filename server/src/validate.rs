@@ -734,7 +734,7 @@ fn report(scenario: &ScenarioFile, m: &ValidationMetrics, sim: &Sim) -> String {
         }
         let _ = writeln!(
             r,
-            "\nCrab steering turns every wheel to the same angle: the body translates without yawing, so it changes lanes with a yaw rate near zero and a side-slip angle equal to the wheel angle. The other modes yaw about the turn centre of their layout (see `server/src/model/steering.rs`).\n"
+            "\nCrab steering turns every wheel to the same angle: the body translates without yawing, so it changes lanes with a yaw rate near zero and a side-slip angle equal to the wheel angle. The other modes yaw about the turn centre of their layout (see `server/model/src/steering.rs`).\n"
         );
         // Crab steering's direction of travel is its wheels' angle, so it can follow a path no
         // steeper than the actuators' limit.

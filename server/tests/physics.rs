@@ -391,6 +391,7 @@ fn same_inputs_give_identical_states() {
 #[test]
 fn a_table_tire_made_from_the_formula_drives_like_the_formula() {
     use secv_server::model::tire::{TireModel, tabulate};
+    use secv_server::sim::params::table_file;
     let p = params("secv-corrected.toml");
     let TireModel::MagicFormula(mf) = &p.tire else {
         panic!("the corrected vehicle uses the Magic Formula")
@@ -398,8 +399,12 @@ fn a_table_tire_made_from_the_formula_drives_like_the_formula() {
     let (fx, fy, mz) = tabulate(mf, &[10.0, 25.0, 45.0, 70.0, 100.0], 1.0);
     let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("table-tire");
     std::fs::create_dir_all(&dir).unwrap();
-    for (name, t) in [("fx.csv", &fx), ("fy.csv", &fy), ("mz.csv", &mz)] {
-        std::fs::write(dir.join(name), t.to_csv()).unwrap();
+    for (name, t, slip) in [
+        ("fx.csv", &fx, "slip_ratio"),
+        ("fy.csv", &fy, "slip_angle_deg"),
+        ("mz.csv", &mz, "slip_angle_deg"),
+    ] {
+        std::fs::write(dir.join(name), table_file(t, slip).to_csv()).unwrap();
     }
     let text =
         std::fs::read_to_string(common::scenarios_dir().join("vehicles/secv-corrected.toml"))
@@ -423,4 +428,16 @@ fn a_table_tire_made_from_the_formula_drives_like_the_formula() {
         "table tire yaw rate {r_table:.4} against formula {r_formula:.4} ({:.2} %)",
         err * 100.0
     );
+}
+
+/// The model's unit tests use the shipped vehicle files' Magic Formula written out
+/// (`secv_model::tire::SHIPPED_FORMULA`, since the model reads no files): it must be the files'.
+#[test]
+fn the_models_tire_fixture_is_the_shipped_formula() {
+    for file in ["secv.toml", "secv-corrected.toml"] {
+        let v = common::vehicle_file(file);
+        let mf = secv_server::sim::params::coefficients(v.tire.magic_formula.as_ref().unwrap());
+        assert_eq!(mf, secv_server::model::tire::SHIPPED_FORMULA, "{file}");
+        assert_eq!(v.tire.nominal_load_n, 45.3, "{file}");
+    }
 }

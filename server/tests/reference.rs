@@ -1,4 +1,4 @@
-//! The fast step against the readable reference step (`server/src/model/reference.rs`) on every
+//! The fast step against the readable reference step (`server/model/src/reference.rs`) on every
 //! shipped scenario, driver and course included.
 //!
 //! The two compute the same equations but not always the same bits: the fast step uses the

@@ -5,8 +5,9 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use secv_client::control::{self, SingleTrack};
-use secv_schemas::scenario::{ScenarioFile, SteeringMode};
+use secv_schemas::scenario::ScenarioFile;
 use secv_schemas::wire::StateMsg;
+use secv_server::model::SteeringMode;
 use secv_server::serve::vehicle_summary;
 use secv_server::sim::{Sim, StepConfig, params_of};
 use secv_tests::scenarios_dir;

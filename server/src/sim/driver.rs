@@ -5,6 +5,7 @@
 use secv_schemas::scenario::{DriverSection, SteeringMode};
 use secv_schemas::vehicle::WHEELS;
 
+use super::params::steering_mode;
 use super::path::Path;
 use crate::model::{Drive, Inputs, Vehicle};
 
@@ -107,7 +108,9 @@ impl Powertrain {
         let i = self.mean_current_a(cmd.speed, vehicle.speed_mps(), p.max_current_a(), dt_s);
         Inputs {
             drive: [Drive::CurrentA(i); WHEELS],
-            steer_rad: p.steering.wheel_angles(cmd.mode, cmd.steering_wheel_rad),
+            steer_rad: p
+                .steering
+                .wheel_angles(steering_mode(cmd.mode), cmd.steering_wheel_rad),
         }
     }
 }
@@ -316,7 +319,7 @@ impl Driver {
         let s = vehicle.state();
         let yaw = s.attitude_rad.z;
         let (sy, cy) = yaw.sin_cos();
-        let layout = p.steering.layout(self.mode);
+        let layout = p.steering.layout(steering_mode(self.mode));
         let ref_x = if self.mode == SteeringMode::Crab {
             0.0
         } else {
@@ -341,6 +344,7 @@ impl Driver {
             // Crab steering cannot yaw: point the wheels (and so the velocity) at the target.
             return p.steering.gear_ratio * ly.atan2(lx.max(1e-3));
         }
-        p.steering.steering_wheel_for(self.mode, curvature)
+        p.steering
+            .steering_wheel_for(steering_mode(self.mode), curvature)
     }
 }

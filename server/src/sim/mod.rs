@@ -5,6 +5,7 @@
 pub mod arbiter;
 pub mod course;
 pub mod driver;
+pub mod params;
 pub mod path;
 
 use secv_schemas::scenario::{Maneuver, ScenarioFile};
@@ -400,5 +401,5 @@ impl Sim {
 /// The model parameters of a vehicle file, loading its tire tables when it uses them.
 pub fn params_of(vehicle: &VehicleFile) -> Result<Params, anyhow::Error> {
     let tables = vehicle.load_tire_tables()?;
-    Params::new(vehicle, tables).map_err(anyhow::Error::msg)
+    params::params_from(vehicle, tables).map_err(anyhow::Error::msg)
 }

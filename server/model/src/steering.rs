@@ -17,10 +17,25 @@
 //! less, the axles behind `x_c` the other way. Written in curvature it has no singularity at zero
 //! steer. In crab mode every wheel takes `δsw / G`.
 
-use secv_schemas::scenario::SteeringMode;
-use secv_schemas::vehicle::{AXLES, WHEELS};
+use crate::{AXLES, WHEELS};
 
 use super::lanes;
+
+/// Steering modes of the eight-wheel-steer SECV.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum SteeringMode {
+    /// Multi-axle Ackermann on axles 1-2, axles 3-4 fixed (the seed's conventional mode).
+    #[default]
+    FrontTwoAxle,
+    /// All eight wheels, front and rear counter-steering about the middle of the wheelbase.
+    AllWheelCounter,
+    /// All eight wheels at the same angle: the vehicle translates sideways without yawing.
+    Crab,
+    /// Axles 1, 2 and 4 steer about the line of the fixed third axle.
+    FixedThirdAxle,
+    /// Only the fourth axle steers, about the centroid of axles 1-3.
+    FourthAxle,
+}
 
 /// Axle of each wheel, in wheel order.
 pub const AXLE_OF: [usize; WHEELS] = [0, 0, 1, 1, 2, 2, 3, 3];

@@ -18,10 +18,45 @@
 //! the speed. The deflection is bounded at the slip of full sliding so a spinning wheel at rest
 //! cannot wind it up without end.
 
-use secv_schemas::tire_table::TireTable;
-use secv_schemas::vehicle::{MagicFormulaSection, TireTableSection, WHEELS};
+use crate::WHEELS;
 
 use super::lanes::{self, Lanes};
+
+/// The Magic Formula's coefficients, as a vehicle file gives them (`[tire.magic_formula]`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MagicFormulaCoefficients {
+    /// Peak friction relative to the road's mu.
+    pub peak_friction: f64,
+    /// Fractional fall of the peak friction per unit of extra load over the nominal.
+    pub load_sensitivity: f64,
+    /// Slip stiffness per newton of load, dFx/dκ / Fz.
+    pub slip_stiffness_per_load: f64,
+    /// Cornering stiffness per newton of load at nominal load, dFy/dα / Fz, 1/rad.
+    pub cornering_stiffness_per_load_per_rad: f64,
+    /// Shape factor C, longitudinal.
+    pub shape_x: f64,
+    /// Curvature factor E, longitudinal.
+    pub curvature_x: f64,
+    /// Shape factor C, lateral.
+    pub shape_y: f64,
+    /// Curvature factor E, lateral.
+    pub curvature_y: f64,
+    /// Pneumatic trail at small slip angles, mm.
+    pub pneumatic_trail_mm: f64,
+    /// Slip angle at which the trail has fallen to zero, deg.
+    pub trail_zero_slip_angle_deg: f64,
+}
+
+/// A force (or moment) against slip at several loads: the tables a table tire reads.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SlipTable {
+    /// Slip values (ratio, or degrees of slip angle), increasing.
+    pub slips: Vec<f64>,
+    /// Vertical loads, N, increasing.
+    pub loads_n: Vec<f64>,
+    /// Values, row-major over slips then loads.
+    pub values: Vec<f64>,
+}
 
 /// Largest transient slip ratio the deflection state may reach (full sliding).
 pub const MAX_SLIP_RATIO: f64 = 1.0;
@@ -101,7 +136,7 @@ impl TireModel {
 /// stiffness, which grows in proportion to load.
 #[derive(Debug, Clone)]
 pub struct MagicFormula {
-    c: MagicFormulaSection,
+    c: MagicFormulaCoefficients,
     fz0_n: f64,
     inv_fz0: f64,
     /// Pneumatic trail at zero slip, m, and the inverse of the slip angle where it vanishes.
@@ -121,11 +156,11 @@ pub struct MagicFormula {
 
 impl MagicFormula {
     /// Builds the formula from its coefficients and the nominal load.
-    pub fn new(c: &MagicFormulaSection, nominal_load_n: f64) -> Self {
+    pub fn new(c: &MagicFormulaCoefficients, nominal_load_n: f64) -> Self {
         let bx_peak_x = peak_argument(c.shape_x, c.curvature_x);
         let bx_peak_y = peak_argument(c.shape_y, c.curvature_y);
         MagicFormula {
-            c: c.clone(),
+            c: *c,
             fz0_n: nominal_load_n,
             inv_fz0: 1.0 / nominal_load_n,
             trail0_m: c.pneumatic_trail_mm * 1e-3,
@@ -518,25 +553,25 @@ fn peak_argument(c: f64, e: f64) -> f64 {
 /// Tire forces read from tables, interpolated in slip and load.
 #[derive(Debug, Clone)]
 pub struct TableTire {
-    fx: TireTable,
-    fy: TireTable,
-    mz: Option<TireTable>,
+    fx: SlipTable,
+    fy: SlipTable,
+    mz: Option<SlipTable>,
     measured_mu: f64,
     peak_slip_ratio: f64,
     peak_slip_angle_rad: f64,
 }
 
 impl TableTire {
-    /// Builds the tire from loaded tables; the peak slips are read off the load column nearest
-    /// the nominal load.
+    /// Builds the tire from its tables, measured on a road of friction `measured_mu`; the peak
+    /// slips are read off the load column nearest the nominal load.
     pub fn new(
-        fx: TireTable,
-        fy: TireTable,
-        mz: Option<TireTable>,
-        s: &TireTableSection,
+        fx: SlipTable,
+        fy: SlipTable,
+        mz: Option<SlipTable>,
+        measured_mu: f64,
         nominal_load_n: f64,
     ) -> Self {
-        let peak = |t: &TireTable| -> f64 {
+        let peak = |t: &SlipTable| -> f64 {
             let col = nearest(&t.loads_n, nominal_load_n);
             let n = t.loads_n.len();
             let mut best = (f64::MIN, 0.0);
@@ -554,7 +589,7 @@ impl TableTire {
             fx,
             fy,
             mz,
-            measured_mu: s.measured_mu,
+            measured_mu,
             peak_slip_ratio,
             peak_slip_angle_rad,
         }
@@ -599,7 +634,7 @@ impl TableTire {
 
     /// Bilinear in slip and load; slip beyond the table holds its edge; loads outside it scale the
     /// nearest column in proportion to load, so that the force vanishes with the load.
-    fn lookup(&self, t: &TireTable, slip: f64, fz_n: f64) -> f64 {
+    fn lookup(&self, t: &SlipTable, slip: f64, fz_n: f64) -> f64 {
         let n = t.loads_n.len();
         let (r, fr) = bracket(&t.slips, slip);
         let at = |c: usize| {
@@ -650,7 +685,7 @@ fn bracket(axis: &[f64], x: f64) -> (usize, f64) {
 
 /// Tabulates a Magic Formula tire in the CSV table format, for users who want a starting table
 /// and for checking that the table tire reproduces the formula.
-pub fn tabulate(mf: &MagicFormula, loads_n: &[f64], mu: f64) -> (TireTable, TireTable, TireTable) {
+pub fn tabulate(mf: &MagicFormula, loads_n: &[f64], mu: f64) -> (SlipTable, SlipTable, SlipTable) {
     let slips: Vec<f64> = (-40..=40).map(|i| i as f64 * 0.025).collect();
     let angles: Vec<f64> = (-40..=40).map(|i| i as f64 * 0.5).collect();
     let fill = |xs: &[f64], f: &dyn Fn(f64, f64) -> f64| {
@@ -662,20 +697,17 @@ pub fn tabulate(mf: &MagicFormula, loads_n: &[f64], mu: f64) -> (TireTable, Tire
         }
         v
     };
-    let fx = TireTable {
-        slip_name: "slip_ratio".into(),
+    let fx = SlipTable {
         slips: slips.clone(),
         loads_n: loads_n.to_vec(),
         values: fill(&slips, &|k, fz| mf.pure_x(k, fz, mu)),
     };
-    let fy = TireTable {
-        slip_name: "slip_angle_deg".into(),
+    let fy = SlipTable {
         slips: angles.clone(),
         loads_n: loads_n.to_vec(),
         values: fill(&angles, &|a, fz| mf.pure_y(a.to_radians(), fz, mu)),
     };
-    let mz = TireTable {
-        slip_name: "slip_angle_deg".into(),
+    let mz = SlipTable {
         slips: angles.clone(),
         loads_n: loads_n.to_vec(),
         values: fill(&angles, &|a, fz| {
@@ -684,6 +716,23 @@ pub fn tabulate(mf: &MagicFormula, loads_n: &[f64], mu: f64) -> (TireTable, Tire
     };
     (fx, fy, mz)
 }
+
+/// The Magic Formula of the shipped vehicle files (`[tire.magic_formula]` of
+/// `scenarios/vehicles/secv.toml` and `secv-corrected.toml`), written out for the model's own
+/// tests, since the model reads no files; `server/tests/physics.rs` checks that the two agree.
+#[doc(hidden)]
+pub const SHIPPED_FORMULA: MagicFormulaCoefficients = MagicFormulaCoefficients {
+    peak_friction: 1.0,
+    load_sensitivity: 0.1,
+    slip_stiffness_per_load: 12.0,
+    cornering_stiffness_per_load_per_rad: 8.0,
+    shape_x: 1.65,
+    curvature_x: 0.0,
+    shape_y: 1.3,
+    curvature_y: -1.0,
+    pneumatic_trail_mm: 6.5,
+    trail_zero_slip_angle_deg: 8.0,
+};
 
 #[cfg(test)]
 #[allow(clippy::panic)]
@@ -714,17 +763,9 @@ mod tests {
         }
     }
 
-    /// The Magic Formula of the shipped vehicle.
+    /// The Magic Formula of the shipped vehicle files, at their nominal load.
     fn shipped_formula() -> MagicFormula {
-        let v = secv_schemas::vehicle::VehicleFile::load(
-            &std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-                .join("../scenarios/vehicles/secv.toml"),
-        )
-        .unwrap_or_else(|e| panic!("{e}"));
-        let Some(c) = &v.tire.magic_formula else {
-            panic!("the shipped vehicle has a Magic Formula tire")
-        };
-        MagicFormula::new(c, v.tire.nominal_load_n)
+        MagicFormula::new(&SHIPPED_FORMULA, 45.3)
     }
 
     /// Eight tires at once give the same bits as eight single calls, on the tables and past
@@ -792,13 +833,7 @@ mod tests {
     fn table_on_another_road_keeps_its_stiffness_and_scales_its_peak() {
         let m = shipped_formula();
         let (fx, fy, mz) = tabulate(&m, &[10.0, 25.0, 45.0, 70.0, 100.0], 1.0);
-        let section = TireTableSection {
-            fx_csv: "fx.csv".into(),
-            fy_csv: "fy.csv".into(),
-            mz_csv: Some("mz.csv".into()),
-            measured_mu: 1.0,
-        };
-        let table = TireModel::Table(Box::new(TableTire::new(fx, fy, Some(mz), &section, 45.3)));
+        let table = TireModel::Table(Box::new(TableTire::new(fx, fy, Some(mz), 1.0, 45.3)));
         let formula = TireModel::MagicFormula(m.clone());
         for mu in [1.0, 0.3] {
             let (kx_t, ky_t) = table.stiffnesses(45.3, mu);

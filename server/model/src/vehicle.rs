@@ -32,8 +32,8 @@
 //! replaced by zero, and a step whose result is not finite is undone (the state before it kept,
 //! its transient slip cleared); both are counted in [`Health`].
 
+use crate::WHEELS;
 use nalgebra::Vector3;
-use secv_schemas::vehicle::WHEELS;
 
 use super::lanes::{self, Lanes};
 use super::params::{GRAVITY_MPS2, Params};

@@ -11,7 +11,7 @@
 //! [`MotorTable`] is that table, generated from these equations at start-up and interpolated
 //! bilinearly on each step.
 
-use secv_schemas::vehicle::{MotorSection, WHEELS};
+use crate::WHEELS;
 
 use super::lanes::{self, Lanes};
 
@@ -42,12 +42,29 @@ pub struct DcMotor {
     pub rotor_inertia_kgm2: f64,
 }
 
+/// What a DC motor's datasheet gives (Table 2) and what its driver allows.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MotorDatasheet {
+    /// No-load speed at the nominal voltage, rpm.
+    pub no_load_speed_rpm: f64,
+    /// No-load current, A.
+    pub no_load_current_a: f64,
+    /// Nominal (supply) voltage, V.
+    pub nominal_voltage_v: f64,
+    /// Peak efficiency, 0..1.
+    pub max_efficiency: f64,
+    /// Largest current the motor's driver delivers, A.
+    pub max_current_a: f64,
+    /// Rotor inertia, kg·m².
+    pub rotor_inertia_kgm2: f64,
+}
+
 /// Motor speed below which friction fades in linearly, rad/s; keeps the model smooth at standstill.
 const FRICTION_SPEED_RADPS: f64 = 2.0;
 
 impl DcMotor {
     /// Derives the motor from its datasheet values.
-    pub fn from_datasheet(m: &MotorSection) -> Self {
+    pub fn from_datasheet(m: &MotorDatasheet) -> Self {
         let x = 1.0 - m.max_efficiency.sqrt();
         let stall_current_a = m.no_load_current_a / (x * x);
         let resistance_ohm = m.nominal_voltage_v / stall_current_a;

@@ -13,8 +13,8 @@
 //! `(x, y, 0)`, its contact patch the body's height `z` below it, its centre at the wheel's world
 //! height less `z`.
 
+use crate::WHEELS;
 use nalgebra::Vector3;
-use secv_schemas::vehicle::WHEELS;
 
 use super::params::{GRAVITY_MPS2, Params};
 use super::tire::{MAX_SLIP_RATIO, MAX_TAN_SLIP_ANGLE};

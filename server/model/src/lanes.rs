@@ -11,7 +11,7 @@
 //! a loop runs in vector registers or one value at a time, on any x86-64, so the model's
 //! determinism does not depend on the machine.
 
-use secv_schemas::vehicle::WHEELS;
+use crate::WHEELS;
 
 /// One value per wheel.
 pub type Lanes = [f64; WHEELS];
