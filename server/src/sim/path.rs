@@ -104,34 +104,65 @@ impl Path {
 
     /// Nearest point to `p`, searching segments within `window` of segment `hint`
     /// (everywhere when `hint` is `None`): returns the segment index and the arc length there.
+    ///
+    /// With a hint the search scans the `NEAR` segments either side of it first, and the whole
+    /// window only when the nearest of those lies at their edge (the vehicle has moved on by
+    /// more than they span, or the path bends back toward it). A vehicle moves a few millimetres
+    /// a tick along paths sampled every 2 cm, so the first scan almost always settles it: 9
+    /// segments a tick instead of 81. The answer is the window scan's but where the distance has
+    /// a second, deeper minimum beyond `NEAR` segments while the nearer one is interior: a path
+    /// that bends back within 8 cm of arc, or has a corner. The slalom's entry has one (its sine
+    /// starts at an angle): `NEAR` 3 changed that scenario's output, 4 keeps every shipped
+    /// scenario's the same bits as the full scan (the golden digests). Ties go to the lower
+    /// index.
     pub fn nearest(&self, p: [f64; 2], hint: Option<usize>, window: usize) -> (usize, f64) {
+        const NEAR: usize = 4;
         let segs = self.points.len() - 1;
-        let (lo, hi) = match hint {
-            None => (0, segs),
-            Some(h) => (h.saturating_sub(window), (h + window + 1).min(segs)),
+        let Some(h) = hint else {
+            return self.scan(p, 0, segs, None);
         };
-        // Squared distances: the nearest point is the same, without a square root per segment.
+        let near = NEAR.min(window);
+        let within = |w: usize| {
+            let (lo, hi) = (h.saturating_sub(w), (h + w + 1).min(segs));
+            self.scan(p, lo, hi, self.closed.then_some((h, w)))
+        };
+        let (seg, s) = within(near);
+        // How far the nearest lies from the hint, around the seam of a closed path; on an open
+        // one a range cut short by the path's end never reaches `near` on that side.
+        let apart = seg.abs_diff(h);
+        let apart = if self.closed {
+            apart.min(segs - apart)
+        } else {
+            apart
+        };
+        if apart < near {
+            return (seg, s);
+        }
+        within(window)
+    }
+
+    /// The nearest of segments `lo..hi` (and, for a closed path's window `(hint, window)`, of
+    /// those across its seam), first of equals.
+    fn scan(
+        &self,
+        p: [f64; 2],
+        lo: usize,
+        hi: usize,
+        seam: Option<(usize, usize)>,
+    ) -> (usize, f64) {
+        let segs = self.points.len() - 1;
         let mut best = (f64::INFINITY, 0usize, 0.0);
         let mut visit = |i: usize| {
-            let (a, b) = (self.points[i], self.points[i + 1]);
-            let d = [b[0] - a[0], b[1] - a[1]];
-            let t =
-                (((p[0] - a[0]) * d[0] + (p[1] - a[1]) * d[1]) * self.inv_len2[i]).clamp(0.0, 1.0);
-            let (dx, dy) = (p[0] - (a[0] + t * d[0]), p[1] - (a[1] + t * d[1]));
-            let dd = dx * dx + dy * dy;
+            let (dd, s) = self.to_segment(p, i);
             if dd < best.0 {
-                best = (
-                    dd,
-                    i,
-                    self.arc_m[i] + t * (self.arc_m[i + 1] - self.arc_m[i]),
-                );
+                best = (dd, i, s);
             }
         };
         for i in lo..hi {
             visit(i);
         }
         // A closed path's window wraps around its seam.
-        if let (true, Some(h)) = (self.closed, hint) {
+        if let Some((h, window)) = seam {
             if h < window {
                 for i in segs.saturating_sub(window - h)..segs {
                     visit(i);
@@ -144,6 +175,19 @@ impl Path {
             }
         }
         (best.1, best.2)
+    }
+
+    /// Squared distance from `p` to segment `i`, and the arc length of the nearest point on it.
+    #[inline(always)]
+    fn to_segment(&self, p: [f64; 2], i: usize) -> (f64, f64) {
+        let (a, b) = (self.points[i], self.points[i + 1]);
+        let d = [b[0] - a[0], b[1] - a[1]];
+        let t = (((p[0] - a[0]) * d[0] + (p[1] - a[1]) * d[1]) * self.inv_len2[i]).clamp(0.0, 1.0);
+        let (dx, dy) = (p[0] - (a[0] + t * d[0]), p[1] - (a[1] + t * d[1]));
+        (
+            dx * dx + dy * dy,
+            self.arc_m[i] + t * (self.arc_m[i + 1] - self.arc_m[i]),
+        )
     }
 
     /// The point at arc length `s_m` (wrapped on a closed path, held at the ends of an open one).
