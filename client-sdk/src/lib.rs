@@ -354,11 +354,14 @@ impl Vehicle {
         self.ack(Service::Reset, None, Duration::from_secs(10))
     }
 
-    /// Loads a scenario file (a path on the daemon's machine).
-    pub fn load_scenario(&self, path: &str) -> Result<u64> {
+    /// Loads a scenario of the daemon's scenario root by name (`"dlc-2kmh"` or
+    /// `"dlc-2kmh.toml"`; the daemon's `--scenario-root`, by default the folder of its
+    /// `--scenario`); returns the tick after the swap. The daemon reads nothing outside its root
+    /// and says only that a request was refused, not why: that is in its log.
+    pub fn load_scenario(&self, name: &str) -> Result<u64> {
         let req = ScenarioRequest {
             schema: SCHEMA_VERSION,
-            path: path.to_string(),
+            path: name.to_string(),
         };
         self.ack(
             Service::Scenario,

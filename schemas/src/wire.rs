@@ -437,7 +437,8 @@ pub struct StepRequest {
 pub struct ScenarioRequest {
     /// Schema version.
     pub schema: u16,
-    /// Scenario file path.
+    /// Name of a scenario in the daemon's scenario root (one plain path component, `.toml`
+    /// optional); never a path.
     pub path: String,
 }
 

@@ -62,6 +62,10 @@ struct ServeArgs {
     /// Scenario file.
     #[arg(long, default_value = DEFAULT_SCENARIO)]
     scenario: PathBuf,
+    /// The folder whose scenarios `srv/scenario` may load, by name (default: the folder of
+    /// --scenario). Peers name a scenario in it; they never give a path.
+    #[arg(long)]
+    scenario_root: Option<PathBuf>,
     /// Vehicle id: the `<id>` of `secv/<id>/...`.
     #[arg(long, default_value = "secv")]
     vehicle_id: String,
@@ -160,6 +164,7 @@ fn main() -> ExitCode {
         Some(Command::Serve(a)) => serve(a),
         None => serve(ServeArgs {
             scenario: PathBuf::from(DEFAULT_SCENARIO),
+            scenario_root: None,
             vehicle_id: "secv".into(),
             rate_hz: 1000.0,
             clock: ClockArg::Realtime,
@@ -185,6 +190,7 @@ fn main() -> ExitCode {
 
 fn serve(a: ServeArgs) -> anyhow::Result<ExitCode> {
     let cfg = ServeConfig {
+        scenario_root: a.scenario_root,
         scenario: a.scenario,
         vehicle_id: a.vehicle_id,
         rate_hz: a.rate_hz,

@@ -251,6 +251,11 @@ fn bad_messages_are_rejected_counted_and_never_applied() {
     let sends: Vec<(String, Vec<u8>)> = vec![
         (id.cmd_driver(), b"\xff\xfe garbage \x00\x01".to_vec()),
         (id.cmd_wheels(), vec![0xde, 0xad, 0xbe, 0xef]),
+        // Larger than any command: refused before it is decoded.
+        (
+            id.cmd_wheels(),
+            vec![0u8; secv_server::serve::front::MAX_COMMAND_BYTES + 1],
+        ),
         (id.cmd_driver(), driver_v99),
         (id.cmd_wheels(), wheels(current(1.0), SCHEMA_VERSION + 1)),
         (id.cmd_wheels(), wheels(current(f64::NAN), SCHEMA_VERSION)),
@@ -271,7 +276,7 @@ fn bad_messages_are_rejected_counted_and_never_applied() {
         std::thread::sleep(Duration::from_millis(20));
     }
     let expected = [
-        (RejectReason::Decode, 2),
+        (RejectReason::Decode, 3),
         (RejectReason::Version, 2),
         (RejectReason::NonFinite, 1),
         (RejectReason::CurrentRange, 1),
@@ -486,24 +491,107 @@ fn the_services_answer_and_bad_requests_are_refused() {
         params.vehicle_toml.contains("[steering]"),
         "params reply holds no vehicle file"
     );
-    // Lockstep advances exactly as told.
+    // Lockstep advances exactly as told, within the budget one request may ask for.
     assert_eq!(v.step(250).unwrap(), 250);
     assert_eq!(v.step(1).unwrap(), 251);
+    assert!(
+        v.step(secv_server::serve::front::MAX_STEP_TICKS + 1)
+            .is_err()
+    );
     assert_eq!(v.info().unwrap().tick, 251);
     // Reset goes back to tick 0; a scenario loads; a broken one is refused and changes nothing.
     assert_eq!(v.reset().unwrap(), 0);
-    let circle = scenarios_dir().join("circle-3m-1kmh.toml");
-    assert_eq!(v.load_scenario(circle.to_str().unwrap()).unwrap(), 0);
+    assert_eq!(v.load_scenario("circle-3m-1kmh").unwrap(), 0);
     assert!(v.info().unwrap().scenario.ends_with("circle-3m-1kmh.toml"));
-    let err = v
-        .load_scenario("/nonexistent/nothing.toml")
-        .unwrap_err()
-        .to_string();
+    // A name that is no scenario is refused with one generic line, which does not even say
+    // whether such a file exists.
+    let err = v.load_scenario("nothing").unwrap_err().to_string();
     assert!(
-        err.contains("nothing.toml"),
-        "refusal does not name the file: {err}"
+        err.contains(secv_server::serve::front::SCENARIO_REFUSED) && !err.contains("nothing"),
+        "refusal: {err}"
     );
     assert!(v.info().unwrap().scenario.ends_with("circle-3m-1kmh.toml"));
     assert_eq!(v.step(10).unwrap(), 10);
+    d.stop().unwrap();
+}
+
+/// Resident memory of this process (the daemon runs in a thread of it), kB.
+fn rss_kb() -> u64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmRSS:"))
+                .and_then(|l| l.split_whitespace().nth(1).map(str::to_string))
+        })
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0)
+}
+
+/// `srv/scenario` loads scenarios of the scenario root by name and nothing else: device files,
+/// a FIFO, files outside the root by absolute path, by `..` or by a symbolic link, a file too
+/// large, and a scenario in the root whose vehicle file lies outside it are each refused with
+/// the same generic line, without reading them (memory stays flat), and the daemon keeps
+/// answering. How long each refusal took is printed; `ops/bench.sh` is where time is measured.
+#[test]
+fn srv_scenario_reads_nothing_outside_its_root() {
+    let root = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("scenario-root");
+    let _ = std::fs::remove_dir_all(&root);
+    std::fs::create_dir_all(root.join("vehicles")).unwrap();
+    let shipped = scenarios_dir();
+    for f in ["straight-2kmh.toml", "circle-3m-1kmh.toml"] {
+        std::fs::copy(shipped.join(f), root.join(f)).unwrap();
+    }
+    std::fs::copy(
+        shipped.join("vehicles/secv.toml"),
+        root.join("vehicles/secv.toml"),
+    )
+    .unwrap();
+    let made = std::process::Command::new("mkfifo")
+        .arg(root.join("fifo.toml"))
+        .status()
+        .unwrap();
+    assert!(made.success(), "mkfifo failed");
+    std::os::unix::fs::symlink("/etc/passwd", root.join("passwd.toml")).unwrap();
+    std::os::unix::fs::symlink("/dev/zero", root.join("zero.toml")).unwrap();
+    std::fs::write(root.join("big.toml"), vec![b'#'; 1 << 20]).unwrap();
+    std::fs::write(
+        root.join("vehicle-out.toml"),
+        std::fs::read_to_string(shipped.join("straight-2kmh.toml"))
+            .unwrap()
+            .replace("vehicles/secv.toml", "/dev/zero"),
+    )
+    .unwrap();
+    let mut cfg = ServeConfig::defaults(root.join("straight-2kmh.toml"));
+    cfg.clock = ClockMode::Lockstep;
+    cfg.duration_s = Some(60.0);
+    cfg.rt = RtMode::Off;
+    let d = Daemon::start(cfg, 17493);
+    let v = connect("ops", &d, false);
+    let before = rss_kb();
+    for name in [
+        "/dev/zero",
+        "/etc/shadow",
+        "../../etc/passwd",
+        "fifo",
+        "passwd",
+        "zero",
+        "big",
+        "vehicle-out",
+        "vehicles/secv",
+    ] {
+        let t = Instant::now();
+        let err = v.load_scenario(name).unwrap_err().to_string();
+        eprintln!("{name}: refused in {:?}", t.elapsed());
+        assert!(
+            err.contains(secv_server::serve::front::SCENARIO_REFUSED),
+            "{name}: {err}"
+        );
+        assert!(v.info().unwrap().scenario.ends_with("straight-2kmh.toml"));
+    }
+    let grew = rss_kb().saturating_sub(before);
+    assert!(grew < 10 * 1024, "resident memory grew {grew} kB");
+    // A scenario of the root still loads by name.
+    assert_eq!(v.load_scenario("circle-3m-1kmh").unwrap(), 0);
     d.stop().unwrap();
 }

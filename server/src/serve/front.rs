@@ -32,9 +32,27 @@ use zenoh::qos::{CongestionControl, Priority};
 use zenoh::sample::SampleKind;
 
 use super::check::{self, Limits};
+use super::confine;
 use super::tick::{Inbound, Queues, Shared, TickEvent};
 use crate::record::Extra;
 use crate::sim::arbiter::MAX_CONTROLLERS;
+use secv_schemas::vehicle::TireKind;
+
+/// Queries waiting for the service thread; more are dropped (and counted in `diag`) until it
+/// catches up, so a peer that floods the queryables costs a bounded amount of memory.
+pub const SERVICE_QUEUE: usize = 16;
+
+/// Largest payload of a command, bytes (a wheel command with a 64-byte name is about 250).
+pub const MAX_COMMAND_BYTES: usize = 1024;
+
+/// Largest payload of a query, bytes (the largest request, `srv/scenario`'s, is a name).
+pub const MAX_QUERY_BYTES: usize = 512;
+
+/// Most ticks one `srv/step` may ask for (a minute at 1 kHz).
+pub const MAX_STEP_TICKS: u32 = 60_000;
+
+/// Longest the service thread waits for a `srv/step` to be reached before it answers.
+const STEP_WAIT: Duration = Duration::from_secs(10);
 
 /// Boxes a Zenoh error into anyhow.
 pub fn zerr(e: zenoh::Error) -> anyhow::Error {
@@ -124,6 +142,10 @@ impl Front {
 
     /// Checks a command payload and hands it to the tick, or counts its rejection.
     pub fn on_command(&self, bytes: &[u8], driver: bool) {
+        if bytes.len() > MAX_COMMAND_BYTES {
+            self.reject(RejectReason::Decode);
+            return;
+        }
         let lim = *self.limits.lock().unwrap_or_else(|p| p.into_inner());
         let checked = if driver {
             check::driver(bytes, &lim)
@@ -346,6 +368,8 @@ pub struct Services {
     pub clock: ClockMode,
     /// Scenario in force.
     pub scenario: Mutex<std::path::PathBuf>,
+    /// The folder `srv/scenario` resolves names in.
+    pub root: std::path::PathBuf,
     /// Builds a simulation of a scenario (with the daemon's step configuration and watchdog).
     pub build: BuildSim,
     /// The `srv/params` reply of the scenario in force.
@@ -364,6 +388,15 @@ pub fn service_loop(
         let Ok((service, query)) = rx.recv_timeout(Duration::from_millis(50)) else {
             continue;
         };
+        let size = query.payload().map_or(0, |p| p.len());
+        if size > MAX_QUERY_BYTES {
+            tracing::warn!(%service, size, "query payload too large; refused");
+            let reply = wire::encode(&refused(front, "request too large".into()));
+            if let Err(e) = query.reply(query.key_expr().clone(), reply).wait() {
+                tracing::warn!("reply to {service} failed: {e}");
+            }
+            continue;
+        }
         let payload = query
             .payload()
             .map(|p| p.to_bytes().into_owned())
@@ -395,7 +428,13 @@ pub fn service_loop(
                 wire::encode(&swap(front, services, &path))
             }
             Service::Scenario => match wire::decode::<ScenarioRequest>(&payload) {
-                Ok(r) => wire::encode(&swap(front, services, std::path::Path::new(&r.path))),
+                Ok(r) => match confined(&services.root, &r.path) {
+                    Ok(path) => wire::encode(&swap(front, services, &path)),
+                    Err(why) => {
+                        tracing::warn!(name = %r.path.escape_debug(), %why, "srv/scenario refused");
+                        wire::encode(&refused(front, SCENARIO_REFUSED.into()))
+                    }
+                },
                 Err(e) => wire::encode(&refused(front, format!("bad scenario request: {e}"))),
             },
         };
@@ -403,6 +442,38 @@ pub fn service_loop(
             tracing::warn!("reply to {service} failed: {e}");
         }
     }
+}
+
+/// All a peer learns of a refused `srv/scenario`: whether a file exists, and what it holds,
+/// stay in the daemon's log.
+pub const SCENARIO_REFUSED: &str = "scenario refused (see the daemon's log)";
+
+/// The scenario a peer names, if it lies inside the root with its vehicle file: a regular file
+/// each, small enough, parsed (see `confine`).
+fn confined(root: &std::path::Path, name: &str) -> Result<std::path::PathBuf, confine::Refusal> {
+    let path = confine::scenario_path(root, name)?;
+    let text = confine::read_capped(&path)?;
+    let scenario = secv_schemas::scenario::ScenarioFile::parse(&path, &text)
+        .map_err(|e| confine::Refusal(format!("{e}")))?;
+    let vehicle = confine::inside(root, &scenario.vehicle_path())?;
+    let vtext = confine::read_capped(&vehicle)?;
+    let v = secv_schemas::vehicle::VehicleFile::parse(&vehicle, &vtext)
+        .map_err(|e| confine::Refusal(format!("{e}")))?;
+    if let Some(t) = v
+        .tire
+        .table
+        .as_ref()
+        .filter(|_| v.tire.kind == TireKind::Table)
+    {
+        for csv in [Some(&t.fx_csv), Some(&t.fy_csv), t.mz_csv.as_ref()]
+            .into_iter()
+            .flatten()
+        {
+            let real = confine::inside(root, &v.resolve(csv))?;
+            confine::read_capped(&real)?;
+        }
+    }
+    Ok(path)
 }
 
 fn refused(front: &Front, error: String) -> AckReply {
@@ -421,11 +492,14 @@ fn step(front: &Front, services: &Services, payload: &[u8]) -> AckReply {
         Ok(r) => r,
         Err(e) => return refused(front, format!("bad step request: {e}")),
     };
+    if req.ticks > MAX_STEP_TICKS {
+        return refused(front, format!("at most {MAX_STEP_TICKS} ticks a step"));
+    }
     let target = front.shared.tick.load(Ordering::Relaxed) + u64::from(req.ticks);
     if !front.push(Inbound::Step(req.ticks)) {
         return refused(front, "inbox full".into());
     }
-    let deadline = Instant::now() + Duration::from_secs(30);
+    let deadline = Instant::now() + STEP_WAIT;
     while front.shared.tick.load(Ordering::Relaxed) < target {
         if Instant::now() > deadline || front.shared.finished.load(Ordering::SeqCst) {
             return refused(front, "step did not complete".into());
@@ -479,7 +553,8 @@ fn swap(front: &Front, services: &Services, path: &std::path::Path) -> AckReply 
 pub fn declare_services(
     session: &zenoh::Session,
     id: &VehicleId,
-    tx: &mpsc::Sender<(Service, zenoh::query::Query)>,
+    tx: &mpsc::SyncSender<(Service, zenoh::query::Query)>,
+    shared: &Arc<Shared>,
 ) -> anyhow::Result<Vec<zenoh::query::Queryable<()>>> {
     let mut out = Vec::new();
     for s in [
@@ -489,11 +564,15 @@ pub fn declare_services(
         Service::Scenario,
         Service::Step,
     ] {
-        let tx = tx.clone();
+        let (tx, shared) = (tx.clone(), shared.clone());
         let q = session
             .declare_queryable(id.srv(s))
             .callback(move |query| {
-                let _ = tx.send((s, query));
+                // Never wait here (this is Zenoh's thread): a full queue drops the query, which
+                // the peer sees as no reply.
+                if tx.try_send((s, query)).is_err() {
+                    shared.srv_dropped.fetch_add(1, Ordering::Relaxed);
+                }
             })
             .wait()
             .map_err(zerr)?;

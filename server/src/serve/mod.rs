@@ -15,6 +15,7 @@
 
 pub mod check;
 pub mod clock;
+pub mod confine;
 pub mod front;
 pub mod rt;
 pub mod tick;
@@ -44,6 +45,8 @@ use tick::{Queues, Shared, TickCore};
 pub struct ServeConfig {
     /// Scenario file.
     pub scenario: PathBuf,
+    /// The folder `srv/scenario` resolves names in (`None`: the folder of `scenario`).
+    pub scenario_root: Option<PathBuf>,
     /// Vehicle id of the key space.
     pub vehicle_id: String,
     /// Tick rate, Hz.
@@ -71,6 +74,7 @@ impl ServeConfig {
     pub fn defaults(scenario: PathBuf) -> Self {
         ServeConfig {
             scenario,
+            scenario_root: None,
             vehicle_id: "secv".into(),
             rate_hz: 1000.0,
             clock: ClockMode::Realtime,
@@ -82,6 +86,16 @@ impl ServeConfig {
             watchdog_ms: 100.0,
             spin_us: 0,
         }
+    }
+
+    /// The folder `srv/scenario` resolves names in.
+    pub fn scenario_root(&self) -> PathBuf {
+        self.scenario_root.clone().unwrap_or_else(|| {
+            self.scenario
+                .parent()
+                .filter(|p| !p.as_os_str().is_empty())
+                .map_or_else(|| PathBuf::from("."), Path::to_path_buf)
+        })
     }
 
     fn step_config(&self) -> StepConfig {
@@ -241,8 +255,8 @@ pub fn serve_until(
         events: events_tx.clone(),
         tick_thread: Mutex::new(None),
     });
-    let (srv_tx, srv_rx) = mpsc::channel();
-    let queryables = front::declare_services(&session, &id, &srv_tx)?;
+    let (srv_tx, srv_rx) = mpsc::sync_channel(front::SERVICE_QUEUE);
+    let queryables = front::declare_services(&session, &id, &srv_tx, &shared)?;
     let (subscribers, alive_sub) = front::declare_inputs(&session, &front)?;
     let token = session
         .liveliness()
@@ -352,6 +366,7 @@ pub fn serve_until(
             rate_hz: cfg.rate_hz,
             clock: cfg.clock,
             scenario: Mutex::new(scenario),
+            root: cfg.scenario_root(),
             build: Box::new(move |p: &Path| build_sim(p, step_config, watchdog_s)),
             params: Mutex::new(params_reply),
             recorder: extra_tx,

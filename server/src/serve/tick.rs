@@ -91,6 +91,8 @@ pub struct Shared {
     pub skipped: AtomicU64,
     /// States the publisher ring had no room for.
     pub state_dropped: AtomicU64,
+    /// Queries the service queue had no room for.
+    pub srv_dropped: AtomicU64,
     /// States the recorder ring had no room for.
     pub record_dropped: AtomicU64,
     /// Events the event ring had no room for.
@@ -127,6 +129,7 @@ impl Shared {
             overruns: AtomicU64::new(0),
             skipped: AtomicU64::new(0),
             state_dropped: AtomicU64::new(0),
+            srv_dropped: AtomicU64::new(0),
             record_dropped: AtomicU64::new(0),
             event_dropped: AtomicU64::new(0),
             rejected: Default::default(),
@@ -285,10 +288,12 @@ impl TickCore {
         }
     }
 
-    /// Whether lockstep allows the next tick: a step budget, or every lockstep controller
-    /// (at least one) has answered a state recent enough for its period.
+    /// Whether lockstep allows the next tick: every lockstep controller (when there is one) has
+    /// answered a state recent enough for its period; with none, a `srv/step` budget. A budget
+    /// never overrides a member: it would run the daemon past states the member has not seen.
     pub fn lockstep_ready(&self) -> bool {
-        if self.step_budget > 0 {
+        let any_member = self.lockstep_member.iter().any(|&m| m);
+        if self.step_budget > 0 && !any_member {
             return true;
         }
         let now = self.sim.tick();
