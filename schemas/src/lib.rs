@@ -26,4 +26,4 @@ pub mod wire;
 pub use error::{LoadError, Problem};
 
 /// Version of the file formats and wire messages; bumped on any incompatible change.
-pub const SCHEMA_VERSION: u16 = 1;
+pub const SCHEMA_VERSION: u16 = 2;

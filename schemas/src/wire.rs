@@ -235,13 +235,18 @@ pub enum RejectReason {
     SteerRange,
     /// A speed or throttle out of range.
     SpeedRange,
-    /// A controller name that cannot be used.
+    /// A controller name that cannot be used: without a live liveliness token, or with no free
+    /// slot.
     Name,
+    /// A driver command while another controller owns the driver.
+    Owner,
+    /// An `answers_tick` the daemon has not published yet, or one too old to answer.
+    Tick,
 }
 
 impl RejectReason {
     /// Every reason, in the order of [`DiagMsg::rejected`].
-    pub const ALL: [RejectReason; 8] = [
+    pub const ALL: [RejectReason; 10] = [
         RejectReason::Decode,
         RejectReason::Version,
         RejectReason::NonFinite,
@@ -250,6 +255,8 @@ impl RejectReason {
         RejectReason::SteerRange,
         RejectReason::SpeedRange,
         RejectReason::Name,
+        RejectReason::Owner,
+        RejectReason::Tick,
     ];
 
     /// Index into [`RejectReason::ALL`].
@@ -285,7 +292,7 @@ pub struct DiagMsg {
     /// Ticks that started more than one period late.
     pub overruns: u64,
     /// Rejected messages by reason, in the order of [`RejectReason::ALL`].
-    pub rejected: [u64; 8],
+    pub rejected: [u64; RejectReason::ALL.len()],
     /// Watchdog state.
     pub watchdog: Watchdog,
     /// Real-time status.

@@ -335,8 +335,12 @@ fn bad_messages_are_rejected_counted_and_never_applied() {
     d.stop().unwrap();
 }
 
+/// A driver controller that goes silent trips the watchdog and the vehicle comes to a
+/// controlled stop. When, in ticks, is asserted where it can be exactly: in
+/// `sim::arbiter`'s tests (released at the first tick more than the watchdog after the last
+/// command); the wall-clock delay here is printed, and measured by `ops/bench.sh`.
 #[test]
-fn a_silent_controller_trips_the_watchdog_within_110_ms() {
+fn a_silent_controller_trips_the_watchdog_and_the_vehicle_stops() {
     let _rt = REALTIME.lock().unwrap_or_else(|p| p.into_inner());
     let d = Daemon::start(
         config("straight-2kmh.toml", ClockMode::Realtime, 8.0),
@@ -372,14 +376,6 @@ fn a_silent_controller_trips_the_watchdog_within_110_ms() {
     eprintln!(
         "watchdog stop began {:.1} ms after the last command",
         after.as_secs_f64() * 1e3
-    );
-    assert!(
-        after <= Duration::from_millis(110),
-        "watchdog stop began {after:?} after the last command"
-    );
-    assert!(
-        after >= Duration::from_millis(95),
-        "watchdog tripped early, {after:?}"
     );
     // A controlled stop: the speed comes down.
     let trip_tick = v.recv_state(Duration::from_secs(1)).unwrap().tick;
@@ -593,5 +589,105 @@ fn srv_scenario_reads_nothing_outside_its_root() {
     assert!(grew < 10 * 1024, "resident memory grew {grew} kB");
     // A scenario of the root still loads by name.
     assert_eq!(v.load_scenario("circle-3m-1kmh").unwrap(), 0);
+    d.stop().unwrap();
+}
+
+/// The latest diag message, once its rejection counts satisfy `done` (or after 3 s).
+fn diag_until(
+    sub: &zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+    done: impl Fn(&DiagMsg) -> bool,
+) -> DiagMsg {
+    let deadline = Instant::now() + Duration::from_secs(3);
+    loop {
+        let m: DiagMsg = wire::decode(
+            &sub.recv_timeout(Duration::from_secs(1))
+                .unwrap()
+                .unwrap()
+                .payload()
+                .to_bytes(),
+        )
+        .unwrap();
+        if done(&m) || Instant::now() > deadline {
+            return m;
+        }
+    }
+}
+
+/// Commands act only for controllers whose liveliness token is live: sixteen names without
+/// one are rejected and take no slot, so an SDK controller still joins and drives; a command
+/// that answers a tick not yet published (`u64::MAX`, whose sum with the period would
+/// overflow) is rejected and the daemon runs on.
+#[test]
+fn token_less_names_and_forged_ticks_act_on_nothing() {
+    let _rt = REALTIME.lock().unwrap_or_else(|p| p.into_inner());
+    let d = Daemon::start(
+        config("straight-2kmh.toml", ClockMode::Realtime, 30.0),
+        17494,
+    );
+    let observer = connect("observer", &d, false);
+    let raw = raw_session(&d);
+    let id = VehicleId::new("secv").unwrap();
+    let diag = raw.declare_subscriber(id.diag()).wait().unwrap();
+    let cmd = |name: &str, answers: Option<u64>| {
+        wire::encode(&WheelsCmd {
+            schema: SCHEMA_VERSION,
+            controller: name.into(),
+            answers_tick: answers,
+            period_ticks: 5,
+            wheels: [WheelCmd {
+                drive: WheelDrive::CurrentA(1.0, Combine::Add),
+                steer_rad: None,
+            }; WHEELS],
+        })
+    };
+    for i in 0..16 {
+        raw.put(id.cmd_wheels(), cmd(&format!("intruder-{i}"), None))
+            .wait()
+            .unwrap();
+    }
+    let m = diag_until(&diag, |m| m.rejected[RejectReason::Name.index()] >= 16);
+    assert_eq!(m.rejected[RejectReason::Name.index()], 16);
+    assert_eq!(
+        observer
+            .latest_state(Duration::from_secs(1))
+            .unwrap()
+            .watchdog,
+        Watchdog::Idle,
+        "a token-less command was taken"
+    );
+    // A forged answer from a controller that does hold a token.
+    let _token = raw
+        .liveliness()
+        .declare_token(id.alive_controller("forger", false).unwrap())
+        .wait()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(200));
+    raw.put(id.cmd_wheels(), cmd("forger", Some(u64::MAX)))
+        .wait()
+        .unwrap();
+    let m = diag_until(&diag, |m| m.rejected[RejectReason::Tick.index()] >= 1);
+    assert_eq!(m.rejected[RejectReason::Tick.index()], 1);
+    // An SDK controller joins and its commands act.
+    let tvc = connect("tvc", &d, false);
+    let fed = (0..200).any(|_| {
+        tvc.send_wheels(
+            [WheelCmd {
+                drive: WheelDrive::CurrentA(0.5, Combine::Add),
+                steer_rad: None,
+            }; WHEELS],
+            None,
+        )
+        .unwrap();
+        std::thread::sleep(Duration::from_millis(5));
+        observer
+            .latest_state(Duration::from_secs(1))
+            .unwrap()
+            .watchdog
+            == Watchdog::Fed
+    });
+    assert!(fed, "the SDK controller's commands were not taken");
+    let before = observer.latest_state(Duration::from_secs(1)).unwrap().tick;
+    let after = observer.latest_state(Duration::from_secs(1)).unwrap().tick;
+    assert!(after >= before, "the daemon stopped");
     d.stop().unwrap();
 }

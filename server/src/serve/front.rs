@@ -48,6 +48,10 @@ pub const MAX_COMMAND_BYTES: usize = 1024;
 /// Largest payload of a query, bytes (the largest request, `srv/scenario`'s, is a name).
 pub const MAX_QUERY_BYTES: usize = 512;
 
+/// Oldest tick a command may answer, in ticks behind the newest published: 5 s at 1 kHz, far
+/// beyond any answer in time and short of a replay from another run.
+pub const MAX_ANSWER_AGE_TICKS: u64 = 5000;
+
 /// Most ticks one `srv/step` may ask for (a minute at 1 kHz).
 pub const MAX_STEP_TICKS: u32 = 60_000;
 
@@ -71,6 +75,14 @@ impl Registry {
         Registry {
             slots: Mutex::new(vec![None; MAX_CONTROLLERS]),
         }
+    }
+
+    /// The slot of a name that holds one (its liveliness token is live).
+    pub fn find(&self, name: &str) -> Option<u8> {
+        let s = self.slots.lock().unwrap_or_else(|p| p.into_inner());
+        s.iter()
+            .position(|n| n.as_deref() == Some(name))
+            .map(|i| i as u8)
     }
 
     /// The slot of a name, given one if it has none. `None` when all are taken.
@@ -153,9 +165,16 @@ impl Front {
             check::wheels(bytes, &lim)
         };
         match checked {
-            Ok(c) => match self.registry.slot(&c.controller) {
+            // Only a controller whose liveliness token is live holds a slot: a name without one
+            // acts on nothing and takes nothing.
+            Ok(c) => match self.registry.find(&c.controller) {
                 Some(slot) => {
                     if let Some(k) = c.answers {
+                        let now = self.shared.tick.load(Ordering::Relaxed);
+                        if k > now || now - k > MAX_ANSWER_AGE_TICKS {
+                            self.reject(RejectReason::Tick);
+                            return;
+                        }
                         self.shared.record_answer(k);
                     }
                     self.push(Inbound::Command {
@@ -287,7 +306,7 @@ pub fn diag_loop(
             let _ = tx.send(Extra::Event(msg));
         }
     };
-    let mut reported = [false; 8];
+    let mut reported = [false; RejectReason::ALL.len()];
     let mut next_diag = Instant::now();
     loop {
         let done = shared.finished.load(Ordering::SeqCst);
@@ -312,7 +331,7 @@ pub fn diag_loop(
         while let Ok(kind) = events_rx.try_recv() {
             send_event(shared.tick.load(Ordering::Relaxed), kind);
         }
-        let rejected: [u64; 8] =
+        let rejected: [u64; RejectReason::ALL.len()] =
             std::array::from_fn(|i| shared.rejected[i].load(Ordering::Relaxed));
         for (i, r) in RejectReason::ALL.iter().enumerate() {
             if rejected[i] > 0 && !reported[i] {

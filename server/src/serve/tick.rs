@@ -10,11 +10,11 @@ use std::sync::atomic::{AtomicBool, AtomicU8, AtomicU64, Ordering};
 use std::thread::Thread;
 
 use crossbeam_queue::ArrayQueue;
-use secv_schemas::wire::{StateMsg, Watchdog};
+use secv_schemas::wire::{RejectReason, StateMsg, Watchdog};
 
 use super::clock::{self, Histogram};
 use crate::record::Recorded;
-use crate::sim::arbiter::{External, MAX_CONTROLLERS, WatchdogChange};
+use crate::sim::arbiter::{Accepted, External, MAX_CONTROLLERS, WatchdogChange};
 use crate::sim::{MAX_STRIKES_PER_TICK, Sim};
 
 /// What other threads hand the tick. Commands travel inline, not boxed: a box would be freed
@@ -98,7 +98,7 @@ pub struct Shared {
     /// Events the event ring had no room for.
     pub event_dropped: AtomicU64,
     /// Rejected messages by reason.
-    pub rejected: [AtomicU64; 8],
+    pub rejected: [AtomicU64; RejectReason::ALL.len()],
     /// Inbound messages the inbox had no room for.
     pub inbox_dropped: AtomicU64,
     /// Watchdog state (0 idle, 1 fed, 2 tripped).
@@ -245,14 +245,25 @@ impl TickCore {
                     cmd,
                 } => {
                     let slot = slot as usize;
-                    if let Some(change) = self.sim.accept(slot, &cmd) {
-                        self.event(TickEvent::Watchdog {
-                            tick: self.sim.tick(),
-                            change,
-                        });
+                    match self.sim.accept(slot, &cmd) {
+                        Accepted::Yes(change) => {
+                            if let Some(change) = change {
+                                self.event(TickEvent::Watchdog {
+                                    tick: self.sim.tick(),
+                                    change,
+                                });
+                            }
+                        }
+                        Accepted::DriverOwned => {
+                            self.shared.rejected[RejectReason::Owner.index()]
+                                .fetch_add(1, Ordering::Relaxed);
+                            continue;
+                        }
                     }
+                    // The front checked that `k` is a tick already published; no sum of peer
+                    // values can overflow.
                     if let (Some(k), Some(a)) = (answers, self.answered.get_mut(slot)) {
-                        let until = k + u64::from(period_ticks.max(1));
+                        let until = k.saturating_add(u64::from(period_ticks.max(1)));
                         *a = Some(a.map_or(until, |old| old.max(until)));
                     }
                 }
@@ -266,7 +277,12 @@ impl TickCore {
                     if slot < MAX_CONTROLLERS {
                         self.lockstep_member[slot] = false;
                         self.answered[slot] = None;
-                        self.sim.release(slot);
+                        if let Some(change) = self.sim.release(slot) {
+                            self.event(TickEvent::Watchdog {
+                                tick: self.sim.tick(),
+                                change,
+                            });
+                        }
                     }
                 }
                 Inbound::Step(n) => self.step_budget += u64::from(n),

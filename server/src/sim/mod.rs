@@ -225,13 +225,14 @@ impl Sim {
     }
 
     /// Takes a validated external command from controller `slot`, applied from the next tick on.
-    pub fn accept(&mut self, slot: usize, cmd: &External) -> Option<WatchdogChange> {
+    pub fn accept(&mut self, slot: usize, cmd: &External) -> arbiter::Accepted {
         self.arbiter.accept(self.tick, slot, cmd)
     }
 
-    /// Forgets controller `slot`'s commands (it left).
-    pub fn release(&mut self, slot: usize) {
-        self.arbiter.release(slot);
+    /// Forgets controller `slot`'s commands (its token went); a watchdog change when it had
+    /// commands in force.
+    pub fn release(&mut self, slot: usize) -> Option<WatchdogChange> {
+        self.arbiter.release(slot)
     }
 
     /// The command arbiter and watchdog.
