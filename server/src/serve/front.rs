@@ -222,7 +222,20 @@ pub fn server_config(
     file: Option<&std::path::Path>,
 ) -> anyhow::Result<zenoh::Config> {
     let mut c = match file {
-        Some(f) => zenoh::Config::from_file(f).map_err(|e| anyhow!("{}: {e}", f.display()))?,
+        Some(f) => {
+            let c = zenoh::Config::from_file(f).map_err(|e| anyhow!("{}: {e}", f.display()))?;
+            // A configuration that listens over TLS must not be turned into a plain one by the
+            // default (or a careless) --listen.
+            let configured = c.get_json("listen/endpoints").unwrap_or_default();
+            let secure = |ep: &str| ep.contains("tls/") || ep.contains("quic/");
+            if secure(&configured) && !secure(listen) {
+                return Err(anyhow!(
+                    "{}: listens over TLS ({configured}); --listen {listen} would drop it (give a tls/ endpoint)",
+                    f.display()
+                ));
+            }
+            c
+        }
         None => {
             let mut c = zenoh::Config::default();
             c.insert_json5("scouting/multicast/enabled", "false")
@@ -634,4 +647,26 @@ pub fn declare_inputs(
         .wait()
         .map_err(zerr)?;
     Ok((subs, alive))
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    /// A configuration that listens over TLS keeps doing so: a plain `--listen` is an error,
+    /// a TLS one is taken.
+    #[test]
+    fn listen_never_drops_tls_from_a_config() {
+        let f = std::env::temp_dir().join(format!("secv-tls-{}.json5", std::process::id()));
+        std::fs::write(
+            &f,
+            r#"{ mode: "peer", listen: { endpoints: ["tls/127.0.0.1:7448"] } }"#,
+        )
+        .unwrap();
+        let err = server_config("tcp/127.0.0.1:7447", Some(&f)).unwrap_err();
+        assert!(err.to_string().contains("would drop it"), "{err}");
+        assert!(server_config("tls/127.0.0.1:7449", Some(&f)).is_ok());
+        std::fs::remove_file(&f).unwrap();
+    }
 }

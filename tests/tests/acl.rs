@@ -1,0 +1,179 @@
+//! The shipped access-control configuration over loopback: with `ops/zenoh/daemon-usrpwd.json5`
+//! only authenticated peers act, each within its role. An unauthenticated session's driver
+//! command, `srv/reset`, `srv/scenario` and `alive/lockstep/x` token change nothing (it cannot
+//! complete the handshake); an authenticated observer's driver command and reset are denied by
+//! the access control; an authenticated operator steps the daemon and an authenticated
+//! controller drives it.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use secv_client::Vehicle;
+use secv_schemas::SCHEMA_VERSION;
+use secv_schemas::keys::{Service, VehicleId};
+use secv_schemas::wire::{self, ClockMode, DriverCmd, SpeedCmd, Watchdog, WireSteeringMode};
+use secv_server::serve::ServeConfig;
+use secv_server::serve::rt::RtMode;
+use secv_tests::{Daemon, client, scenarios_dir};
+use zenoh::Wait;
+
+fn ops() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../ops/zenoh")
+}
+
+/// The shipped daemon configuration with a dictionary of test users in `dir`.
+fn daemon_config(dir: &Path) -> PathBuf {
+    let dict = dir.join("credentials.txt");
+    std::fs::write(
+        &dict,
+        "driver:pw-driver\ntvc:pw-tvc\nobserver:pw-observer\noperator:pw-operator\n",
+    )
+    .unwrap();
+    let text = std::fs::read_to_string(ops().join("daemon-usrpwd.json5"))
+        .unwrap()
+        .replace("/etc/secv/credentials.txt", dict.to_str().unwrap());
+    let f = dir.join("daemon.json5");
+    std::fs::write(&f, text).unwrap();
+    f
+}
+
+/// The shipped peer configuration for `user`.
+fn peer_config(dir: &Path, user: &str, password: &str) -> PathBuf {
+    let text = std::fs::read_to_string(ops().join("peer-usrpwd.json5"))
+        .unwrap()
+        .replace("CHANGE-ME-user", user)
+        .replace("CHANGE-ME-password", password);
+    let f = dir.join(format!("{user}.json5"));
+    std::fs::write(&f, text).unwrap();
+    f
+}
+
+fn joined(name: &str, endpoint: &str, zenoh_config: PathBuf) -> Vehicle {
+    let mut c = client(name, endpoint, false);
+    c.zenoh_config = Some(zenoh_config);
+    let v = Vehicle::connect(&c, "secv").unwrap();
+    v.wait_for_server(Duration::from_secs(10)).unwrap();
+    v
+}
+
+/// The first state at or after `tick` (states travel apart from the step's reply).
+fn state_at(v: &Vehicle, tick: u64) -> secv_schemas::wire::StateMsg {
+    loop {
+        let s = v.recv_state(Duration::from_secs(2)).unwrap();
+        if s.tick >= tick {
+            return s;
+        }
+    }
+}
+
+#[test]
+fn only_authenticated_roles_act_under_the_shipped_acl() {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("acl-usrpwd");
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut cfg = ServeConfig::defaults(scenarios_dir().join("straight-2kmh.toml"));
+    cfg.clock = ClockMode::Lockstep;
+    cfg.duration_s = Some(60.0);
+    cfg.rt = RtMode::Off;
+    cfg.zenoh_config = Some(daemon_config(&dir));
+    let d = Daemon::start(cfg, 17495);
+    let operator = joined(
+        "operator",
+        &d.endpoint,
+        peer_config(&dir, "operator", "pw-operator"),
+    );
+    assert_eq!(operator.step(50).unwrap(), 50);
+
+    // An unauthenticated peer: a driver command, a reset, a scenario swap and a lockstep token
+    // that would hold the daemon still if it counted.
+    let id = VehicleId::new("secv").unwrap();
+    let plain = client("intruder", &d.endpoint, false).zenoh().unwrap();
+    let intruder = zenoh::open(plain).wait().unwrap();
+    let _token = intruder
+        .liveliness()
+        .declare_token(id.alive_controller("x", true).unwrap())
+        .wait()
+        .unwrap();
+    intruder
+        .put(
+            id.cmd_driver(),
+            wire::encode(&DriverCmd {
+                schema: SCHEMA_VERSION,
+                controller: "x".into(),
+                answers_tick: None,
+                period_ticks: 1,
+                speed: SpeedCmd::TargetMps(2.0),
+                steering_wheel_rad: 1.0,
+                mode: WireSteeringMode::FrontTwoAxle,
+            }),
+        )
+        .wait()
+        .unwrap();
+    for s in [Service::Reset, Service::Scenario] {
+        let replies = intruder
+            .get(id.srv(s))
+            .timeout(Duration::from_millis(500))
+            .wait()
+            .unwrap();
+        assert!(
+            replies
+                .recv_timeout(Duration::from_secs(2))
+                .ok()
+                .flatten()
+                .is_none(),
+            "the daemon answered an unauthenticated {s}"
+        );
+    }
+    // An authenticated observer, whose role is to watch: its driver command (under a name it
+    // holds a token for) and its reset are denied by the access control.
+    let observer = joined(
+        "observer",
+        &d.endpoint,
+        peer_config(&dir, "observer", "pw-observer"),
+    );
+    observer
+        .send_driver(
+            SpeedCmd::TargetMps(2.0),
+            1.0,
+            WireSteeringMode::FrontTwoAxle,
+            None,
+        )
+        .unwrap();
+    assert!(observer.reset().is_err(), "an observer reset the daemon");
+    std::thread::sleep(Duration::from_millis(300));
+    // Nothing changed: no reset (the tick goes on from 50), no member to wait for (the step
+    // completes), no driver command (the watchdog is idle).
+    assert_eq!(operator.step(50).unwrap(), 100);
+    let s = state_at(&operator, 100);
+    assert_eq!(s.tick, 100);
+    assert_eq!(
+        s.watchdog,
+        Watchdog::Idle,
+        "a command from outside its role acted"
+    );
+
+    // An authenticated controller drives.
+    let driver = joined(
+        "driver",
+        &d.endpoint,
+        peer_config(&dir, "driver", "pw-driver"),
+    );
+    driver
+        .send_driver(
+            SpeedCmd::TargetMps(0.5),
+            0.0,
+            WireSteeringMode::FrontTwoAxle,
+            None,
+        )
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(300));
+    assert_eq!(operator.step(10).unwrap(), 110);
+    let s = state_at(&operator, 110);
+    assert_eq!(
+        s.watchdog,
+        Watchdog::Fed,
+        "the authenticated driver did not act"
+    );
+    drop(intruder);
+    d.stop().unwrap();
+}
