@@ -73,8 +73,13 @@ pub struct Daemon {
 impl Daemon {
     /// Starts `secv-server serve` on `port` with `cfg` adjusted to listen there (its `rt` is
     /// kept: `ServeConfig::defaults` has `auto`, which falls back with a warning).
-    pub fn start(mut cfg: secv_server::serve::ServeConfig, port: u16) -> Daemon {
-        let endpoint = format!("tcp/127.0.0.1:{port}");
+    pub fn start(cfg: secv_server::serve::ServeConfig, port: u16) -> Daemon {
+        Daemon::start_on(cfg, &format!("tcp/127.0.0.1:{port}"))
+    }
+
+    /// Starts `secv-server serve` listening on `endpoint` (a loopback one: `tls/127.0.0.1:P`).
+    pub fn start_on(mut cfg: secv_server::serve::ServeConfig, endpoint: &str) -> Daemon {
+        let endpoint = endpoint.to_string();
         cfg.listen = endpoint.clone();
         let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
         let s = stop.clone();

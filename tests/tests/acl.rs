@@ -1,5 +1,6 @@
-//! The shipped access-control configuration over loopback: with `ops/zenoh/daemon-usrpwd.json5`
-//! only authenticated peers act, each within its role. An unauthenticated session's driver
+//! The shipped access-control configurations over loopback: with `ops/zenoh/daemon-usrpwd.json5`
+//! (user names and passwords) and with `ops/zenoh/daemon-mtls.json5` (mutual TLS, certificates of
+//! `ops/make-test-certs.sh`) only authenticated peers act, each within its role. An unauthenticated session's driver
 //! command, `srv/reset`, `srv/scenario` and `alive/lockstep/x` token change nothing (it cannot
 //! complete the handshake); an authenticated observer's driver command and reset are denied by
 //! the access control; an authenticated operator steps the daemon and an authenticated
@@ -67,21 +68,16 @@ fn state_at(v: &Vehicle, tick: u64) -> secv_schemas::wire::StateMsg {
     }
 }
 
-#[test]
-fn only_authenticated_roles_act_under_the_shipped_acl() {
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("acl-usrpwd");
-    std::fs::create_dir_all(&dir).unwrap();
+/// The roles of the shipped access control, whichever way peers authenticate: `daemon` is the
+/// daemon's configuration, `endpoint` its loopback endpoint, `peer` a role's configuration.
+fn roles_hold(daemon: PathBuf, endpoint: &str, peer: &dyn Fn(&str) -> PathBuf) {
     let mut cfg = ServeConfig::defaults(scenarios_dir().join("straight-2kmh.toml"));
     cfg.clock = ClockMode::Lockstep;
     cfg.duration_s = Some(60.0);
     cfg.rt = RtMode::Off;
-    cfg.zenoh_config = Some(daemon_config(&dir));
-    let d = Daemon::start(cfg, 17495);
-    let operator = joined(
-        "operator",
-        &d.endpoint,
-        peer_config(&dir, "operator", "pw-operator"),
-    );
+    cfg.zenoh_config = Some(daemon);
+    let d = Daemon::start_on(cfg, endpoint);
+    let operator = joined("operator", &d.endpoint, peer("operator"));
     assert_eq!(operator.step(50).unwrap(), 50);
 
     // An unauthenticated peer: a driver command, a reset, a scenario swap and a lockstep token
@@ -126,11 +122,7 @@ fn only_authenticated_roles_act_under_the_shipped_acl() {
     }
     // An authenticated observer, whose role is to watch: its driver command (under a name it
     // holds a token for) and its reset are denied by the access control.
-    let observer = joined(
-        "observer",
-        &d.endpoint,
-        peer_config(&dir, "observer", "pw-observer"),
-    );
+    let observer = joined("observer", &d.endpoint, peer("observer"));
     observer
         .send_driver(
             SpeedCmd::TargetMps(2.0),
@@ -153,11 +145,7 @@ fn only_authenticated_roles_act_under_the_shipped_acl() {
     );
 
     // An authenticated controller drives.
-    let driver = joined(
-        "driver",
-        &d.endpoint,
-        peer_config(&dir, "driver", "pw-driver"),
-    );
+    let driver = joined("driver", &d.endpoint, peer("driver"));
     driver
         .send_driver(
             SpeedCmd::TargetMps(0.5),
@@ -176,4 +164,58 @@ fn only_authenticated_roles_act_under_the_shipped_acl() {
     );
     drop(intruder);
     d.stop().unwrap();
+}
+
+/// User names and passwords (transport/auth/usrpwd), as `ops/zenoh/*-usrpwd.json5` ship.
+#[test]
+fn only_authenticated_roles_act_under_the_shipped_acl() {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("acl-usrpwd");
+    std::fs::create_dir_all(&dir).unwrap();
+    let daemon = daemon_config(&dir);
+    roles_hold(daemon, "tcp/127.0.0.1:17495", &|user| {
+        peer_config(&dir, user, &format!("pw-{user}"))
+    });
+}
+
+/// Mutual TLS with certificates of `ops/make-test-certs.sh`, as `ops/zenoh/*-mtls.json5` ship:
+/// the certificates' common names are the subjects.
+#[test]
+fn only_certified_roles_act_under_the_shipped_mtls_acl() {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("acl-mtls");
+    let _ = std::fs::remove_dir_all(&dir);
+    let made = std::process::Command::new("bash")
+        .arg(ops().join("../make-test-certs.sh"))
+        .args([
+            "-d",
+            dir.to_str().unwrap(),
+            "driver",
+            "tvc",
+            "observer",
+            "operator",
+        ])
+        .status()
+        .unwrap();
+    assert!(made.success(), "make-test-certs.sh failed");
+    let certs = dir.to_str().unwrap().to_string();
+    let daemon = dir.join("daemon.json5");
+    std::fs::write(
+        &daemon,
+        std::fs::read_to_string(ops().join("daemon-mtls.json5"))
+            .unwrap()
+            .replace("/etc/secv/certs", &certs)
+            .replace("tls/127.0.0.1:7447", "tls/127.0.0.1:17496"),
+    )
+    .unwrap();
+    roles_hold(daemon, "tls/127.0.0.1:17496", &|name| {
+        let f = dir.join(format!("{name}.json5"));
+        std::fs::write(
+            &f,
+            std::fs::read_to_string(ops().join("peer-mtls.json5"))
+                .unwrap()
+                .replace("/etc/secv/certs", &certs)
+                .replace("NAME", name),
+        )
+        .unwrap();
+        f
+    });
 }
