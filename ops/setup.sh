@@ -22,6 +22,12 @@ if [ ! -f "$font" ] && [ -z "${SECV_FONT:-}" ]; then
     echo "ops/setup.sh: no $font and no apt-get; set SECV_FONT to a TrueType font for the plots" >&2
   fi
 fi
+# openssl makes the test certificates of the mTLS test (ops/make-test-certs.sh).
+if ! command -v openssl >/dev/null 2>&1 && command -v apt-get >/dev/null 2>&1; then
+  sudo_cmd=""
+  [ "$(id -u)" -ne 0 ] && sudo_cmd="sudo"
+  $sudo_cmd apt-get update -qq && $sudo_cmd apt-get install -y -qq openssl >/dev/null
+fi
 rerun_version=0.36.3
 if ! rerun --version 2>/dev/null | grep -q "rerun-cli $rerun_version "; then
   if command -v python3 >/dev/null 2>&1; then

@@ -304,6 +304,19 @@ pub struct DiagMsg {
     pub roundtrip_p50_ns: u64,
     /// See `roundtrip_p50_ns`.
     pub roundtrip_p99_ns: u64,
+    /// States the recorder could not take (its ring was full, or it had failed).
+    pub record_dropped: u64,
+    /// Commands and service requests the tick's inbox had no room for.
+    pub inbox_dropped: u64,
+    /// Events the tick's event ring had no room for.
+    pub event_dropped: u64,
+    /// Ticks skipped after a stall longer than the catch-up allows.
+    pub skipped: u64,
+    /// Queries the service queue had no room for.
+    pub srv_dropped: u64,
+    /// The recorder failed to write (a full disk): what it had written is finished, nothing
+    /// more is recorded, and the daemon exits non-zero when it stops.
+    pub recorder_failed: bool,
 }
 
 /// What happened.
@@ -344,6 +357,11 @@ pub enum EventKind {
     },
     /// The server was reset to the start of its scenario.
     Reset,
+    /// The recorder could not write (see `DiagMsg::recorder_failed`).
+    RecorderFailed {
+        /// The error.
+        error: String,
+    },
 }
 
 /// `secv/<id>/event`.

@@ -691,3 +691,40 @@ fn token_less_names_and_forged_ticks_act_on_nothing() {
     assert!(after >= before, "the daemon stopped");
     d.stop().unwrap();
 }
+
+/// A recorder that cannot write (`--csv /dev/full`) says so: an event and the `diag` flag, the
+/// states it could not take counted, the daemon serving on, and an error when it stops.
+#[test]
+fn a_recorder_that_cannot_write_raises_its_flag_and_fails_the_daemon() {
+    let mut cfg = config("straight-2kmh.toml", ClockMode::Lockstep, 60.0);
+    cfg.record.csv = Some(std::path::PathBuf::from("/dev/full"));
+    let d = Daemon::start(cfg, 17497);
+    let v = connect("ops", &d, false);
+    let raw = raw_session(&d);
+    let id = VehicleId::new("secv").unwrap();
+    let diag = raw.declare_subscriber(id.diag()).wait().unwrap();
+    let events = raw.declare_subscriber(id.event()).wait().unwrap();
+    std::thread::sleep(Duration::from_millis(200));
+    // Enough rows to fill the CSV writer's buffer.
+    assert_eq!(v.step(2000).unwrap(), 2000);
+    let m = diag_until(&diag, |m| m.recorder_failed);
+    assert!(m.recorder_failed, "diag does not say the recorder failed");
+    let failed = (0..50).any(|_| {
+        events
+            .recv_timeout(Duration::from_millis(100))
+            .ok()
+            .flatten()
+            .and_then(|s| wire::decode::<EventMsg>(&s.payload().to_bytes()).ok())
+            .is_some_and(|e| matches!(e.kind, EventKind::RecorderFailed { .. }))
+    });
+    assert!(failed, "no RecorderFailed event");
+    // The daemon serves on.
+    assert_eq!(v.step(500).unwrap(), 2500);
+    let m = diag_until(&diag, |m| m.tick >= 2500 && m.record_dropped > 0);
+    assert!(m.record_dropped > 0, "no dropped states counted");
+    let end = d.stop();
+    assert!(
+        end.as_ref().is_err_and(|e| e.contains("/dev/full")),
+        "the daemon ended {end:?}"
+    );
+}

@@ -533,16 +533,19 @@ impl RrdLog {
         self.rec.flush_async().map_err(rerr)
     }
 
-    /// Writes everything and closes the sinks (the file gets its footer).
+    /// Writes everything and closes the sinks (the file gets its footer), waiting at most
+    /// [`FINISH_TIMEOUT`] for them (a stopped viewer must not hold the daemon's shutdown past the
+    /// unit's stop timeout).
     pub fn finish(mut self) -> anyhow::Result<()> {
         self.flush_batch()?;
-        self.rec
-            .flush_with_timeout(std::time::Duration::from_secs(30))
-            .map_err(rerr)?;
+        self.rec.flush_with_timeout(FINISH_TIMEOUT).map_err(rerr)?;
         self.rec.disconnect();
         Ok(())
     }
 }
+
+/// Longest the recording's sinks may take to finish, after SIGTERM too.
+pub const FINISH_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(10);
 
 /// Waits until the viewer at `addr` has accepted the connection, so that a wrong address is an
 /// error at start rather than a recording that blocks once the sink's buffer is full.
@@ -627,7 +630,7 @@ fn describe(k: &EventKind) -> (&'static str, String) {
         EventKind::ConeHit { cone } => ("WARN", format!("cone {cone} struck")),
         EventKind::WatchdogTrip => (
             "WARN",
-            "watchdog tripped: no commands, controlled stop".into(),
+            "watchdog tripped: a controller's commands released".into(),
         ),
         EventKind::WatchdogRecovered => ("INFO", "watchdog recovered: commands again".into()),
         EventKind::CommandRejected { reason } => ("WARN", format!("command rejected: {reason:?}")),
@@ -640,6 +643,7 @@ fn describe(k: &EventKind) -> (&'static str, String) {
         ),
         EventKind::ControllerLeft { name } => ("INFO", format!("controller left: {name}")),
         EventKind::Reset => ("INFO", "reset / new scenario".into()),
+        EventKind::RecorderFailed { error } => ("ERROR", format!("recording failed: {error}")),
     }
 }
 

@@ -374,6 +374,12 @@ pub fn diag_loop(
                 state_dropped: shared.state_dropped.load(Ordering::Relaxed),
                 roundtrip_p50_ns: rtt.p50_ns,
                 roundtrip_p99_ns: rtt.p99_ns,
+                record_dropped: shared.record_dropped.load(Ordering::Relaxed),
+                inbox_dropped: shared.inbox_dropped.load(Ordering::Relaxed),
+                event_dropped: shared.event_dropped.load(Ordering::Relaxed),
+                skipped: shared.skipped.load(Ordering::Relaxed),
+                srv_dropped: shared.srv_dropped.load(Ordering::Relaxed),
+                recorder_failed: shared.recorder_failed.load(Ordering::Relaxed),
             };
             if let Err(e) = diag.put(wire::encode(&msg)).wait() {
                 tracing::warn!("diag publish failed: {e}");

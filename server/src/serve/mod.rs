@@ -273,13 +273,25 @@ pub fn serve_until(
     };
     let recorder = match recorder {
         Some(mut r) => {
-            let (q, sh) = (queues.clone(), shared.clone());
+            let (q, sh, ev) = (queues.clone(), shared.clone(), events_tx.clone());
             Some(std::thread::Builder::new().name("secv-rec".into()).spawn(
                 move || -> anyhow::Result<()> {
                     let looped = record_loop(&mut r, &q, &sh, &extra_rx);
+                    if let Err(e) = &looped {
+                        fail_recording(&sh, &ev, e);
+                    }
                     // Whatever the loop's outcome, what was recorded is finished properly.
                     let finished = r.finish();
-                    looped.and(finished)
+                    if let (Ok(()), Err(e)) = (&looped, &finished) {
+                        fail_recording(&sh, &ev, e);
+                    }
+                    let result = looped.and(finished);
+                    if result.is_err() {
+                        // Keep taking the ring's states (counted as dropped) until the tick
+                        // stops, so that the counters say what was lost.
+                        drain_dropped(&q, &sh);
+                    }
+                    result
                 },
             )?)
         }
@@ -432,6 +444,29 @@ pub(crate) fn vehicle_name(text: &str) -> String {
         })
         .map(|n| n.trim().trim_matches('"').to_string())
         .unwrap_or_default()
+}
+
+/// Marks the recording failed: a flag in `diag`, an event, a line in the log.
+fn fail_recording(shared: &Shared, events: &mpsc::Sender<EventKind>, e: &anyhow::Error) {
+    shared.recorder_failed.store(true, Ordering::Relaxed);
+    tracing::error!("recording failed: {e:#}");
+    let _ = events.send(EventKind::RecorderFailed {
+        error: format!("{e:#}"),
+    });
+}
+
+/// Takes the record ring's states without recording them, counting each, until the tick has
+/// finished.
+fn drain_dropped(queues: &Queues, shared: &Shared) {
+    let Some(ring) = &queues.record else {
+        return;
+    };
+    while !shared.finished.load(Ordering::SeqCst) || !ring.is_empty() {
+        while ring.pop().is_some() {
+            shared.record_dropped.fetch_add(1, Ordering::Relaxed);
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
 }
 
 /// Records the states of the record ring, and what comes over `extra`, until the tick has

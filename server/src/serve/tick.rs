@@ -93,6 +93,8 @@ pub struct Shared {
     pub state_dropped: AtomicU64,
     /// Queries the service queue had no room for.
     pub srv_dropped: AtomicU64,
+    /// The recorder failed to write.
+    pub recorder_failed: AtomicBool,
     /// States the recorder ring had no room for.
     pub record_dropped: AtomicU64,
     /// Events the event ring had no room for.
@@ -130,6 +132,7 @@ impl Shared {
             skipped: AtomicU64::new(0),
             state_dropped: AtomicU64::new(0),
             srv_dropped: AtomicU64::new(0),
+            recorder_failed: AtomicBool::new(false),
             record_dropped: AtomicU64::new(0),
             event_dropped: AtomicU64::new(0),
             rejected: Default::default(),
