@@ -388,23 +388,45 @@ pub fn serve_until(
             .spawn(move || front::service_loop(&f, &svc, &srv_rx))?
     };
 
-    while !shared.finished.load(Ordering::SeqCst) {
-        if rt::stop_requested() || stop.load(Ordering::SeqCst) {
+    // The supervisor: it waits for the tick to finish, turns a stop request (SIGINT, SIGTERM,
+    // or the caller's flag) into the tick's stop, and stops the daemon when any other thread
+    // ends before the tick does (a failed or panicked thread).
+    let others_done = || publisher.is_finished() || diag.is_finished() || services.is_finished();
+    let mut stopping = false;
+    while !shared.finished.load(Ordering::SeqCst) && !tick.is_finished() {
+        if !stopping && (rt::stop_requested() || stop.load(Ordering::SeqCst)) {
             tracing::info!("stop requested; shutting down");
+            stopping = true;
+        }
+        if !stopping && (others_done() || recorder.as_ref().is_some_and(|r| r.is_finished())) {
+            tracing::error!("a daemon thread ended early; shutting down");
+            stopping = true;
+        }
+        if stopping {
             shared.stop.store(true, Ordering::SeqCst);
         }
         std::thread::sleep(Duration::from_millis(10));
     }
-    let _ = tick.join();
-    let pub_result = publisher
-        .join()
-        .map_err(|_| anyhow!("publisher thread panicked"))?;
-    let rec_result = match recorder {
-        Some(r) => r.join().map_err(|_| anyhow!("recorder thread panicked"))?,
-        None => Ok(()),
+    // A tick that panicked never said it finished: say it for it, so the others end.
+    let tick_result = tick.join();
+    shared.finished.store(true, Ordering::SeqCst);
+    let joined = |name: &str, r: std::thread::Result<anyhow::Result<()>>| match r {
+        Ok(r) => r.map_err(|e| e.context(format!("the {name} thread failed"))),
+        Err(_) => Err(anyhow!("the {name} thread panicked")),
     };
-    let _ = diag.join();
-    let _ = services.join();
+    let mut results = vec![
+        tick_result.map_err(|_| anyhow!("the tick thread panicked")),
+        joined("publisher", publisher.join()),
+    ];
+    if let Some(r) = recorder {
+        results.push(joined("recorder", r.join()));
+    }
+    results.push(joined("diag", diag.join()));
+    results.push(
+        services
+            .join()
+            .map_err(|_| anyhow!("the service thread panicked")),
+    );
     let p = shared.lateness.percentiles();
     tracing::info!(
         ticks = shared.tick.load(Ordering::Relaxed),
@@ -421,8 +443,8 @@ pub fn serve_until(
     drop(queryables);
     token.undeclare().wait().map_err(zerr)?;
     session.close().wait().map_err(zerr)?;
-    pub_result?;
-    rec_result?;
+    // The first failure, after everything has been joined and closed.
+    results.into_iter().collect::<anyhow::Result<Vec<()>>>()?;
     Ok(Summary {
         ticks: shared.tick.load(Ordering::Relaxed),
         lateness: p,
