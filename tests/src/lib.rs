@@ -3,6 +3,8 @@
 
 use std::path::PathBuf;
 
+pub mod attack;
+
 /// What the benchmark programs share: their argument reader and the machine's description.
 pub mod bench {
     /// The value after `name` in `args`, parsed, or `default`.

@@ -52,8 +52,9 @@ pub const MAX_QUERY_BYTES: usize = 512;
 /// beyond any answer in time and short of a replay from another run.
 pub const MAX_ANSWER_AGE_TICKS: u64 = 5000;
 
-/// Most ticks one `srv/step` may ask for (a minute at 1 kHz).
-pub const MAX_STEP_TICKS: u32 = 60_000;
+/// Most ticks one `srv/step` may ask for: as many as the state and record rings hold, so that a
+/// step's states all reach the publisher and the recorder (4 s at 1 kHz).
+pub const MAX_STEP_TICKS: u32 = 4000;
 
 /// Longest the service thread waits for a `srv/step` to be reached before it answers.
 const STEP_WAIT: Duration = Duration::from_secs(10);
@@ -538,7 +539,15 @@ fn step(front: &Front, services: &Services, payload: &[u8]) -> AckReply {
         return refused(front, "inbox full".into());
     }
     let deadline = Instant::now() + STEP_WAIT;
-    while front.shared.tick.load(Ordering::Relaxed) < target {
+    // Done once the tick has reached the target and its states have left: published, and taken
+    // by the recorder. So a peer that steps the daemon as fast as it answers loses no state to
+    // a full ring (a step asks for fewer ticks than the rings hold).
+    let behind = || {
+        front.shared.tick.load(Ordering::Relaxed) < target
+            || !front.queues.states.is_empty()
+            || front.queues.record.as_ref().is_some_and(|r| !r.is_empty())
+    };
+    while behind() {
         if Instant::now() > deadline || front.shared.finished.load(Ordering::SeqCst) {
             return refused(front, "step did not complete".into());
         }

@@ -1,0 +1,497 @@
+//! The attack and soak harness (`secv-attack`, and a CI-sized slice of it in
+//! `tests/tests/attack.rs`): what a hostile or unlucky peer can do to the daemon, at scale.
+//!
+//! 1. **Decoders and checkers**: valid command and request encodings, mutated (bits flipped,
+//!    bytes replaced, cut short, lengthened, spliced) and random bytes, through every decoder and
+//!    checker the daemon runs on peer data (`serve::check::{driver, wheels}`, the request
+//!    decoders, `serve::confine::scenario_path`); a panic is caught and counted as a crash.
+//! 2. **The wire**: mutated commands on `cmd/driver` and `cmd/wheels` and mutated requests on
+//!    every `srv/*` key, from a session that holds no token, at a daemon over loopback: every
+//!    command must be counted as rejected in `diag`, and the daemon must still answer.
+//! 3. **Token churn**: liveliness tokens joining and leaving under fresh names; afterwards no slot
+//!    may be left taken (an SDK controller still joins and drives).
+//! 4. **Soak**: the daemon in lockstep with recording on (CSV to `/dev/null`), stepped through
+//!    simulated hours by `srv/step` while controllers join, command and leave: resident memory
+//!    sampled along the way (its slope, kB per simulated hour), lateness and every counter.
+//!
+//! Every part returns figures as JSON. A harness that cannot set itself up (no daemon, no
+//! session) has nothing to measure, so it panics there.
+#![allow(clippy::panic)]
+
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use secv_client::Vehicle;
+use secv_schemas::SCHEMA_VERSION;
+use secv_schemas::keys::{Service, VehicleId};
+use secv_schemas::vehicle::WHEELS;
+use secv_schemas::wire::{
+    self, ClockMode, Combine, DiagMsg, DriverCmd, RejectReason, ScenarioRequest, SpeedCmd,
+    StepRequest, Watchdog, WheelCmd, WheelDrive, WheelsCmd, WireSteeringMode,
+};
+use secv_server::serve::ServeConfig;
+use secv_server::serve::check::{self, Limits};
+use secv_server::serve::rt::RtMode;
+use serde_json::json;
+use zenoh::Wait;
+
+use crate::{Daemon, client, scenarios_dir};
+
+/// A small deterministic generator (xorshift64*).
+pub struct Rng(pub u64);
+
+impl Rng {
+    /// The next 64 random bits.
+    pub fn bits(&mut self) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_f491_4f6c_dd1d)
+    }
+
+    /// A number below `n`.
+    pub fn below(&mut self, n: usize) -> usize {
+        (self.bits() % n.max(1) as u64) as usize
+    }
+
+    /// A value that is sometimes extreme: finite, huge, NaN or infinite.
+    fn f64(&mut self) -> f64 {
+        match self.below(8) {
+            0 => f64::NAN,
+            1 => f64::INFINITY,
+            2 => -1e300,
+            3 => f64::from_bits(self.bits()),
+            _ => (self.below(2000) as f64 - 1000.0) * 0.01,
+        }
+    }
+}
+
+/// A valid-looking driver command of random values.
+fn driver_cmd(r: &mut Rng, name: &str) -> Vec<u8> {
+    wire::encode(&DriverCmd {
+        schema: SCHEMA_VERSION,
+        controller: name.into(),
+        answers_tick: (r.below(2) == 0).then(|| r.bits()),
+        period_ticks: r.below(1000) as u32,
+        speed: if r.below(2) == 0 {
+            SpeedCmd::TargetMps(r.f64())
+        } else {
+            SpeedCmd::Throttle(r.f64())
+        },
+        steering_wheel_rad: r.f64(),
+        mode: WireSteeringMode::FrontTwoAxle,
+    })
+}
+
+/// A valid-looking wheels command of random values.
+fn wheels_cmd(r: &mut Rng, name: &str) -> Vec<u8> {
+    let mut w = [WheelCmd {
+        drive: WheelDrive::None,
+        steer_rad: None,
+    }; WHEELS];
+    for c in &mut w {
+        let combine = if r.below(2) == 0 {
+            Combine::Add
+        } else {
+            Combine::Override
+        };
+        c.drive = match r.below(3) {
+            0 => WheelDrive::None,
+            1 => WheelDrive::CurrentA(r.f64(), combine),
+            _ => WheelDrive::TorqueNm(r.f64(), combine),
+        };
+        c.steer_rad = (r.below(2) == 0).then(|| r.f64());
+    }
+    wire::encode(&WheelsCmd {
+        schema: SCHEMA_VERSION,
+        controller: name.into(),
+        answers_tick: (r.below(2) == 0).then(|| r.bits()),
+        period_ticks: r.below(1000) as u32,
+        wheels: w,
+    })
+}
+
+/// `bytes` mutated one of five ways, or replaced by random bytes.
+fn mutate(r: &mut Rng, mut bytes: Vec<u8>) -> Vec<u8> {
+    match r.below(6) {
+        0 if !bytes.is_empty() => {
+            let i = r.below(bytes.len());
+            bytes[i] ^= 1 << r.below(8);
+        }
+        1 if !bytes.is_empty() => {
+            let i = r.below(bytes.len());
+            bytes[i] = r.bits() as u8;
+        }
+        2 => bytes.truncate(r.below(bytes.len() + 1)),
+        3 => bytes.extend((0..r.below(64)).map(|_| r.bits() as u8)),
+        4 if bytes.len() > 2 => {
+            let (a, b) = (r.below(bytes.len()), r.below(bytes.len()));
+            bytes.swap(a, b);
+        }
+        _ => {
+            let n = r.below(300);
+            bytes = (0..n).map(|_| r.bits() as u8).collect();
+        }
+    }
+    bytes
+}
+
+/// The limits of the shipped vehicle.
+fn limits() -> Limits {
+    let s = secv_schemas::scenario::ScenarioFile::load(&scenarios_dir().join("straight-2kmh.toml"))
+        .unwrap_or_else(|e| panic!("{e}"));
+    let p = secv_server::sim::params_of(&s.load_vehicle().unwrap_or_else(|e| panic!("{e}")))
+        .unwrap_or_else(|e| panic!("{e}"));
+    Limits::of(&p)
+}
+
+/// Part 1: `inputs` mutated inputs through every decoder and checker.
+pub fn decoders(inputs: u64, seed: u64) -> serde_json::Value {
+    let lim = limits();
+    let root = scenarios_dir();
+    let mut r = Rng(seed | 1);
+    let (mut crashes, mut accepted) = (0u64, 0u64);
+    let mut rejected = [0u64; RejectReason::ALL.len()];
+    let started = Instant::now();
+    for k in 0..inputs {
+        let base = match k % 4 {
+            0 => driver_cmd(&mut r, "fuzz"),
+            1 => wheels_cmd(&mut r, "fuzz"),
+            2 => wire::encode(&StepRequest {
+                schema: SCHEMA_VERSION,
+                ticks: r.bits() as u32,
+            }),
+            _ => wire::encode(&ScenarioRequest {
+                schema: SCHEMA_VERSION,
+                path: "dlc-1kmh".into(),
+            }),
+        };
+        let bytes = if r.below(4) == 0 {
+            base
+        } else {
+            mutate(&mut r, base)
+        };
+        let outcome = catch_unwind(AssertUnwindSafe(|| {
+            let d = check::driver(&bytes, &lim);
+            let w = check::wheels(&bytes, &lim);
+            let _ = wire::decode::<StepRequest>(&bytes);
+            if let Ok(req) = wire::decode::<ScenarioRequest>(&bytes) {
+                let _ = secv_server::serve::confine::scenario_path(&root, &req.path);
+            }
+            let name = String::from_utf8_lossy(&bytes).into_owned();
+            let _ = secv_server::serve::confine::scenario_path(&root, &name);
+            (d, w)
+        }));
+        match outcome {
+            Err(_) => crashes += 1,
+            Ok((d, w)) => {
+                for c in [d, w] {
+                    match c {
+                        Ok(_) => accepted += 1,
+                        Err(reason) => rejected[reason.index()] += 1,
+                    }
+                }
+            }
+        }
+    }
+    json!({
+        "inputs": inputs,
+        "crashes": crashes,
+        "checker_accepted": accepted,
+        "checker_rejected": rejected_json(&rejected),
+        "seconds": started.elapsed().as_secs_f64(),
+    })
+}
+
+fn rejected_json(r: &[u64]) -> serde_json::Value {
+    RejectReason::ALL
+        .iter()
+        .zip(r)
+        .map(|(reason, n)| (format!("{reason:?}"), json!(n)))
+        .collect::<serde_json::Map<_, _>>()
+        .into()
+}
+
+/// A daemon for the network parts, in lockstep so that nothing depends on the clock.
+fn daemon(port: u16, record: bool) -> Daemon {
+    let mut cfg = ServeConfig::defaults(scenarios_dir().join("straight-2kmh.toml"));
+    cfg.clock = ClockMode::Lockstep;
+    cfg.rt = RtMode::Off;
+    cfg.duration_s = None;
+    if record {
+        cfg.record.csv = Some(PathBuf::from("/dev/null"));
+    }
+    Daemon::start(cfg, port)
+}
+
+fn latest_diag(
+    sub: &zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+    done: impl Fn(&DiagMsg) -> bool,
+) -> Option<DiagMsg> {
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let mut last = None;
+    while Instant::now() < deadline {
+        if let Ok(Some(s)) = sub.recv_timeout(Duration::from_millis(200))
+            && let Ok(m) = wire::decode::<DiagMsg>(&s.payload().to_bytes())
+        {
+            let ok = done(&m);
+            last = Some(m);
+            if ok {
+                break;
+            }
+        }
+    }
+    last
+}
+
+/// Parts 2 and 3: `messages` mutated commands and requests on the wire from a session without a
+/// token, then `churn` token joins and leaves, at a daemon on `port`.
+pub fn wire_and_churn(messages: u64, churn: u64, port: u16, seed: u64) -> serde_json::Value {
+    let d = daemon(port, false);
+    let id = VehicleId::new("secv").unwrap_or_else(|e| panic!("{e}"));
+    let raw = zenoh::open(
+        client("raw", &d.endpoint, false)
+            .zenoh()
+            .unwrap_or_else(|e| panic!("{e}")),
+    )
+    .wait()
+    .unwrap_or_else(|e| panic!("{e}"));
+    let diag = raw
+        .declare_subscriber(id.diag())
+        .wait()
+        .unwrap_or_else(|e| panic!("{e}"));
+    let publish = |key: String| {
+        raw.declare_publisher(key)
+            .congestion_control(zenoh::qos::CongestionControl::Block)
+            .wait()
+            .unwrap_or_else(|e| panic!("{e}"))
+    };
+    let (to_driver, to_wheels) = (publish(id.cmd_driver()), publish(id.cmd_wheels()));
+    let ops = Vehicle::connect(&client("ops", &d.endpoint, false), "secv")
+        .unwrap_or_else(|e| panic!("{e}"));
+    let _ = ops.wait_for_server(Duration::from_secs(10));
+    std::thread::sleep(Duration::from_millis(300));
+    let mut r = Rng(seed | 1);
+    let started = Instant::now();
+    let (mut commands, mut queries, mut answered) = (0u64, 0u64, 0u64);
+    let services = [
+        Service::Info,
+        Service::Params,
+        Service::Reset,
+        Service::Scenario,
+        Service::Step,
+    ];
+    for k in 0..messages {
+        if k % 100 == 99 {
+            // A mutated request on a service, now and then (each waits for its reply).
+            let s = services[r.below(services.len())];
+            let base = wire::encode(&StepRequest {
+                schema: SCHEMA_VERSION,
+                ticks: r.bits() as u32,
+            });
+            let payload = mutate(&mut r, base);
+            if let Ok(replies) = raw
+                .get(id.srv(s))
+                .payload(payload)
+                .timeout(Duration::from_secs(2))
+                .wait()
+                && replies
+                    .recv_timeout(Duration::from_secs(3))
+                    .ok()
+                    .flatten()
+                    .is_some()
+            {
+                answered += 1;
+            }
+            queries += 1;
+            continue;
+        }
+        let driver = r.below(2) == 0;
+        let base = if driver {
+            driver_cmd(&mut r, "intruder")
+        } else {
+            wheels_cmd(&mut r, "intruder")
+        };
+        let bytes = if r.below(3) == 0 {
+            base
+        } else {
+            mutate(&mut r, base)
+        };
+        let p = if driver { &to_driver } else { &to_wheels };
+        let _ = p.put(bytes).wait();
+        commands += 1;
+    }
+    let wire_s = started.elapsed().as_secs_f64();
+    let counted = latest_diag(&diag, |m| m.rejected.iter().sum::<u64>() >= commands);
+    let rejected_total: u64 = counted.as_ref().map_or(0, |m| m.rejected.iter().sum());
+    let info_ok = ops.info().is_ok();
+
+    // Token churn.
+    let started = Instant::now();
+    for i in 0..churn {
+        let key = id
+            .alive_controller(&format!("churn-{}", i % 997), r.below(2) == 0)
+            .unwrap_or_else(|e| panic!("{e}"));
+        if let Ok(t) = raw.liveliness().declare_token(key).wait() {
+            let _ = t.undeclare().wait();
+        }
+    }
+    let churn_s = started.elapsed().as_secs_f64();
+    std::thread::sleep(Duration::from_millis(500));
+    // Afterwards a controller joins and drives: no slot was left behind.
+    let ctl = Vehicle::connect(&client("after-churn", &d.endpoint, false), "secv")
+        .unwrap_or_else(|e| panic!("{e}"));
+    let _ = ctl.wait_for_server(Duration::from_secs(10));
+    std::thread::sleep(Duration::from_millis(300));
+    let _ = ctl.send_driver(
+        SpeedCmd::TargetMps(0.5),
+        0.0,
+        WireSteeringMode::FrontTwoAxle,
+        None,
+    );
+    std::thread::sleep(Duration::from_millis(200));
+    let stepped = ops.step(10).is_ok();
+    let fed = (0..50).any(|_| {
+        ops.latest_state(Duration::from_millis(200))
+            .is_ok_and(|s| s.watchdog == Watchdog::Fed)
+    });
+    drop(ctl);
+    drop(ops);
+    let end = d.stop();
+    json!({
+        "commands": commands,
+        "rejected_counted": rejected_total,
+        "rejected": counted.as_ref().map(|m| rejected_json(&m.rejected)),
+        "queries": queries,
+        "queries_answered": answered,
+        "info_answers_after": info_ok,
+        "wire_seconds": wire_s,
+        "token_churn": churn,
+        "churn_seconds": churn_s,
+        "controller_drives_after_churn": fed && stepped,
+        "daemon_ended": end.as_ref().map(|_| "ok").unwrap_or("error"),
+        "daemon_error": end.err(),
+    })
+}
+
+/// Resident memory of this process, kB.
+pub fn rss_kb() -> u64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmRSS:"))
+                .and_then(|l| l.split_whitespace().nth(1).and_then(|v| v.parse().ok()))
+        })
+        .unwrap_or(0)
+}
+
+/// Part 4: `hours` of simulated time in lockstep with recording on, a controller joining,
+/// commanding and leaving every `churn_every_s` simulated seconds, at a daemon on `port`.
+pub fn soak(hours: f64, churn_every_s: f64, port: u16) -> serde_json::Value {
+    let d = daemon(port, true);
+    // The operator keeps few states: it reads none (the soak watches memory, and a deep buffer
+    // would be the largest thing in it).
+    let mut c = client("ops", &d.endpoint, false);
+    c.state_buffer = 100;
+    let ops = Vehicle::connect(&c, "secv").unwrap_or_else(|e| panic!("{e}"));
+    let _ = ops.wait_for_server(Duration::from_secs(10));
+    let id = VehicleId::new("secv").unwrap_or_else(|e| panic!("{e}"));
+    let raw = zenoh::open(
+        client("soak-diag", &d.endpoint, false)
+            .zenoh()
+            .unwrap_or_else(|e| panic!("{e}")),
+    )
+    .wait()
+    .unwrap_or_else(|e| panic!("{e}"));
+    let diag = raw
+        .declare_subscriber(id.diag())
+        .wait()
+        .unwrap_or_else(|e| panic!("{e}"));
+    let total_ticks = (hours * 3600.0 * 1000.0) as u64;
+    // Steps of a second: each is answered once the tick has reached it, so the publisher's and
+    // the recorder's rings (four seconds each) never fall behind by more than that.
+    let chunk = 1000u32.min((churn_every_s * 1000.0) as u32).max(1);
+    let started = Instant::now();
+    let mut samples: Vec<(f64, u64)> = Vec::new();
+    let mut tick = 0u64;
+    let mut joins = 0u64;
+    let mut step_errors = 0u64;
+    let mut next_churn = 0u64;
+    let mut ctl: Option<Vehicle> = None;
+    while tick < total_ticks {
+        if tick >= next_churn {
+            // The controller of the last period leaves; a new one joins and commands.
+            ctl = None;
+            let mut c = client(&format!("soak-{}", joins % 7), &d.endpoint, false);
+            c.state_buffer = 100;
+            if let Ok(v) = Vehicle::connect(&c, "secv") {
+                let _ = v.send_wheels(
+                    [WheelCmd {
+                        drive: WheelDrive::CurrentA(0.2, Combine::Add),
+                        steer_rad: None,
+                    }; WHEELS],
+                    None,
+                );
+                ctl = Some(v);
+                joins += 1;
+            }
+            next_churn += (churn_every_s * 1000.0) as u64;
+        }
+        match ops.step(chunk) {
+            Ok(t) => tick = t,
+            Err(_) => {
+                step_errors += 1;
+                tick += u64::from(chunk);
+            }
+        }
+        if samples
+            .last()
+            .is_none_or(|&(h, _)| tick as f64 / 3.6e6 - h >= hours / 50.0)
+        {
+            samples.push((tick as f64 / 3.6e6, rss_kb()));
+        }
+    }
+    drop(ctl);
+    let last = latest_diag(&diag, |m| m.tick >= tick);
+    // The slope of resident memory against simulated hours, by least squares over the second
+    // half (the first holds start-up growth: allocator arenas, Zenoh's buffers).
+    let half = &samples[samples.len() / 2..];
+    let n = half.len() as f64;
+    let (mx, my) = (
+        half.iter().map(|s| s.0).sum::<f64>() / n,
+        half.iter().map(|s| s.1 as f64).sum::<f64>() / n,
+    );
+    let sxy: f64 = half.iter().map(|s| (s.0 - mx) * (s.1 as f64 - my)).sum();
+    let sxx: f64 = half.iter().map(|s| (s.0 - mx).powi(2)).sum();
+    let slope = if sxx > 0.0 { sxy / sxx } else { 0.0 };
+    let wall = started.elapsed().as_secs_f64();
+    drop(ops);
+    let end = d.stop();
+    json!({
+        "simulated_hours": tick as f64 / 3.6e6,
+        "wall_seconds": wall,
+        "real_time_factor": tick as f64 / 1000.0 / wall,
+        "controller_joins": joins,
+        "step_errors": step_errors,
+        "rss_kb_first": samples.first().map(|s| s.1),
+        "rss_kb_last": samples.last().map(|s| s.1),
+        "rss_slope_kb_per_simulated_hour": slope,
+        "diag": last.map(|m| json!({
+            "tick": m.tick,
+            "lateness_p99_ns": m.lateness_p99_ns,
+            "overruns": m.overruns,
+            "state_dropped": m.state_dropped,
+            "record_dropped": m.record_dropped,
+            "inbox_dropped": m.inbox_dropped,
+            "event_dropped": m.event_dropped,
+            "skipped": m.skipped,
+            "srv_dropped": m.srv_dropped,
+            "recorder_failed": m.recorder_failed,
+            "rejected": rejected_json(&m.rejected),
+        })),
+        "daemon_ended": end.as_ref().map(|_| "ok").unwrap_or("error"),
+        "daemon_error": end.err(),
+    })
+}
