@@ -225,10 +225,27 @@ fn daemon(port: u16, record: bool) -> Daemon {
     Daemon::start(cfg, port)
 }
 
-fn latest_diag(
-    sub: &zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
-    done: impl Fn(&DiagMsg) -> bool,
-) -> Option<DiagMsg> {
+/// A plain session on the daemon (no token, no credentials) and its subscription to `diag`.
+fn raw_session(d: &Daemon, name: &str) -> (VehicleId, zenoh::Session, DiagSub) {
+    let id = VehicleId::new("secv").unwrap_or_else(|e| panic!("{e}"));
+    let raw = zenoh::open(
+        client(name, &d.endpoint, false)
+            .zenoh()
+            .unwrap_or_else(|e| panic!("{e}")),
+    )
+    .wait()
+    .unwrap_or_else(|e| panic!("{e}"));
+    let diag = raw
+        .declare_subscriber(id.diag())
+        .wait()
+        .unwrap_or_else(|e| panic!("{e}"));
+    (id, raw, diag)
+}
+
+type DiagSub =
+    zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>;
+
+fn latest_diag(sub: &DiagSub, done: impl Fn(&DiagMsg) -> bool) -> Option<DiagMsg> {
     let deadline = Instant::now() + Duration::from_secs(10);
     let mut last = None;
     while Instant::now() < deadline {
@@ -249,18 +266,7 @@ fn latest_diag(
 /// token, then `churn` token joins and leaves, at a daemon on `port`.
 pub fn wire_and_churn(messages: u64, churn: u64, port: u16, seed: u64) -> serde_json::Value {
     let d = daemon(port, false);
-    let id = VehicleId::new("secv").unwrap_or_else(|e| panic!("{e}"));
-    let raw = zenoh::open(
-        client("raw", &d.endpoint, false)
-            .zenoh()
-            .unwrap_or_else(|e| panic!("{e}")),
-    )
-    .wait()
-    .unwrap_or_else(|e| panic!("{e}"));
-    let diag = raw
-        .declare_subscriber(id.diag())
-        .wait()
-        .unwrap_or_else(|e| panic!("{e}"));
+    let (id, raw, diag) = raw_session(&d, "raw");
     let publish = |key: String| {
         raw.declare_publisher(key)
             .congestion_control(zenoh::qos::CongestionControl::Block)
@@ -397,18 +403,8 @@ pub fn soak(hours: f64, churn_every_s: f64, port: u16) -> serde_json::Value {
     c.state_buffer = 100;
     let ops = Vehicle::connect(&c, "secv").unwrap_or_else(|e| panic!("{e}"));
     let _ = ops.wait_for_server(Duration::from_secs(10));
-    let id = VehicleId::new("secv").unwrap_or_else(|e| panic!("{e}"));
-    let raw = zenoh::open(
-        client("soak-diag", &d.endpoint, false)
-            .zenoh()
-            .unwrap_or_else(|e| panic!("{e}")),
-    )
-    .wait()
-    .unwrap_or_else(|e| panic!("{e}"));
-    let diag = raw
-        .declare_subscriber(id.diag())
-        .wait()
-        .unwrap_or_else(|e| panic!("{e}"));
+    // The session must live as long as its subscriber is read.
+    let (_, _raw, diag) = raw_session(&d, "soak-diag");
     let total_ticks = (hours * 3600.0 * 1000.0) as u64;
     // Steps of a second: each is answered once the tick has reached it, so the publisher's and
     // the recorder's rings (four seconds each) never fall behind by more than that.
