@@ -103,23 +103,44 @@ impl Moments {
     }
 }
 
+/// The roll moments of a steady 3 m-radius left turn at 6 km/h with `file`, over its last
+/// 10 s.
+fn steady_turn(file: &str) -> Moments {
+    let s = scenario(&format!(
+        "vehicle = \"vehicles/{file}\"\nduration_s = 30.0\n[maneuver]\nkind = \"constant-radius\"\nradius_m = 3.0\ndirection = \"left\"\n[driver]\nspeed_kmh = 6.0\n"
+    ));
+    let mut sim = Sim::new(&s, params(file), StepConfig::SECV_1KHZ);
+    let mut m = Moments::default();
+    for _ in 0..sim.duration_ticks() {
+        sim.step();
+        if sim.time_s() >= 20.0 {
+            m.add(sim.vehicle(), 1);
+        }
+    }
+    m.mean(StepConfig::SECV_1KHZ.dt_s())
+}
+
+/// The pitch moments of `car` driven from rest by 3 A on every motor, from 0.4 to 1 s.
+fn driven_from_rest(mut car: Vehicle) -> Moments {
+    let mut i = Inputs::ZERO;
+    i.drive = [Drive::CurrentA(3.0); WHEELS];
+    let c = StepConfig::SECV_1KHZ;
+    let mut m = Moments::default();
+    for k in 0..1000 {
+        car.step(&i, c.dt_s());
+        if k >= 400 {
+            m.add(&car, 0);
+        }
+    }
+    m.mean(c.dt_s())
+}
+
 /// A steady 3 m-radius left turn at 6 km/h: the load moved from the inner to the outer wheels
 /// balances the lateral inertia of every mass at its height.
 #[test]
 fn steady_turn_wheel_loads_carry_the_masses_roll_moment() {
     for file in ["secv.toml", "secv-corrected.toml"] {
-        let s = scenario(&format!(
-            "vehicle = \"vehicles/{file}\"\nduration_s = 30.0\n[maneuver]\nkind = \"constant-radius\"\nradius_m = 3.0\ndirection = \"left\"\n[driver]\nspeed_kmh = 6.0\n"
-        ));
-        let mut sim = Sim::new(&s, params(file), StepConfig::SECV_1KHZ);
-        let mut m = Moments::default();
-        for _ in 0..sim.duration_ticks() {
-            sim.step();
-            if sim.time_s() >= 20.0 {
-                m.add(sim.vehicle(), 1);
-            }
-        }
-        let m = m.mean(StepConfig::SECV_1KHZ.dt_s());
+        let m = steady_turn(file);
         eprintln!("{file}: {m:?}");
         assert!(
             m.accel_mps2 > 0.7,
@@ -145,18 +166,7 @@ fn steady_turn_wheel_loads_carry_the_masses_roll_moment() {
 fn steady_turn_roll_angle_is_the_springs_share() {
     let file = "secv-corrected.toml";
     let p = params(file);
-    let s = scenario(
-        "vehicle = \"vehicles/secv-corrected.toml\"\nduration_s = 30.0\n[maneuver]\nkind = \"constant-radius\"\nradius_m = 3.0\ndirection = \"left\"\n[driver]\nspeed_kmh = 6.0\n",
-    );
-    let mut sim = Sim::new(&s, p.clone(), StepConfig::SECV_1KHZ);
-    let mut m = Moments::default();
-    for _ in 0..sim.duration_ticks() {
-        sim.step();
-        if sim.time_s() >= 20.0 {
-            m.add(sim.vehicle(), 1);
-        }
-    }
-    let m = m.mean(StepConfig::SECV_1KHZ.dt_s());
+    let m = steady_turn(file);
     let k_roll = |k: &dyn Fn(usize) -> f64| -> f64 {
         (0..WHEELS).map(|w| k(w) * p.wheel_y_m[w].powi(2)).sum()
     };
@@ -188,18 +198,7 @@ fn acceleration_wheel_loads_carry_the_masses_pitch_moment() {
             (v.suspension.anti_dive, v.suspension.anti_squat),
             (0.0, 0.0)
         );
-        let mut car = settled(file);
-        let mut i = Inputs::ZERO;
-        i.drive = [Drive::CurrentA(3.0); WHEELS];
-        let c = StepConfig::SECV_1KHZ;
-        let mut m = Moments::default();
-        for k in 0..1000 {
-            car.step(&i, c.dt_s());
-            if k >= 400 {
-                m.add(&car, 0);
-            }
-        }
-        let m = m.mean(StepConfig::SECV_1KHZ.dt_s());
+        let m = driven_from_rest(settled(file));
         eprintln!("{file}: {m:?}");
         assert!(
             m.accel_mps2 > 0.5,
@@ -227,23 +226,13 @@ fn anti_pitch_geometry_takes_the_pitch_off_the_springs() {
         v.suspension.anti_squat = anti;
         v.suspension.anti_dive = anti;
         let c = StepConfig::SECV_1KHZ;
-        let mut car = Vehicle::settled(
+        driven_from_rest(Vehicle::settled(
             params_of(&v).unwrap(),
             0.8,
             c.substeps,
             c.dt_s(),
             c.settle_s,
-        );
-        let mut i = Inputs::ZERO;
-        i.drive = [Drive::CurrentA(3.0); WHEELS];
-        let mut m = Moments::default();
-        for k in 0..1000 {
-            car.step(&i, c.dt_s());
-            if k >= 400 {
-                m.add(&car, 0);
-            }
-        }
-        m.mean(StepConfig::SECV_1KHZ.dt_s())
+        ))
     };
     let (none, full) = (pitch_with(0.0), pitch_with(1.0));
     assert!(

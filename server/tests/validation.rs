@@ -176,10 +176,7 @@ fn the_seeds_double_lane_changes_run_clean_and_stay_kinematic() {
         p2.run.cones_struck
     );
     if (seed_ratio - 2.0).abs() >= 0.2 {
-        let s = ScenarioFile::load(&scenarios_dir().join("dlc-2kmh.toml")).unwrap();
-        let mut v = s.load_vehicle().unwrap();
-        v = secv_schemas::vehicle::VehicleFile::load(&v.path.with_file_name("secv.toml")).unwrap();
-        let p = params_of(&v).unwrap();
+        let p = common::params("secv.toml");
         let [len, wid, _] = p.body_size_m;
         let k_yaw = (p.inertia_kgm2[2] / p.total_kg).sqrt();
         assert!(

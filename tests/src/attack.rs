@@ -27,8 +27,8 @@ use secv_schemas::SCHEMA_VERSION;
 use secv_schemas::keys::{Service, VehicleId};
 use secv_schemas::vehicle::WHEELS;
 use secv_schemas::wire::{
-    self, ClockMode, Combine, DiagMsg, DriverCmd, RejectReason, ScenarioRequest, SpeedCmd,
-    StepRequest, Watchdog, WheelCmd, WheelDrive, WheelsCmd, WireSteeringMode,
+    self, ClockMode, Combine, DriverCmd, RejectReason, ScenarioRequest, SpeedCmd, StepRequest,
+    Watchdog, WheelCmd, WheelDrive, WheelsCmd, WireSteeringMode,
 };
 use secv_server::serve::ServeConfig;
 use secv_server::serve::check::{self, Limits};
@@ -36,7 +36,7 @@ use secv_server::serve::rt::RtMode;
 use serde_json::json;
 use zenoh::Wait;
 
-use crate::{Daemon, client, scenarios_dir};
+use crate::{Daemon, DiagSubscriber, client, diag_until, scenarios_dir};
 
 /// A small deterministic generator (xorshift64*).
 pub struct Rng(pub u64);
@@ -226,7 +226,7 @@ fn daemon(port: u16, record: bool) -> Daemon {
 }
 
 /// A plain session on the daemon (no token, no credentials) and its subscription to `diag`.
-fn raw_session(d: &Daemon, name: &str) -> (VehicleId, zenoh::Session, DiagSub) {
+fn raw_session(d: &Daemon, name: &str) -> (VehicleId, zenoh::Session, DiagSubscriber) {
     let id = VehicleId::new("secv").unwrap_or_else(|e| panic!("{e}"));
     let raw = zenoh::open(
         client(name, &d.endpoint, false)
@@ -240,26 +240,6 @@ fn raw_session(d: &Daemon, name: &str) -> (VehicleId, zenoh::Session, DiagSub) {
         .wait()
         .unwrap_or_else(|e| panic!("{e}"));
     (id, raw, diag)
-}
-
-type DiagSub =
-    zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>;
-
-fn latest_diag(sub: &DiagSub, done: impl Fn(&DiagMsg) -> bool) -> Option<DiagMsg> {
-    let deadline = Instant::now() + Duration::from_secs(10);
-    let mut last = None;
-    while Instant::now() < deadline {
-        if let Ok(Some(s)) = sub.recv_timeout(Duration::from_millis(200))
-            && let Ok(m) = wire::decode::<DiagMsg>(&s.payload().to_bytes())
-        {
-            let ok = done(&m);
-            last = Some(m);
-            if ok {
-                break;
-            }
-        }
-    }
-    last
 }
 
 /// Parts 2 and 3: `messages` mutated commands and requests on the wire from a session without a
@@ -329,7 +309,11 @@ pub fn wire_and_churn(messages: u64, churn: u64, port: u16, seed: u64) -> serde_
         commands += 1;
     }
     let wire_s = started.elapsed().as_secs_f64();
-    let counted = latest_diag(&diag, |m| m.rejected.iter().sum::<u64>() >= commands);
+    let counted = diag_until(
+        &diag,
+        |m| m.rejected.iter().sum::<u64>() >= commands,
+        Duration::from_secs(10),
+    );
     let rejected_total: u64 = counted.as_ref().map_or(0, |m| m.rejected.iter().sum());
     let info_ok = ops.info().is_ok();
 
@@ -450,7 +434,7 @@ pub fn soak(hours: f64, churn_every_s: f64, port: u16) -> serde_json::Value {
         }
     }
     drop(ctl);
-    let last = latest_diag(&diag, |m| m.tick >= tick);
+    let last = diag_until(&diag, |m| m.tick >= tick, Duration::from_secs(10));
     // The slope of resident memory against simulated hours, by least squares over the second
     // half (the first holds start-up growth: allocator arenas, Zenoh's buffers).
     let half = &samples[samples.len() / 2..];

@@ -129,3 +129,30 @@ pub fn client(name: &str, endpoint: &str, lockstep: bool) -> secv_client::Config
 
 /// Serialises the tests that measure real time, so that two of them do not share the CPU.
 pub static REALTIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// A subscription to a daemon's `diag`.
+pub type DiagSubscriber =
+    zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>;
+
+/// The first `diag` message for which `done` holds, or the last one received when none does
+/// within `within` (a guard against a hang, not a timing window); `None` when none came at all.
+pub fn diag_until(
+    sub: &DiagSubscriber,
+    done: impl Fn(&secv_schemas::wire::DiagMsg) -> bool,
+    within: std::time::Duration,
+) -> Option<secv_schemas::wire::DiagMsg> {
+    let deadline = std::time::Instant::now() + within;
+    let mut last = None;
+    while std::time::Instant::now() < deadline {
+        if let Ok(Some(s)) = sub.recv_timeout(std::time::Duration::from_millis(200))
+            && let Ok(m) = secv_schemas::wire::decode(&s.payload().to_bytes())
+        {
+            let ok = done(&m);
+            last = Some(m);
+            if ok {
+                break;
+            }
+        }
+    }
+    last
+}

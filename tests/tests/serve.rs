@@ -283,21 +283,9 @@ fn bad_messages_are_rejected_counted_and_never_applied() {
         (RejectReason::CurrentRange, 1),
         (RejectReason::SteerRange, 1),
     ];
-    let deadline = Instant::now() + Duration::from_secs(3);
-    let last = loop {
-        let m: DiagMsg = wire::decode(
-            &diag
-                .recv_timeout(Duration::from_secs(1))
-                .unwrap()
-                .unwrap()
-                .payload()
-                .to_bytes(),
-        )
-        .unwrap();
-        if expected.iter().all(|(r, n)| m.rejected[r.index()] >= *n) || Instant::now() > deadline {
-            break m;
-        }
-    };
+    let last = diag_until(&diag, |m| {
+        expected.iter().all(|(r, n)| m.rejected[r.index()] >= *n)
+    });
     for (r, n) in expected {
         assert_eq!(
             last.rejected[r.index()],
@@ -593,25 +581,9 @@ fn srv_scenario_reads_nothing_outside_its_root() {
     d.stop().unwrap();
 }
 
-/// The latest diag message, once its rejection counts satisfy `done` (or after 3 s).
-fn diag_until(
-    sub: &zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
-    done: impl Fn(&DiagMsg) -> bool,
-) -> DiagMsg {
-    let deadline = Instant::now() + Duration::from_secs(3);
-    loop {
-        let m: DiagMsg = wire::decode(
-            &sub.recv_timeout(Duration::from_secs(1))
-                .unwrap()
-                .unwrap()
-                .payload()
-                .to_bytes(),
-        )
-        .unwrap();
-        if done(&m) || Instant::now() > deadline {
-            return m;
-        }
-    }
+/// The first diag message that satisfies `done` (or the last within 3 s).
+fn diag_until(sub: &secv_tests::DiagSubscriber, done: impl Fn(&DiagMsg) -> bool) -> DiagMsg {
+    secv_tests::diag_until(sub, done, Duration::from_secs(3)).expect("no diag message")
 }
 
 /// Commands act only for controllers whose liveliness token is live: sixteen names without
