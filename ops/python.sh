@@ -1,17 +1,27 @@
 #!/usr/bin/env bash
 # The Python package `secv`: builds its abi3 wheel with maturin in the tests' profile and target
 # directory (the crates' artifacts are the ones `cargo test` built; only the extension itself is
-# compiled and linked again), installs it into this Python, and runs its tests with pytest.
-# Part of ops/test.sh.
+# compiled and linked again), installs it into the project's environment `.venv/` (made by
+# ops/setup.sh) when it changed, and runs its tests with that environment's pytest.
+# Part of ops/test.sh; ops/setup.sh runs it with --install-only.
 #   ops/python.sh [pytest arguments]
+#   ops/python.sh --install-only
 set -euo pipefail
 cd "$(dirname "$0")/.."
+venv=$PWD/.venv
+[ -x "$venv/bin/maturin" ] || { echo "ops/python.sh: no $venv/bin/maturin: run ops/setup.sh first" >&2; exit 1; }
+rm -rf target/wheels
+"$venv/bin/maturin" build --locked --profile dev -m client-sdk/python/Cargo.toml -o target/wheels --quiet
+whl=$(ls target/wheels/secv-*-abi3-*.whl)
+sum=$(sha256sum "$whl" | cut -d' ' -f1)
+if [ "$sum" != "$(cat "$venv/secv-wheel.sha256" 2>/dev/null || true)" ]; then
+  "$venv/bin/python" -m pip install -q --disable-pip-version-check --no-input --force-reinstall --no-deps "$whl"
+  echo "$sum" > "$venv/secv-wheel.sha256"
+fi
+[ "${1:-}" = "--install-only" ] && exit 0
 # What the tests start: the daemon, and the Rust TVC example they compare against.
 cargo build --locked -p secv-server -p secv-client --bin secv-server --example tvc
-rm -rf target/wheels
-maturin build --locked --profile dev -m client-sdk/python/Cargo.toml -o target/wheels --quiet
-python3 -m pip install -q --disable-pip-version-check --force-reinstall --no-deps target/wheels/secv-*-abi3-*.whl
-export SECV_SERVER="$PWD/target/debug/secv-server"
+export SECV_SERVER="${CARGO_TARGET_DIR:-$PWD/target}/debug/secv-server"
 # From the tests' folder, so that `import secv` finds the installed package, not the sources.
 cd client-sdk/python/tests
-exec python3 -m pytest -q -p no:cacheprovider . "$@"
+exec "$venv/bin/python" -m pytest -q -p no:cacheprovider . "$@"

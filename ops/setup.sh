@@ -1,64 +1,82 @@
 #!/usr/bin/env bash
-# Installs what secv needs on a fresh machine, and nothing by hand: the Rust toolchain's
-# components used by CI (rustfmt, clippy), the font the validation plots are drawn with
-# (Debian's fonts-dejavu-core), the Rerun viewer and command line of the same version as the
-# rerun crate (pip's rerun-sdk==0.36.3: `rerun rrd verify` checks recordings in the tests, and
-# `rerun FILE.rrd` opens them), the Python packages the tests use (mcap, numpy, gymnasium,
-# pytest, maturin), and the crates of Cargo.lock. Safe to run again.
+# Installs what secv needs on a fresh machine, from the project's own files and nothing by hand:
+#   - the Rust toolchain's components CI uses (rustfmt, clippy), through rustup;
+#   - Debian's fonts-dejavu-core (the validation plots' font) and openssl (the mTLS test's
+#     certificates, ops/make-test-certs.sh), through apt-get when they are missing;
+#   - the project's Python environment `.venv/` at the repository root, from the pinned and
+#     hashed ops/requirements.txt: the Rerun viewer and command line (rerun-sdk of the rerun
+#     crate's version), mcap, numpy, gymnasium, pytest and maturin. Nothing is installed into
+#     the system's Python; pip's download cache (outside the clone) makes a rebuild cheap;
+#   - the crates of Cargo.lock (cargo fetch);
+#   - the `secv` wheel, built from this tree in the tests' profile, installed into `.venv/`.
+# Every step succeeds or prints one line naming what failed and what to do, and exits 1.
+# A second run installs nothing: `.venv/` is rebuilt only when ops/requirements.txt changes
+# (its hash is kept in .venv/requirements.sha256), the wheel only when it changed.
+#   ops/setup.sh              everything
+#   ops/setup.sh --no-wheel   all but the secv wheel
+# SECV_PYTHON names the Python the environment is made from (default: python3 on PATH).
 set -euo pipefail
-if ! command -v cargo >/dev/null 2>&1; then
-  echo "ops/setup.sh: cargo is not installed; install the Rust toolchain (rustup) first" >&2
+cd "$(dirname "$0")/.."
+fail() {
+  echo "ops/setup.sh: $*" >&2
   exit 1
+}
+wheel=1
+for a in "$@"; do
+  case "$a" in
+    --no-wheel) wheel=0 ;;
+    *) fail "unknown argument $a (ops/setup.sh [--no-wheel])" ;;
+  esac
+done
+
+# The Rust toolchain.
+command -v cargo >/dev/null 2>&1 || fail "cargo is not installed: install the Rust toolchain (https://rustup.rs) first"
+if ! cargo fmt --version >/dev/null 2>&1 || ! cargo clippy --version >/dev/null 2>&1; then
+  command -v rustup >/dev/null 2>&1 \
+    || fail "cargo fmt or cargo clippy is missing and there is no rustup to add them: install the rustfmt and clippy components"
+  rustup component add rustfmt clippy >/dev/null \
+    || fail "rustup component add rustfmt clippy failed: run it by hand to see why (offline?)"
 fi
-if command -v rustup >/dev/null 2>&1; then
-  rustup component add rustfmt clippy >/dev/null 2>&1 || echo "ops/setup.sh: rustfmt/clippy not added (offline?)" >&2
-fi
+
+# Debian's packages, when missing.
+apt_install() {
+  command -v apt-get >/dev/null 2>&1 || fail "$2 is missing and there is no apt-get: install $1 with this system's package manager"
+  local sudo_cmd=""
+  [ "$(id -u)" -ne 0 ] && sudo_cmd="sudo"
+  { $sudo_cmd apt-get update -qq && $sudo_cmd apt-get install -y -qq "$1" >/dev/null; } \
+    || fail "apt-get install $1 failed: install it by hand ($2 is needed)"
+}
 font=/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf
 if [ ! -f "$font" ] && [ -z "${SECV_FONT:-}" ]; then
-  if command -v apt-get >/dev/null 2>&1; then
-    sudo_cmd=""
-    [ "$(id -u)" -ne 0 ] && sudo_cmd="sudo"
-    $sudo_cmd apt-get update -qq && $sudo_cmd apt-get install -y -qq fonts-dejavu-core >/dev/null
-  else
-    echo "ops/setup.sh: no $font and no apt-get; set SECV_FONT to a TrueType font for the plots" >&2
-  fi
+  apt_install fonts-dejavu-core "the plots' font $font (or set SECV_FONT to a TrueType font)"
 fi
-# openssl makes the test certificates of the mTLS test (ops/make-test-certs.sh).
-if ! command -v openssl >/dev/null 2>&1 && command -v apt-get >/dev/null 2>&1; then
-  sudo_cmd=""
-  [ "$(id -u)" -ne 0 ] && sudo_cmd="sudo"
-  $sudo_cmd apt-get update -qq && $sudo_cmd apt-get install -y -qq openssl >/dev/null
+command -v openssl >/dev/null 2>&1 || apt_install openssl "openssl (the mTLS test's certificates)"
+
+# The project's Python environment.
+py=${SECV_PYTHON:-python3}
+command -v "$py" >/dev/null 2>&1 || fail "no $py on PATH: install CPython 3.11 or newer (numpy 2.4 needs it), or set SECV_PYTHON"
+"$py" -c 'import sys; sys.exit(sys.version_info < (3, 11))' 2>/dev/null \
+  || fail "$py is $("$py" -c 'import sys; print(sys.version.split()[0])' 2>/dev/null || echo 'unusable'): the pinned packages need CPython 3.11 or newer (set SECV_PYTHON)"
+venv=.venv
+want=$(sha256sum ops/requirements.txt | cut -d' ' -f1)
+have=$(cat "$venv/requirements.sha256" 2>/dev/null || true)
+if [ "$want" != "$have" ] || ! "$venv/bin/python" -c '' 2>/dev/null; then
+  "$py" -c 'import venv, ensurepip' 2>/dev/null \
+    || fail "$py has no venv/ensurepip module: install Debian's python3-venv (apt-get install python3-venv)"
+  # Made afresh, so that the environment holds exactly what the requirements say.
+  rm -rf "$venv"
+  "$py" -m venv "$venv" || fail "$py -m venv $venv failed"
+  echo "ops/setup.sh: installing ops/requirements.txt into $venv"
+  "$venv/bin/python" -m pip install -q --disable-pip-version-check --no-input \
+    --require-hashes --only-binary :all: -r ops/requirements.txt \
+    || fail "pip install -r ops/requirements.txt into $venv failed (see pip's message above; offline?)"
+  # The viewer's usage statistics stay off on machines that run the tests.
+  "$venv/bin/rerun" analytics disable >/dev/null || fail "$venv/bin/rerun analytics disable failed"
+  echo "$want" > "$venv/requirements.sha256"
 fi
-rerun_version=0.36.3
-if ! rerun --version 2>/dev/null | grep -q "rerun-cli $rerun_version "; then
-  if command -v python3 >/dev/null 2>&1; then
-    python3 -m pip install -q --disable-pip-version-check "rerun-sdk==$rerun_version" \
-      || echo "ops/setup.sh: pip install rerun-sdk==$rerun_version failed; the recording tests need it" >&2
-    command -v pyenv >/dev/null 2>&1 && pyenv rehash || true
-  else
-    echo "ops/setup.sh: no python3; install rerun-sdk==$rerun_version for the viewer and the recording tests" >&2
-  fi
+
+cargo fetch --locked >/dev/null 2>&1 || fail "cargo fetch --locked failed: run it by hand to see why (offline, or Cargo.lock out of date?)"
+
+if [ "$wheel" = 1 ]; then
+  bash ops/python.sh --install-only || fail "the secv wheel did not build or install (ops/python.sh --install-only)"
 fi
-# Python: the `mcap` package reads the MCAP exports back in the tests (a reader independent of
-# the Rust crate that writes them); numpy, gymnasium and pytest are what the `secv` package
-# and its tests use; maturin builds its wheel (ops/python.sh builds the module the tests load).
-python_packages="mcap==1.2.2 numpy==2.4.6 gymnasium==1.4.0 pytest==8.4.2 maturin==1.16.0"
-if command -v python3 >/dev/null 2>&1; then
-  missing=""
-  for p in $python_packages; do
-    name=${p%%==*}
-    want=${p#*==}
-    got=$(python3 -m pip show "$name" 2>/dev/null | sed -n 's/^Version: //p')
-    [ "$got" = "$want" ] || missing="$missing $p"
-  done
-  if [ -n "$missing" ]; then
-    python3 -m pip install -q --disable-pip-version-check $missing \
-      || echo "ops/setup.sh: pip install$missing failed; the Python tests need them" >&2
-    command -v pyenv >/dev/null 2>&1 && pyenv rehash || true
-  fi
-else
-  echo "ops/setup.sh: no python3; the Python package and its tests need CPython >= 3.9" >&2
-fi
-# The viewer's usage statistics stay off on machines that run the tests.
-rerun analytics disable >/dev/null 2>&1 || true
-cargo fetch --locked

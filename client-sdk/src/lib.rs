@@ -147,14 +147,23 @@ pub struct Vehicle {
     driver: zenoh::pubsub::Publisher<'static>,
     wheels: zenoh::pubsub::Publisher<'static>,
     token: Option<zenoh::liveliness::LivelinessToken>,
+    /// This connection's session nonce, which its token and every command carry.
+    nonce: u64,
+    /// The last command's sequence number.
+    seq: std::sync::atomic::AtomicU64,
 }
 
 impl Vehicle {
     /// Connects to vehicle `id` and announces the controller.
     pub fn connect(config: &Config, id: &str) -> Result<Self> {
         let id = VehicleId::new(id)?;
-        let key = id.alive_controller(&config.name, config.lockstep)?;
         let session = zenoh::open(config.zenoh()?).wait().map_err(zerr)?;
+        // The session's nonce is its Zenoh id's first 64 bits: random, and new with every
+        // session, so that the daemon tells this connection's commands from bytes recorded in
+        // another (it is an identifier, not a secret: who may write the keys is the ACL's).
+        let zid = session.zid().to_le_bytes();
+        let nonce = u64::from_le_bytes(std::array::from_fn(|i| zid[i]));
+        let key = id.alive_controller(&config.name, config.lockstep, nonce)?;
         let states = session
             .declare_subscriber(id.state())
             .with(RingChannel::new(config.state_buffer.max(1)))
@@ -171,8 +180,8 @@ impl Vehicle {
                 .wait()
                 .map_err(zerr)
         };
-        let driver = cmd_pub(id.cmd_driver())?;
-        let wheels = cmd_pub(id.cmd_wheels())?;
+        let driver = cmd_pub(id.cmd_driver(&config.name)?)?;
+        let wheels = cmd_pub(id.cmd_wheels(&config.name)?)?;
         let token = Some(
             session
                 .liveliness()
@@ -190,7 +199,18 @@ impl Vehicle {
             driver,
             wheels,
             token,
+            nonce,
+            seq: std::sync::atomic::AtomicU64::new(0),
         })
+    }
+
+    /// This connection's session nonce (its liveliness token's last chunk).
+    pub fn session_nonce(&self) -> u64 {
+        self.nonce
+    }
+
+    fn next_seq(&self) -> u64 {
+        self.seq.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1
     }
 
     /// The controller's name.
@@ -281,7 +301,8 @@ impl Vehicle {
     ) -> Result<()> {
         let m = DriverCmd {
             schema: SCHEMA_VERSION,
-            controller: self.name.clone(),
+            session: self.nonce,
+            seq: self.next_seq(),
             answers_tick: answers,
             period_ticks: self.period_ticks,
             speed,
@@ -295,7 +316,8 @@ impl Vehicle {
     pub fn send_wheels(&self, wheels: [WheelCmd; WHEELS], answers: Option<u64>) -> Result<()> {
         let m = WheelsCmd {
             schema: SCHEMA_VERSION,
-            controller: self.name.clone(),
+            session: self.nonce,
+            seq: self.next_seq(),
             answers_tick: answers,
             period_ticks: self.period_ticks,
             wheels,

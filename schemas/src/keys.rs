@@ -3,10 +3,16 @@
 //! | key | direction |
 //! | --- | --- |
 //! | `secv/<id>/state` | server → every tick |
-//! | `secv/<id>/cmd/driver`, `secv/<id>/cmd/wheels` | → server |
+//! | `secv/<id>/cmd/<controller>/driver`, `secv/<id>/cmd/<controller>/wheels` | → server |
 //! | `secv/<id>/diag` (10 Hz), `secv/<id>/event` | server → |
 //! | `secv/<id>/srv/{info,params,reset,scenario,step}` | queryables |
-//! | `secv/<id>/alive/server`, `secv/<id>/alive/{ctl,lockstep}/<name>` | liveliness |
+//! | `secv/<id>/alive/server`, `secv/<id>/alive/{ctl,lockstep}/<name>/<session>` | liveliness |
+//!
+//! A command's sender is the `<controller>` of its key: the shipped access-control
+//! configurations let each user write only its own `cmd/<name>/*` and hold only its own
+//! `alive/*/<name>/*` token, so the key is the sender's identity as the transport
+//! authenticated it. The keys `cmd/driver` and `cmd/wheels` of schema 2 named no sender; the
+//! daemon refuses what arrives on them (`RejectReason::OldKey`).
 
 use std::fmt;
 
@@ -55,13 +61,37 @@ impl VehicleId {
     pub fn state(&self) -> String {
         self.key("state")
     }
-    /// `secv/<id>/cmd/driver`.
-    pub fn cmd_driver(&self) -> String {
-        self.key("cmd/driver")
+    /// `secv/<id>/cmd/<controller>/driver`: the driver commands of one controller.
+    pub fn cmd_driver(&self, controller: &str) -> Result<String, BadName> {
+        check_name(controller)?;
+        Ok(self.key(&format!("cmd/{controller}/driver")))
     }
-    /// `secv/<id>/cmd/wheels`.
-    pub fn cmd_wheels(&self) -> String {
-        self.key("cmd/wheels")
+    /// `secv/<id>/cmd/<controller>/wheels`: the wheels commands of one controller.
+    pub fn cmd_wheels(&self, controller: &str) -> Result<String, BadName> {
+        check_name(controller)?;
+        Ok(self.key(&format!("cmd/{controller}/wheels")))
+    }
+    /// `secv/<id>/cmd/*/driver` or `secv/<id>/cmd/*/wheels`: what the daemon subscribes to.
+    pub fn cmd_any(&self, driver: bool) -> String {
+        self.key(if driver {
+            "cmd/*/driver"
+        } else {
+            "cmd/*/wheels"
+        })
+    }
+    /// `secv/<id>/cmd/driver` or `secv/<id>/cmd/wheels`, schema 2's keys that named no sender
+    /// (refused with `OldKey`).
+    pub fn cmd_old(&self, driver: bool) -> String {
+        self.key(if driver { "cmd/driver" } else { "cmd/wheels" })
+    }
+    /// The controller a `cmd/<controller>/{driver,wheels}` key of this vehicle names.
+    pub fn sender_of(&self, key: &str) -> Option<String> {
+        let rest = key.strip_prefix(&self.key("cmd/"))?;
+        let name = rest
+            .strip_suffix("/driver")
+            .or_else(|| rest.strip_suffix("/wheels"))?;
+        check_name(name).ok()?;
+        Some(name.to_string())
     }
     /// `secv/<id>/diag`.
     pub fn diag(&self) -> String {
@@ -79,27 +109,56 @@ impl VehicleId {
     pub fn alive_server(&self) -> String {
         self.key("alive/server")
     }
-    /// `secv/<id>/alive/ctl/<name>` for a real-time controller, `secv/<id>/alive/lockstep/<name>`
-    /// for one that takes part in lockstep.
-    pub fn alive_controller(&self, name: &str, lockstep: bool) -> Result<String, BadName> {
+    /// `secv/<id>/alive/ctl/<name>/<session>` for a real-time controller,
+    /// `secv/<id>/alive/lockstep/<name>/<session>` for one that takes part in lockstep; the
+    /// session nonce as 16 lower-case hex digits.
+    pub fn alive_controller(
+        &self,
+        name: &str,
+        lockstep: bool,
+        session: u64,
+    ) -> Result<String, BadName> {
         check_name(name)?;
         let kind = if lockstep { "lockstep" } else { "ctl" };
-        Ok(self.key(&format!("alive/{kind}/{name}")))
+        Ok(self.key(&format!("alive/{kind}/{name}/{session:016x}")))
     }
     /// `secv/<id>/alive/**`: everything alive on this vehicle.
     pub fn alive_all(&self) -> String {
         self.key("alive/**")
     }
-    /// The controller of an `alive/ctl/<name>` or `alive/lockstep/<name>` key of this vehicle:
-    /// its name, and whether it takes part in lockstep.
-    pub fn controller_of(&self, key: &str) -> Option<(String, bool)> {
+    /// The controller of an `alive/ctl/<name>/<session>` or `alive/lockstep/<name>/<session>`
+    /// key of this vehicle.
+    pub fn controller_of(&self, key: &str) -> Option<Alive> {
         let (rest, lockstep) = match key.strip_prefix(&self.key("alive/ctl/")) {
             Some(r) => (r, false),
             None => (key.strip_prefix(&self.key("alive/lockstep/"))?, true),
         };
-        check_name(rest).ok()?;
-        Some((rest.to_string(), lockstep))
+        let (name, session) = rest.split_once('/')?;
+        check_name(name).ok()?;
+        if session.len() != 16
+            || !session
+                .bytes()
+                .all(|b| matches!(b, b'0'..=b'9' | b'a'..=b'f'))
+        {
+            return None;
+        }
+        Some(Alive {
+            name: name.to_string(),
+            lockstep,
+            session: u64::from_str_radix(session, 16).ok()?,
+        })
     }
+}
+
+/// A controller's liveliness token, read off its key.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Alive {
+    /// Its name.
+    pub name: String,
+    /// Whether it takes part in lockstep.
+    pub lockstep: bool,
+    /// Its session nonce, which its commands carry.
+    pub session: u64,
 }
 
 /// Checks a controller name for use in keys and messages.

@@ -27,4 +27,6 @@ pub mod wire;
 pub use error::{LoadError, Problem};
 
 /// Version of the file formats and wire messages; bumped on any incompatible change.
-pub const SCHEMA_VERSION: u16 = 2;
+/// 3: commands name their sender by key (`cmd/<controller>/…`), carry the session nonce of its
+/// token and a sequence number; diag counts denials.
+pub const SCHEMA_VERSION: u16 = 3;

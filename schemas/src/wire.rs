@@ -145,13 +145,20 @@ pub enum SpeedCmd {
     Throttle(f64),
 }
 
-/// `secv/<id>/cmd/driver`: what a driver asks.
+/// `secv/<id>/cmd/<controller>/driver`: what a driver asks. Who sent it is the key's
+/// `<controller>` (which the daemon's access control lets only that controller write), never a
+/// field of the message.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DriverCmd {
     /// Schema version.
     pub schema: u16,
-    /// Sender's name (its liveliness token's name).
-    pub controller: String,
+    /// The sender's session: the nonce its liveliness token carries
+    /// (`alive/{ctl,lockstep}/<controller>/<session as 16 hex digits>`). Bytes of another
+    /// session (an earlier run, a recording) are refused.
+    pub session: u64,
+    /// Increases with every command of the session (driver and wheels commands share it); one
+    /// not above the last accepted is refused as a replay.
+    pub seq: u64,
     /// The state tick this answers (lockstep), if any.
     pub answers_tick: Option<u64>,
     /// Lockstep: ticks the daemon may run past `answers_tick` before it waits for this
@@ -203,13 +210,15 @@ impl WheelCmd {
     };
 }
 
-/// `secv/<id>/cmd/wheels`: per-wheel drive and steering.
+/// `secv/<id>/cmd/<controller>/wheels`: per-wheel drive and steering.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct WheelsCmd {
     /// Schema version.
     pub schema: u16,
-    /// Sender's name.
-    pub controller: String,
+    /// The sender's session, as in [`DriverCmd::session`].
+    pub session: u64,
+    /// Sequence number, as in [`DriverCmd::seq`].
+    pub seq: u64,
     /// The state tick this answers (lockstep), if any.
     pub answers_tick: Option<u64>,
     /// Lockstep period, as in [`DriverCmd::period_ticks`].
@@ -242,11 +251,22 @@ pub enum RejectReason {
     Owner,
     /// An `answers_tick` the daemon has not published yet, or one too old to answer.
     Tick,
+    /// A command on a key that names no sender (`cmd/driver`, `cmd/wheels` of schema 2).
+    OldKey,
+    /// Another session's nonce, or a sequence number not above the last accepted.
+    Replay,
+    /// More commands from one controller in one tick than [`MAX_COMMANDS_PER_TICK`].
+    Rate,
 }
+
+/// Most commands one controller may have accepted per tick (a driver and a wheels command each
+/// tick, twice over for a period that jitter squeezed): beyond it, commands are rejected
+/// (`Rate`), so that one source cannot grow the tape or the inbox faster than this.
+pub const MAX_COMMANDS_PER_TICK: u32 = 4;
 
 impl RejectReason {
     /// Every reason, in the order of [`DiagMsg::rejected`].
-    pub const ALL: [RejectReason; 10] = [
+    pub const ALL: [RejectReason; 13] = [
         RejectReason::Decode,
         RejectReason::Version,
         RejectReason::NonFinite,
@@ -257,9 +277,34 @@ impl RejectReason {
         RejectReason::Name,
         RejectReason::Owner,
         RejectReason::Tick,
+        RejectReason::OldKey,
+        RejectReason::Replay,
+        RejectReason::Rate,
     ];
 
     /// Index into [`RejectReason::ALL`].
+    pub fn index(self) -> usize {
+        self as usize
+    }
+}
+
+/// What the daemon refused before a message reached its checks, counted in
+/// [`DiagMsg::denied`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Denial {
+    /// A message or declaration the access control refused.
+    Acl,
+    /// A session that failed to open: a bad password or certificate, or a broken handshake.
+    Handshake,
+    /// A `srv/scenario` request refused.
+    Scenario,
+}
+
+impl Denial {
+    /// Every kind, in the order of [`DiagMsg::denied`].
+    pub const ALL: [Denial; 3] = [Denial::Acl, Denial::Handshake, Denial::Scenario];
+
+    /// Index into [`Denial::ALL`].
     pub fn index(self) -> usize {
         self as usize
     }
@@ -317,6 +362,11 @@ pub struct DiagMsg {
     /// The recorder failed to write (a full disk): what it had written is finished, nothing
     /// more is recorded, and the daemon exits non-zero when it stops.
     pub recorder_failed: bool,
+    /// Denials by kind, in the order of [`Denial::ALL`] (since the process started).
+    pub denied: [u64; Denial::ALL.len()],
+    /// Log lines held back by the log's rate limit (a count per interval instead of a line per
+    /// event), since the process started.
+    pub log_suppressed: u64,
 }
 
 /// What happened.
@@ -352,6 +402,12 @@ pub enum EventKind {
     },
     /// A controller's token went away.
     ControllerLeft {
+        /// Its name.
+        name: String,
+    },
+    /// A lockstep member kept the others waiting past the lockstep silence limit: it no longer
+    /// holds the world back (its commands still act; a new token makes it a member again).
+    LockstepLeft {
         /// Its name.
         name: String,
     },

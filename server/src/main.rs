@@ -96,9 +96,9 @@ enum Command {
 
 #[derive(clap::Args, Debug)]
 struct ServeArgs {
-    /// Scenario file.
-    #[arg(long, default_value = DEFAULT_SCENARIO)]
-    scenario: PathBuf,
+    /// Scenario file (default: dlc-1kmh.toml, built into the program).
+    #[arg(long)]
+    scenario: Option<PathBuf>,
     /// The folder whose scenarios `srv/scenario` may load, by name (default: the folder of
     /// --scenario). Peers name a scenario in it; they never give a path.
     #[arg(long)]
@@ -115,9 +115,14 @@ struct ServeArgs {
     /// Real-time scheduling (SCHED_FIFO, mlockall, CPU affinity).
     #[arg(long, value_enum, default_value = "auto")]
     rt: RtMode,
-    /// Zenoh endpoint to listen on.
+    /// Zenoh endpoint to listen on (one). Beyond loopback it needs a --zenoh-config that
+    /// authenticates peers, or --insecure.
     #[arg(long, default_value = "tcp/127.0.0.1:7447")]
     listen: String,
+    /// Listen beyond loopback without authentication (a closed lab network): anyone who
+    /// reaches the endpoint can command the daemon.
+    #[arg(long)]
+    insecure: bool,
     /// Zenoh configuration file (JSON5); `--listen` still applies.
     #[arg(long)]
     zenoh_config: Option<PathBuf>,
@@ -148,6 +153,10 @@ struct ServeArgs {
     /// Spin this many µs before each deadline instead of sleeping (less jitter, more CPU).
     #[arg(long, default_value_t = 0)]
     spin_us: u64,
+    /// Lockstep: how long a member may keep the others (or a srv/step) waiting before it
+    /// leaves lockstep, ms.
+    #[arg(long, default_value_t = 1000.0)]
+    lockstep_silence_ms: f64,
 }
 
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
@@ -165,17 +174,8 @@ enum ParamsCommand {
     },
 }
 
-/// The scenario the program serves when given no arguments (the repository's, wherever the
-/// program is started from).
-const DEFAULT_SCENARIO: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/dlc-1kmh.toml");
-
 fn main() -> ExitCode {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    secv_server::serve::log::init();
     let cli = match Cli::try_parse() {
         Ok(c) => c,
         Err(e) => {
@@ -234,13 +234,14 @@ fn main() -> ExitCode {
         }) => check(&file),
         Some(Command::Serve(a)) => serve(a),
         None => serve(ServeArgs {
-            scenario: PathBuf::from(DEFAULT_SCENARIO),
+            scenario: None,
             scenario_root: None,
             vehicle_id: "secv".into(),
             rate_hz: 1000.0,
             clock: ClockArg::Realtime,
             rt: RtMode::Auto,
             listen: "tcp/127.0.0.1:7447".into(),
+            insecure: false,
             zenoh_config: None,
             record: Some(PathBuf::from("secv.rrd")),
             rerun_connect: None,
@@ -250,6 +251,7 @@ fn main() -> ExitCode {
             duration_s: None,
             watchdog_ms: 100.0,
             spin_us: 0,
+            lockstep_silence_ms: 1000.0,
         }),
     };
     match result {
@@ -285,6 +287,8 @@ fn serve(a: ServeArgs) -> anyhow::Result<ExitCode> {
         duration_s: a.duration_s,
         watchdog_ms: a.watchdog_ms,
         spin_us: a.spin_us,
+        lockstep_silence_ms: a.lockstep_silence_ms,
+        insecure: a.insecure,
     };
     let _ = serve_daemon(&cfg)?;
     Ok(ExitCode::SUCCESS)
@@ -294,7 +298,7 @@ fn run(scenario: &Path, record: &RecordConfig) -> anyhow::Result<ExitCode> {
     let source = secv_server::record::tape::world_of(scenario)?;
     let mut sim = secv_server::record::tape::sim_of(&source, StepConfig::SECV_1KHZ)?;
     let mut out = if record.any() {
-        let world = World::of(&sim, scenario);
+        let world = World::of(&sim, &scenario.display().to_string());
         let header = secv_server::record::tape::header(
             "run",
             source,

@@ -213,9 +213,8 @@ pub fn replay_observed(o: &ReplayOptions, observe: Observer<'_>) -> anyhow::Resu
         config,
         watchdog_s: header.watchdog_s,
     };
-    let name = |w: &TapeWorld| PathBuf::from(&w.scenario_name);
     if o.record.any_states() {
-        let world = World::of(&r.sim, &name(&header.world));
+        let world = World::of(&r.sim, &header.world.scenario_name);
         let mut rec = Recorder::create(
             &RecordConfig {
                 tape: None,
@@ -280,7 +279,10 @@ pub fn replay_observed(o: &ReplayOptions, observe: Observer<'_>) -> anyhow::Resu
                 r.sim = r.build(&world)?;
                 worlds += 1;
                 if let Some(out) = r.out.as_mut() {
-                    out.extra(&Extra::World(Box::new(World::of(&r.sim, &name(&world)))))?;
+                    out.extra(&Extra::World(Box::new(World::of(
+                        &r.sim,
+                        &world.scenario_name,
+                    ))))?;
                 }
             }
             TapeRecord::End { .. } => ended_cleanly = true,

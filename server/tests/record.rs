@@ -81,16 +81,16 @@ fn read_rrd(path: &Path) -> Result<BTreeMap<String, Entity>, String> {
     Ok(out)
 }
 
-/// `rerun rrd verify FILE`, from the rerun-sdk the setup script installs; `footer`: whether the
+/// `rerun rrd verify FILE`, from the rerun-sdk the setup script installs into `.venv/`; `footer`: whether the
 /// file must end with Rerun's footer (`run` writes one, the daemon none).
 fn rerun_verify(path: &Path, footer: bool) {
-    let out = Command::new("rerun")
+    let out = Command::new(common::venv_tool("rerun"))
         .args(["rrd", "verify", &format!("--check-footers={footer}")])
         .arg(path)
         .env("RERUN_ANALYTICS", "0")
         .output()
         .unwrap_or_else(|e| {
-            panic!("cannot start `rerun` ({e}): run ops/setup.sh, which installs rerun-sdk==0.36.3")
+            panic!("cannot start .venv/bin/rerun ({e}): run ops/setup.sh, which installs rerun-sdk==0.36.3")
         });
     assert!(
         out.status.success(),

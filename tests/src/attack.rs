@@ -4,8 +4,8 @@
 //! 1. **Decoders and checkers**: valid command and request encodings, mutated (bits flipped,
 //!    bytes replaced, cut short, lengthened, spliced) and random bytes, through every decoder and
 //!    checker the daemon runs on peer data (`serve::check::{driver, wheels}`, the request
-//!    decoders, `serve::confine::scenario_path`); a panic is caught and counted as a crash.
-//! 2. **The wire**: mutated commands on `cmd/driver` and `cmd/wheels` and mutated requests on
+//!    decoders, `serve::confine::{scenario_file, world_under}`); a panic is caught and counted as a crash.
+//! 2. **The wire**: mutated commands on `cmd/intruder/{driver,wheels}` and mutated requests on
 //!    every `srv/*` key, from a session that holds no token, at a daemon over loopback: every
 //!    command must be counted as rejected in `diag`, and the daemon must still answer.
 //! 3. **Token churn**: liveliness tokens joining and leaving under fresh names; afterwards no slot
@@ -68,10 +68,11 @@ impl Rng {
 }
 
 /// A valid-looking driver command of random values.
-fn driver_cmd(r: &mut Rng, name: &str) -> Vec<u8> {
+fn driver_cmd(r: &mut Rng, session: u64) -> Vec<u8> {
     wire::encode(&DriverCmd {
         schema: SCHEMA_VERSION,
-        controller: name.into(),
+        session,
+        seq: r.bits(),
         answers_tick: (r.below(2) == 0).then(|| r.bits()),
         period_ticks: r.below(1000) as u32,
         speed: if r.below(2) == 0 {
@@ -85,7 +86,7 @@ fn driver_cmd(r: &mut Rng, name: &str) -> Vec<u8> {
 }
 
 /// A valid-looking wheels command of random values.
-fn wheels_cmd(r: &mut Rng, name: &str) -> Vec<u8> {
+fn wheels_cmd(r: &mut Rng, session: u64) -> Vec<u8> {
     let mut w = [WheelCmd {
         drive: WheelDrive::None,
         steer_rad: None,
@@ -105,7 +106,8 @@ fn wheels_cmd(r: &mut Rng, name: &str) -> Vec<u8> {
     }
     wire::encode(&WheelsCmd {
         schema: SCHEMA_VERSION,
-        controller: name.into(),
+        session,
+        seq: r.bits(),
         answers_tick: (r.below(2) == 0).then(|| r.bits()),
         period_ticks: r.below(1000) as u32,
         wheels: w,
@@ -156,8 +158,8 @@ pub fn decoders(inputs: u64, seed: u64) -> serde_json::Value {
     let started = Instant::now();
     for k in 0..inputs {
         let base = match k % 4 {
-            0 => driver_cmd(&mut r, "fuzz"),
-            1 => wheels_cmd(&mut r, "fuzz"),
+            0 => driver_cmd(&mut r, 1),
+            1 => wheels_cmd(&mut r, 1),
             2 => wire::encode(&StepRequest {
                 schema: SCHEMA_VERSION,
                 ticks: r.bits() as u32,
@@ -177,10 +179,12 @@ pub fn decoders(inputs: u64, seed: u64) -> serde_json::Value {
             let w = check::wheels(&bytes, &lim);
             let _ = wire::decode::<StepRequest>(&bytes);
             if let Ok(req) = wire::decode::<ScenarioRequest>(&bytes) {
-                let _ = secv_server::serve::confine::scenario_path(&root, &req.path);
+                let _ = secv_server::serve::confine::scenario_file(&req.path);
             }
             let name = String::from_utf8_lossy(&bytes).into_owned();
-            let _ = secv_server::serve::confine::scenario_path(&root, &name);
+            if secv_server::serve::confine::scenario_file(&name).is_ok() {
+                let _ = secv_server::serve::confine::world_under(&root, &name);
+            }
             (d, w)
         }));
         match outcome {
@@ -253,7 +257,10 @@ pub fn wire_and_churn(messages: u64, churn: u64, port: u16, seed: u64) -> serde_
             .wait()
             .unwrap_or_else(|e| panic!("{e}"))
     };
-    let (to_driver, to_wheels) = (publish(id.cmd_driver()), publish(id.cmd_wheels()));
+    let (to_driver, to_wheels) = (
+        publish(id.cmd_driver("intruder").unwrap_or_else(|e| panic!("{e}"))),
+        publish(id.cmd_wheels("intruder").unwrap_or_else(|e| panic!("{e}"))),
+    );
     let ops = Vehicle::connect(&client("ops", &d.endpoint, false), "secv")
         .unwrap_or_else(|e| panic!("{e}"));
     let _ = ops.wait_for_server(Duration::from_secs(10));
@@ -294,10 +301,11 @@ pub fn wire_and_churn(messages: u64, churn: u64, port: u16, seed: u64) -> serde_
             continue;
         }
         let driver = r.below(2) == 0;
+        let session = r.bits();
         let base = if driver {
-            driver_cmd(&mut r, "intruder")
+            driver_cmd(&mut r, session)
         } else {
-            wheels_cmd(&mut r, "intruder")
+            wheels_cmd(&mut r, session)
         };
         let bytes = if r.below(3) == 0 {
             base
@@ -321,7 +329,7 @@ pub fn wire_and_churn(messages: u64, churn: u64, port: u16, seed: u64) -> serde_
     let started = Instant::now();
     for i in 0..churn {
         let key = id
-            .alive_controller(&format!("churn-{}", i % 997), r.below(2) == 0)
+            .alive_controller(&format!("churn-{}", i % 997), r.below(2) == 0, r.bits())
             .unwrap_or_else(|e| panic!("{e}"));
         if let Ok(t) = raw.liveliness().declare_token(key).wait() {
             let _ = t.undeclare().wait();

@@ -13,7 +13,11 @@ use std::time::Duration;
 use secv_client::Vehicle;
 use secv_schemas::SCHEMA_VERSION;
 use secv_schemas::keys::{Service, VehicleId};
-use secv_schemas::wire::{self, ClockMode, DriverCmd, SpeedCmd, Watchdog, WireSteeringMode};
+use secv_schemas::vehicle::WHEELS;
+use secv_schemas::wire::{
+    self, ClockMode, Combine, Denial, DriverCmd, SpeedCmd, Watchdog, WheelCmd, WheelDrive,
+    WheelsCmd, WireSteeringMode,
+};
 use secv_server::serve::ServeConfig;
 use secv_server::serve::rt::RtMode;
 use secv_tests::{Daemon, client, scenarios_dir};
@@ -76,6 +80,8 @@ fn roles_hold(daemon: PathBuf, endpoint: &str, peer: &dyn Fn(&str) -> PathBuf) {
     cfg.duration_s = Some(60.0);
     cfg.rt = RtMode::Off;
     cfg.zenoh_config = Some(daemon);
+    // The program's log, whose gate counts the access control's denials (as the daemon's does).
+    secv_server::serve::log::init();
     let d = Daemon::start_on(cfg, endpoint);
     let operator = joined("operator", &d.endpoint, peer("operator"));
     assert_eq!(operator.step(50).unwrap(), 50);
@@ -87,15 +93,16 @@ fn roles_hold(daemon: PathBuf, endpoint: &str, peer: &dyn Fn(&str) -> PathBuf) {
     let intruder = zenoh::open(plain).wait().unwrap();
     let _token = intruder
         .liveliness()
-        .declare_token(id.alive_controller("x", true).unwrap())
+        .declare_token(id.alive_controller("x", true, 1).unwrap())
         .wait()
         .unwrap();
     intruder
         .put(
-            id.cmd_driver(),
+            id.cmd_driver("x").unwrap(),
             wire::encode(&DriverCmd {
                 schema: SCHEMA_VERSION,
-                controller: "x".into(),
+                session: 1,
+                seq: 1,
                 answers_tick: None,
                 period_ticks: 1,
                 speed: SpeedCmd::TargetMps(2.0),
@@ -162,6 +169,89 @@ fn roles_hold(daemon: PathBuf, endpoint: &str, peer: &dyn Fn(&str) -> PathBuf) {
         Watchdog::Fed,
         "the authenticated driver did not act"
     );
+
+    // Impersonation: the authenticated controller `tvc` writes a wheels override on the key of
+    // `driver` (with the session nonce driver's token shows everyone), and declares a token
+    // under driver's name; under its own key it sends a command that says nothing of driver.
+    // None of it touches driver's commands: every wheel keeps the powertrain's one current.
+    let session_of = |user: &str| {
+        let mut c = client(user, &d.endpoint, false);
+        c.zenoh_config = Some(peer(user));
+        zenoh::open(c.zenoh().unwrap()).wait().unwrap()
+    };
+    let watch = session_of("observer");
+    let diag = watch.declare_subscriber(id.diag()).wait().unwrap();
+    let before = secv_tests::diag_until(&diag, |_| true, Duration::from_secs(3)).unwrap();
+    let tvc = session_of("tvc");
+    let _stolen = tvc
+        .liveliness()
+        .declare_token(id.alive_controller("driver", false, 7).unwrap())
+        .wait()
+        .unwrap();
+    let hijack = |session: u64, seq: u64| {
+        wire::encode(&WheelsCmd {
+            schema: SCHEMA_VERSION,
+            session,
+            seq,
+            answers_tick: None,
+            period_ticks: 1,
+            wheels: [WheelCmd {
+                drive: WheelDrive::CurrentA(-5.0, Combine::Override),
+                steer_rad: Some(0.3),
+            }; WHEELS],
+        })
+    };
+    std::thread::sleep(Duration::from_millis(200));
+    // With driver's session (seen on its token) and with the stolen token's.
+    for k in 0..10 {
+        for session in [driver.session_nonce(), 7] {
+            tvc.put(
+                id.cmd_wheels("driver").unwrap(),
+                hijack(session, 1_000_000 + k),
+            )
+            .wait()
+            .unwrap();
+        }
+    }
+    // driver's own commands still act: its new steering-wheel angle is taken.
+    driver
+        .send_driver(
+            SpeedCmd::TargetMps(0.5),
+            0.25,
+            WireSteeringMode::FrontTwoAxle,
+            None,
+        )
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(300));
+    assert_eq!(operator.step(10).unwrap(), 120);
+    let s = state_at(&operator, 120);
+    assert!(
+        s.watchdog == Watchdog::Fed && (s.steering_wheel_rad - 0.25).abs() < 1e-9,
+        "driver's own command did not act: {:?} {}",
+        s.watchdog,
+        s.steering_wheel_rad
+    );
+    for w in &s.wheels {
+        assert!(
+            (w.current_a - s.wheels[0].current_a).abs() < 1e-9 && w.steer_rad.abs() < 0.2,
+            "tvc's command on driver's key acted: {w:?}"
+        );
+    }
+    // The access control's refusals are counted in diag.
+    let after = secv_tests::diag_until(
+        &diag,
+        |m| m.denied[Denial::Acl.index()] > before.denied[Denial::Acl.index()],
+        Duration::from_secs(5),
+    );
+    let acl = |m: &secv_schemas::wire::DiagMsg| m.denied[Denial::Acl.index()];
+    assert!(
+        after.as_ref().is_some_and(|m| acl(m) > acl(&before)),
+        "the ACL's denials were not counted: {:?} then {:?}",
+        before.denied,
+        after.map(|m| m.denied)
+    );
+    drop(tvc);
+    drop(watch);
     drop(intruder);
     d.stop().unwrap();
 }

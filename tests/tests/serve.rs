@@ -230,7 +230,8 @@ fn bad_messages_are_rejected_counted_and_never_applied() {
     let wheels = |w: WheelCmd, schema: u16| {
         wire::encode(&WheelsCmd {
             schema,
-            controller: "bad".into(),
+            session: 1,
+            seq: 1,
             answers_tick: None,
             period_ticks: 1,
             wheels: [w; WHEELS],
@@ -242,27 +243,31 @@ fn bad_messages_are_rejected_counted_and_never_applied() {
     };
     let driver_v99 = wire::encode(&DriverCmd {
         schema: 99,
-        controller: "bad".into(),
+        session: 1,
+        seq: 1,
         answers_tick: None,
         period_ticks: 1,
         speed: SpeedCmd::TargetMps(1.0),
         steering_wheel_rad: 0.0,
         mode: WireSteeringMode::FrontTwoAxle,
     });
+    let (to_driver, to_wheels) = (id.cmd_driver("bad").unwrap(), id.cmd_wheels("bad").unwrap());
     let sends: Vec<(String, Vec<u8>)> = vec![
-        (id.cmd_driver(), b"\xff\xfe garbage \x00\x01".to_vec()),
-        (id.cmd_wheels(), vec![0xde, 0xad, 0xbe, 0xef]),
+        (to_driver.clone(), b"\xff\xfe garbage \x00\x01".to_vec()),
+        (to_wheels.clone(), vec![0xde, 0xad, 0xbe, 0xef]),
+        // Schema 2's key, which named no sender.
+        (id.cmd_old(false), wheels(current(1.0), SCHEMA_VERSION)),
         // Larger than any command: refused before it is decoded.
         (
-            id.cmd_wheels(),
+            to_wheels.clone(),
             vec![0u8; secv_server::serve::front::MAX_COMMAND_BYTES + 1],
         ),
-        (id.cmd_driver(), driver_v99),
-        (id.cmd_wheels(), wheels(current(1.0), SCHEMA_VERSION + 1)),
-        (id.cmd_wheels(), wheels(current(f64::NAN), SCHEMA_VERSION)),
-        (id.cmd_wheels(), wheels(current(1e9), SCHEMA_VERSION)),
+        (to_driver.clone(), driver_v99),
+        (to_wheels.clone(), wheels(current(1.0), SCHEMA_VERSION + 1)),
+        (to_wheels.clone(), wheels(current(f64::NAN), SCHEMA_VERSION)),
+        (to_wheels.clone(), wheels(current(1e9), SCHEMA_VERSION)),
         (
-            id.cmd_wheels(),
+            to_wheels.clone(),
             wheels(
                 WheelCmd {
                     drive: WheelDrive::None,
@@ -282,6 +287,7 @@ fn bad_messages_are_rejected_counted_and_never_applied() {
         (RejectReason::NonFinite, 1),
         (RejectReason::CurrentRange, 1),
         (RejectReason::SteerRange, 1),
+        (RejectReason::OldKey, 1),
     ];
     let last = diag_until(&diag, |m| {
         expected.iter().all(|(r, n)| m.rejected[r.index()] >= *n)
@@ -601,10 +607,11 @@ fn token_less_names_and_forged_ticks_act_on_nothing() {
     let raw = raw_session(&d);
     let id = VehicleId::new("secv").unwrap();
     let diag = raw.declare_subscriber(id.diag()).wait().unwrap();
-    let cmd = |name: &str, answers: Option<u64>| {
+    let cmd = |session: u64, seq: u64, answers: Option<u64>| {
         wire::encode(&WheelsCmd {
             schema: SCHEMA_VERSION,
-            controller: name.into(),
+            session,
+            seq,
             answers_tick: answers,
             period_ticks: 5,
             wheels: [WheelCmd {
@@ -614,9 +621,12 @@ fn token_less_names_and_forged_ticks_act_on_nothing() {
         })
     };
     for i in 0..16 {
-        raw.put(id.cmd_wheels(), cmd(&format!("intruder-{i}"), None))
-            .wait()
-            .unwrap();
+        raw.put(
+            id.cmd_wheels(&format!("intruder-{i}")).unwrap(),
+            cmd(1, 1, None),
+        )
+        .wait()
+        .unwrap();
     }
     let m = diag_until(&diag, |m| m.rejected[RejectReason::Name.index()] >= 16);
     assert_eq!(m.rejected[RejectReason::Name.index()], 16);
@@ -631,14 +641,23 @@ fn token_less_names_and_forged_ticks_act_on_nothing() {
     // A forged answer from a controller that does hold a token.
     let _token = raw
         .liveliness()
-        .declare_token(id.alive_controller("forger", false).unwrap())
+        .declare_token(id.alive_controller("forger", false, 42).unwrap())
         .wait()
         .unwrap();
     std::thread::sleep(Duration::from_millis(200));
-    raw.put(id.cmd_wheels(), cmd("forger", Some(u64::MAX)))
+    let forger = id.cmd_wheels("forger").unwrap();
+    raw.put(forger.clone(), cmd(42, 1, Some(u64::MAX)))
         .wait()
         .unwrap();
     let m = diag_until(&diag, |m| m.rejected[RejectReason::Tick.index()] >= 1);
+    assert_eq!(m.rejected[RejectReason::Tick.index()], 1);
+    // Replays: the same bytes again (sequence 1 is spent), and bytes of another session.
+    raw.put(forger.clone(), cmd(42, 1, Some(u64::MAX)))
+        .wait()
+        .unwrap();
+    raw.put(forger.clone(), cmd(43, 2, None)).wait().unwrap();
+    let m = diag_until(&diag, |m| m.rejected[RejectReason::Replay.index()] >= 2);
+    assert_eq!(m.rejected[RejectReason::Replay.index()], 2);
     assert_eq!(m.rejected[RejectReason::Tick.index()], 1);
     // An SDK controller joins and its commands act.
     let tvc = connect("tvc", &d, false);

@@ -126,14 +126,14 @@ fn a_real_time_session_replays_to_its_own_csv_bytes() {
             input.extension().unwrap().to_string_lossy()
         ));
         let written = secv_server::export::export_mcap(input, &out).unwrap();
-        let read = std::process::Command::new("python3")
+        let read = std::process::Command::new(secv_tests::venv_tool("python3"))
             .arg(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("python/mcap_counts.py"))
             .arg(&out)
             .output()
             .unwrap();
         assert!(
             read.status.success(),
-            "python3 mcap_counts.py (run ops/setup.sh, which installs mcap): {}",
+            ".venv/bin/python3 mcap_counts.py (run ops/setup.sh, which installs mcap there): {}",
             String::from_utf8_lossy(&read.stderr)
         );
         let read: serde_json::Value = serde_json::from_slice(&read.stdout).unwrap();

@@ -117,7 +117,7 @@ pub struct World {
 
 impl World {
     /// The world of a simulation.
-    pub fn of(sim: &Sim, scenario: &std::path::Path) -> Self {
+    pub fn of(sim: &Sim, scenario: &str) -> Self {
         let p = sim.vehicle().params();
         let (cones, lanes, path) = match sim.course() {
             Some(c) => (c.cones.clone(), c.lanes.clone(), c.path.points().to_vec()),
@@ -137,7 +137,7 @@ impl World {
             .copied()
             .fold(f64::INFINITY, f64::min);
         World {
-            scenario: scenario.display().to_string(),
+            scenario: scenario.to_string(),
             dt_s: sim.config().dt_s(),
             cones,
             lanes,
@@ -771,6 +771,10 @@ fn describe(k: &EventKind) -> (&'static str, String) {
             ),
         ),
         EventKind::ControllerLeft { name } => ("INFO", format!("controller left: {name}")),
+        EventKind::LockstepLeft { name } => (
+            "WARN",
+            format!("lockstep member kept the others waiting and left lockstep: {name}"),
+        ),
         EventKind::Reset => ("INFO", "reset / new scenario".into()),
         EventKind::RecorderFailed { error } => ("ERROR", format!("recording failed: {error}")),
     }

@@ -43,6 +43,21 @@ pub fn world_of_text(scenario: &Path, scenario_toml: String) -> anyhow::Result<T
     })
 }
 
+/// The name of the scenario the program serves when given none.
+pub const DEFAULT_SCENARIO_NAME: &str = "dlc-1kmh.toml";
+
+/// The world the program serves when given no scenario: `scenarios/dlc-1kmh.toml` and its
+/// vehicle (`vehicles/secv-corrected.toml`, a magic-formula tire: no tables), built into the
+/// program so that it serves the same world wherever it is installed and started.
+pub fn default_world() -> TapeWorld {
+    TapeWorld {
+        scenario_name: DEFAULT_SCENARIO_NAME.to_string(),
+        scenario_toml: include_str!("../../../scenarios/dlc-1kmh.toml").to_string(),
+        vehicle_toml: include_str!("../../../scenarios/vehicles/secv-corrected.toml").to_string(),
+        tables: Vec::new(),
+    }
+}
+
 /// The world with its vehicle (and that vehicle's tire tables) read from `vehicle` instead.
 pub fn with_vehicle(world: &TapeWorld, vehicle: &Path) -> anyhow::Result<TapeWorld> {
     let (vehicle_toml, tables) = vehicle_files(vehicle)?;
@@ -247,5 +262,20 @@ impl TapeWriter {
             .get_ref()
             .sync_all()
             .with_context(|| self.context())
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    /// The built-in world is the shipped scenario's, byte for byte, with everything it names.
+    #[test]
+    fn the_built_in_default_is_the_shipped_scenario() {
+        let shipped = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../scenarios")
+            .join(DEFAULT_SCENARIO_NAME);
+        assert_eq!(default_world(), world_of(&shipped).unwrap());
     }
 }

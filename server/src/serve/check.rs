@@ -1,7 +1,6 @@
 //! Validation of incoming commands: a message is applied only if it decodes, carries this
 //! schema version, holds only finite numbers, and asks for nothing the hardware cannot do.
 
-use secv_schemas::keys;
 use secv_schemas::scenario::SteeringMode;
 use secv_schemas::wire::{
     self, DriverCmd, RejectReason, SpeedCmd, WheelDrive, WheelsCmd, WireError, WireSteeringMode,
@@ -81,11 +80,14 @@ pub fn mode_of(m: WireSteeringMode) -> SteeringMode {
     }
 }
 
-/// A checked command: who sent it, which tick it answers, what to apply.
+/// A checked command: the sender's session and sequence (the sender itself is the key's),
+/// which tick it answers, what to apply.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Checked {
-    /// Sender.
-    pub controller: String,
+    /// The session nonce it carries.
+    pub session: u64,
+    /// Its sequence number.
+    pub seq: u64,
     /// Tick answered.
     pub answers: Option<u64>,
     /// Lockstep period, ticks (1..=1000).
@@ -94,10 +96,9 @@ pub struct Checked {
     pub cmd: External,
 }
 
-/// Decodes and checks a `cmd/driver` payload.
+/// Decodes and checks a `cmd/<controller>/driver` payload.
 pub fn driver(bytes: &[u8], lim: &Limits) -> Result<Checked, RejectReason> {
     let m: DriverCmd = wire::decode(bytes).map_err(|e| reason_of(&e))?;
-    keys::check_controller_name(&m.controller).map_err(|_| RejectReason::Name)?;
     let speed = match m.speed {
         SpeedCmd::TargetMps(v) => {
             SpeedDemand::TargetMps(within(v, lim.speed_mps, RejectReason::SpeedRange)?)
@@ -110,7 +111,8 @@ pub fn driver(bytes: &[u8], lim: &Limits) -> Result<Checked, RejectReason> {
         RejectReason::SteerRange,
     )?;
     Ok(Checked {
-        controller: m.controller,
+        session: m.session,
+        seq: m.seq,
         answers: m.answers_tick,
         period_ticks: m.period_ticks.clamp(1, 1000),
         cmd: External::Driver(DriverCommand {
@@ -121,10 +123,9 @@ pub fn driver(bytes: &[u8], lim: &Limits) -> Result<Checked, RejectReason> {
     })
 }
 
-/// Decodes and checks a `cmd/wheels` payload.
+/// Decodes and checks a `cmd/<controller>/wheels` payload.
 pub fn wheels(bytes: &[u8], lim: &Limits) -> Result<Checked, RejectReason> {
     let m: WheelsCmd = wire::decode(bytes).map_err(|e| reason_of(&e))?;
-    keys::check_controller_name(&m.controller).map_err(|_| RejectReason::Name)?;
     // Non-finite values first, so that a NaN is reported as such and not as out of range.
     for w in &m.wheels {
         match w.drive {
@@ -152,7 +153,8 @@ pub fn wheels(bytes: &[u8], lim: &Limits) -> Result<Checked, RejectReason> {
         }
     }
     Ok(Checked {
-        controller: m.controller,
+        session: m.session,
+        seq: m.seq,
         answers: m.answers_tick,
         period_ticks: m.period_ticks.clamp(1, 1000),
         cmd: External::Wheels(m.wheels),

@@ -3,19 +3,27 @@
 //! and nothing else.
 //!
 //! A name is one path component of letters, digits, `-`, `_` and `.` (not leading, no `..`),
-//! with or without `.toml`. It resolves to a regular file inside the root once every symbolic
-//! link is followed, of at most [`MAX_FILE_BYTES`]; so is the vehicle file the scenario names.
-//! Files are opened without blocking (`O_NONBLOCK`: a FIFO swapped in after the check does not
-//! hang the service thread), checked again on the open handle, and read no further than the
-//! cap, so `/dev/zero`, a FIFO, `/etc/shadow`, `../../etc/passwd` or a link leading out are all
-//! refused before a byte of them is read. The caller learns only that the request was refused;
-//! why is in the daemon's log.
+//! with or without `.toml`. Every file of the request (the scenario, the vehicle it names, the
+//! vehicle's tire tables) is opened once, component by component from a descriptor of the root
+//! (`openat` with `O_NOFOLLOW`: no symbolic link anywhere on the way, no `..`, no absolute
+//! path), without blocking (`O_NONBLOCK`: a FIFO does not hang the service thread), checked on
+//! the open descriptor (`fstat`: a regular file of at most [`MAX_FILE_BYTES`]) and read no
+//! further than the cap. The bytes read are the bytes parsed and simulated: nothing is opened
+//! again by path, so a link swapped in after the check has nothing left to change. The caller
+//! learns only that the request was refused; why is in the daemon's log.
 
+use std::ffi::CString;
+use std::fs::File;
 use std::io::Read;
-use std::os::unix::fs::OpenOptionsExt;
-use std::path::{Path, PathBuf};
+use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
+use std::os::unix::ffi::OsStrExt;
+use std::path::{Component, Path, PathBuf};
 
-/// Largest scenario or vehicle file the daemon reads for a peer, bytes.
+use secv_schemas::scenario::ScenarioFile;
+use secv_schemas::tape::TapeWorld;
+use secv_schemas::vehicle::{TireKind, VehicleFile};
+
+/// Largest scenario, vehicle or tire-table file the daemon reads for a peer, bytes.
 pub const MAX_FILE_BYTES: u64 = 64 * 1024;
 
 /// Longest scenario name, bytes.
@@ -31,11 +39,11 @@ impl std::fmt::Display for Refusal {
     }
 }
 
-/// The scenario file a name stands for inside `root`.
+/// The file name a scenario name stands for.
 ///
 /// # Errors
-/// A name that is not one plain component, or a file that is not a regular file inside `root`.
-pub fn scenario_path(root: &Path, name: &str) -> Result<PathBuf, Refusal> {
+/// A name that is not one plain component.
+pub fn scenario_file(name: &str) -> Result<String, Refusal> {
     let ok_char = |c: char| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.');
     if name.is_empty()
         || name.len() > MAX_NAME_BYTES
@@ -45,74 +53,138 @@ pub fn scenario_path(root: &Path, name: &str) -> Result<PathBuf, Refusal> {
     {
         return Err(Refusal(format!("{name:?} is not a scenario name")));
     }
-    let file = if name.ends_with(".toml") {
+    Ok(if name.ends_with(".toml") {
         name.to_string()
     } else {
         format!("{name}.toml")
-    };
-    inside(root, &root.join(file))
+    })
 }
 
-/// `path` with every link followed, if it is a regular file inside `root`.
+/// Opens `name` (one component) under the directory `dir` without following a link.
+fn open_at(dir: &OwnedFd, name: &std::ffi::OsStr, flags: libc::c_int) -> std::io::Result<OwnedFd> {
+    let c = CString::new(name.as_bytes())
+        .map_err(|_| std::io::Error::from(std::io::ErrorKind::InvalidInput))?;
+    // SAFETY: `dir` is an open descriptor and `c` a NUL-terminated string, both alive for the
+    // call; a non-negative result is a new descriptor that nothing else owns.
+    let fd = unsafe {
+        libc::openat(
+            dir.as_raw_fd(),
+            c.as_ptr(),
+            flags | libc::O_NOFOLLOW | libc::O_CLOEXEC,
+        )
+    };
+    if fd < 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    // SAFETY: `fd` was just returned by openat and is owned by nobody else.
+    Ok(unsafe { OwnedFd::from_raw_fd(fd) })
+}
+
+/// The text of the file at `rel` (plain components only) under the directory `root`, opened
+/// once as the module's header says.
 ///
 /// # Errors
-/// A path outside `root`, missing, or not a regular file.
-pub fn inside(root: &Path, path: &Path) -> Result<PathBuf, Refusal> {
-    let root = root
-        .canonicalize()
-        .map_err(|e| Refusal(format!("scenario root {}: {e}", root.display())))?;
-    let real = path
-        .canonicalize()
-        .map_err(|e| Refusal(format!("{}: {e}", path.display())))?;
-    if !real.starts_with(&root) {
+/// An absolute path, a `..`, a link on the way, a file that is not regular, too long or not
+/// UTF-8.
+pub fn read_under(root: &Path, rel: &Path) -> Result<String, Refusal> {
+    let why = |e: &dyn std::fmt::Display| Refusal(format!("{}: {e}", rel.display()));
+    let parts: Vec<&std::ffi::OsStr> = rel
+        .components()
+        .map(|c| match c {
+            Component::Normal(p) => Ok(p),
+            _ => Err(Refusal(format!(
+                "{} is not a plain relative path inside the scenario root",
+                rel.display()
+            ))),
+        })
+        .collect::<Result<_, _>>()?;
+    let Some((file, dirs)) = parts.split_last() else {
+        return Err(Refusal("an empty path".into()));
+    };
+    let root_c = CString::new(root.as_os_str().as_bytes())
+        .map_err(|_| Refusal(format!("scenario root {}: not a path", root.display())))?;
+    // SAFETY: `root_c` is a NUL-terminated string alive for the call; a non-negative result is
+    // a new descriptor that nothing else owns.
+    let fd = unsafe {
+        libc::open(
+            root_c.as_ptr(),
+            libc::O_RDONLY | libc::O_DIRECTORY | libc::O_CLOEXEC,
+        )
+    };
+    if fd < 0 {
         return Err(Refusal(format!(
-            "{} leads to {}, outside the scenario root {}",
-            path.display(),
-            real.display(),
-            root.display()
+            "scenario root {}: {}",
+            root.display(),
+            std::io::Error::last_os_error()
         )));
     }
-    let meta = std::fs::metadata(&real).map_err(|e| Refusal(format!("{}: {e}", real.display())))?;
-    if !meta.is_file() {
-        return Err(Refusal(format!("{} is not a regular file", real.display())));
+    // SAFETY: `fd` was just returned by open and is owned by nobody else.
+    let mut dir = unsafe { OwnedFd::from_raw_fd(fd) };
+    for d in dirs {
+        dir = open_at(&dir, d, libc::O_RDONLY | libc::O_DIRECTORY).map_err(|e| why(&e))?;
     }
-    Ok(real)
-}
-
-/// The text of a regular file of at most [`MAX_FILE_BYTES`], opened without blocking.
-///
-/// # Errors
-/// A file that cannot be opened, is not regular once open, is too long or is not UTF-8.
-pub fn read_capped(path: &Path) -> Result<String, Refusal> {
-    let f = std::fs::OpenOptions::new()
-        .read(true)
-        .custom_flags(libc::O_NONBLOCK)
-        .open(path)
-        .map_err(|e| Refusal(format!("{}: {e}", path.display())))?;
-    let meta = f
-        .metadata()
-        .map_err(|e| Refusal(format!("{}: {e}", path.display())))?;
+    let f =
+        File::from(open_at(&dir, file, libc::O_RDONLY | libc::O_NONBLOCK).map_err(|e| why(&e))?);
+    let meta = f.metadata().map_err(|e| why(&e))?;
     if !meta.is_file() {
-        return Err(Refusal(format!("{} is not a regular file", path.display())));
+        return Err(why(&"not a regular file"));
     }
     if meta.len() > MAX_FILE_BYTES {
-        return Err(Refusal(format!(
-            "{} is {} bytes, more than {MAX_FILE_BYTES}",
-            path.display(),
+        return Err(why(&format_args!(
+            "{} bytes, more than {MAX_FILE_BYTES}",
             meta.len()
         )));
     }
     let mut text = String::new();
     f.take(MAX_FILE_BYTES + 1)
         .read_to_string(&mut text)
-        .map_err(|e| Refusal(format!("{}: {e}", path.display())))?;
+        .map_err(|e| why(&e))?;
     if text.len() as u64 > MAX_FILE_BYTES {
-        return Err(Refusal(format!(
-            "{} grew past {MAX_FILE_BYTES} bytes",
-            path.display()
-        )));
+        return Err(why(&format_args!("grew past {MAX_FILE_BYTES} bytes")));
     }
     Ok(text)
+}
+
+/// The world of the scenario a peer names: the scenario, its vehicle and the vehicle's tire
+/// tables, each read once under `root` ([`read_under`]) and parsed from the bytes read.
+///
+/// # Errors
+/// Any file refused by [`read_under`], or one that does not parse.
+pub fn world_under(root: &Path, name: &str) -> Result<TapeWorld, Refusal> {
+    let file = scenario_file(name)?;
+    let scenario_toml = read_under(root, Path::new(&file))?;
+    // The paths label errors and resolve the vehicle relative to the root; nothing is read
+    // through them.
+    let scenario = ScenarioFile::parse(&root.join(&file), &scenario_toml)
+        .map_err(|e| Refusal(format!("{e}")))?;
+    let vehicle_rel = scenario.vehicle.clone();
+    let vehicle_toml = read_under(root, &vehicle_rel)?;
+    let vehicle = VehicleFile::parse(&root.join(&vehicle_rel), &vehicle_toml)
+        .map_err(|e| Refusal(format!("{e}")))?;
+    let folder = vehicle_rel
+        .parent()
+        .map_or_else(PathBuf::new, Path::to_path_buf);
+    let mut tables = Vec::new();
+    if let Some(t) = vehicle
+        .tire
+        .table
+        .as_ref()
+        .filter(|_| vehicle.tire.kind == TireKind::Table)
+    {
+        for csv in [Some(&t.fx_csv), Some(&t.fy_csv), t.mz_csv.as_ref()]
+            .into_iter()
+            .flatten()
+        {
+            let text = read_under(root, &folder.join(csv))?;
+            tables.push((csv.display().to_string(), text));
+        }
+    }
+    Ok(TapeWorld {
+        scenario_name: file,
+        scenario_toml,
+        vehicle_toml,
+        tables,
+    })
 }
 
 #[cfg(test)]
@@ -120,9 +192,12 @@ pub fn read_capped(path: &Path) -> Result<String, Refusal> {
 mod tests {
     use super::*;
 
+    fn shipped() -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios")
+    }
+
     #[test]
     fn names_that_are_not_one_plain_component_are_refused() {
-        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
         for bad in [
             "",
             "/etc/passwd",
@@ -135,11 +210,39 @@ mod tests {
             "dlc 1kmh",
             &"a".repeat(65),
         ] {
-            assert!(scenario_path(&root, bad).is_err(), "{bad:?} accepted");
+            assert!(world_under(&shipped(), bad).is_err(), "{bad:?} accepted");
         }
-        let p = scenario_path(&root, "dlc-1kmh").unwrap();
-        assert!(p.ends_with("dlc-1kmh.toml"));
-        assert_eq!(scenario_path(&root, "dlc-1kmh.toml").unwrap(), p);
-        assert!(scenario_path(&root, "no-such-scenario").is_err());
+        assert!(world_under(&shipped(), "no-such-scenario").is_err());
+    }
+
+    /// A world read under the root is the one `world_of` reads by path, byte for byte.
+    #[test]
+    fn a_world_read_under_the_root_is_the_world_read_by_path() {
+        let by_name = world_under(&shipped(), "dlc-1kmh").unwrap();
+        let by_path = crate::record::tape::world_of(&shipped().join("dlc-1kmh.toml")).unwrap();
+        assert_eq!(by_name, by_path);
+        assert_eq!(world_under(&shipped(), "dlc-1kmh.toml").unwrap(), by_path);
+    }
+
+    /// Paths that leave the root, or pass a link, are refused before anything is read.
+    #[test]
+    fn links_absolute_paths_and_dot_dot_are_refused() {
+        let dir = std::env::temp_dir().join(format!("secv-confine-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(dir.join("real")).unwrap();
+        std::fs::write(dir.join("real/a.toml"), "x = 1").unwrap();
+        std::os::unix::fs::symlink(dir.join("real"), dir.join("linked")).unwrap();
+        std::os::unix::fs::symlink(dir.join("real/a.toml"), dir.join("b.toml")).unwrap();
+        assert_eq!(read_under(&dir, Path::new("real/a.toml")).unwrap(), "x = 1");
+        for bad in [
+            "linked/a.toml",
+            "b.toml",
+            "/etc/passwd",
+            "real/../real/a.toml",
+            "real",
+        ] {
+            assert!(read_under(&dir, Path::new(bad)).is_err(), "{bad} read");
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

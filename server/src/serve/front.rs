@@ -25,16 +25,16 @@
 //!
 //! Commands are sent by `secv-client` with `Drop`, priority `RealTime`, express.
 
-use std::sync::atomic::Ordering;
+use std::sync::atomic::{AtomicU32, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, mpsc};
 use std::time::{Duration, Instant};
 
 use anyhow::anyhow;
 use secv_schemas::SCHEMA_VERSION;
-use secv_schemas::keys::{Service, VehicleId};
+use secv_schemas::keys::{Alive, Service, VehicleId};
 use secv_schemas::wire::{
-    self, AckReply, ClockMode, DiagMsg, EventKind, EventMsg, InfoReply, ParamsReply, RejectReason,
-    RtStatus, ScenarioRequest, StepRequest,
+    self, AckReply, ClockMode, Denial, DiagMsg, EventKind, EventMsg, InfoReply,
+    MAX_COMMANDS_PER_TICK, ParamsReply, RejectReason, RtStatus, ScenarioRequest, StepRequest,
 };
 use zenoh::Wait;
 use zenoh::qos::{CongestionControl, Priority};
@@ -45,7 +45,7 @@ use super::confine;
 use super::tick::{Inbound, Queues, Shared, SlotName, TickEvent};
 use crate::record::Extra;
 use crate::sim::arbiter::MAX_CONTROLLERS;
-use secv_schemas::vehicle::TireKind;
+use secv_schemas::tape::TapeWorld;
 
 /// Queries waiting for the service thread; more are dropped (and counted in `diag`) until it
 /// catches up, so a peer that floods the queryables costs a bounded amount of memory.
@@ -73,10 +73,36 @@ pub fn zerr(e: zenoh::Error) -> anyhow::Error {
     anyhow!("zenoh: {e}")
 }
 
-/// Controller names to slots, kept off the tick (the tick sees only slot numbers).
-#[derive(Default)]
+/// Who holds a slot: a controller's name and the session nonce of its token.
+#[derive(Debug, Clone, PartialEq, Eq)]
+struct Holder {
+    name: String,
+    session: u64,
+}
+
+/// Controller names to slots, kept off the tick (the tick sees only slot numbers), with what
+/// the front checks per slot: the last accepted sequence number, and the commands accepted in
+/// the current tick.
 pub struct Registry {
-    slots: Mutex<Vec<Option<String>>>,
+    slots: Mutex<Vec<Option<Holder>>>,
+    seq: [AtomicU64; MAX_CONTROLLERS],
+    rate_tick: [AtomicU64; MAX_CONTROLLERS],
+    rate_count: [AtomicU32; MAX_CONTROLLERS],
+}
+
+impl Default for Registry {
+    fn default() -> Self {
+        Registry::new()
+    }
+}
+
+/// Whether a command of a controller may act, and in which slot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Admit {
+    /// In this slot.
+    Slot(u8),
+    /// Refused for this reason.
+    Refused(RejectReason),
 }
 
 impl Registry {
@@ -84,32 +110,67 @@ impl Registry {
     pub fn new() -> Self {
         Registry {
             slots: Mutex::new(vec![None; MAX_CONTROLLERS]),
+            seq: std::array::from_fn(|_| AtomicU64::new(0)),
+            rate_tick: std::array::from_fn(|_| AtomicU64::new(u64::MAX)),
+            rate_count: std::array::from_fn(|_| AtomicU32::new(0)),
         }
     }
 
-    /// The slot of a name that holds one (its liveliness token is live).
-    pub fn find(&self, name: &str) -> Option<u8> {
-        let s = self.slots.lock().unwrap_or_else(|p| p.into_inner());
-        s.iter()
-            .position(|n| n.as_deref() == Some(name))
-            .map(|i| i as u8)
-    }
-
-    /// The slot of a name, given one if it has none. `None` when all are taken.
-    pub fn slot(&self, name: &str) -> Option<u8> {
-        let mut s = self.slots.lock().unwrap_or_else(|p| p.into_inner());
-        if let Some(i) = s.iter().position(|n| n.as_deref() == Some(name)) {
-            return Some(i as u8);
+    /// Whether a command of `name` (the key's sender) carrying `session` and `seq`, arriving at
+    /// tick `now`, may act: the name holds a slot (its token is live), the session is its
+    /// token's, the sequence number is above the last accepted, and the controller has had
+    /// fewer than [`MAX_COMMANDS_PER_TICK`] commands accepted this tick.
+    pub fn admit(&self, name: &str, session: u64, seq: u64, now: u64) -> Admit {
+        let slot = {
+            let s = self.slots.lock().unwrap_or_else(|p| p.into_inner());
+            match s
+                .iter()
+                .position(|h| h.as_ref().is_some_and(|h| h.name == name))
+            {
+                Some(i) if s[i].as_ref().is_some_and(|h| h.session == session) => i,
+                Some(_) => return Admit::Refused(RejectReason::Replay),
+                None => return Admit::Refused(RejectReason::Name),
+            }
+        };
+        if self.seq[slot].fetch_max(seq, Ordering::AcqRel) >= seq {
+            return Admit::Refused(RejectReason::Replay);
         }
-        let free = s.iter().position(Option::is_none)?;
-        s[free] = Some(name.to_string());
-        Some(free as u8)
+        if self.rate_tick[slot].swap(now, Ordering::AcqRel) != now {
+            self.rate_count[slot].store(0, Ordering::Release);
+        }
+        if self.rate_count[slot].fetch_add(1, Ordering::AcqRel) >= MAX_COMMANDS_PER_TICK {
+            return Admit::Refused(RejectReason::Rate);
+        }
+        Admit::Slot(slot as u8)
     }
 
-    /// Frees a name's slot, returning it.
-    pub fn free(&self, name: &str) -> Option<u8> {
+    /// The slot of a token: the name's own (its session replaced: the newest token of a name
+    /// is the one whose commands act), or a free one. `None` when all are taken.
+    pub fn join(&self, name: &str, session: u64) -> Option<u8> {
         let mut s = self.slots.lock().unwrap_or_else(|p| p.into_inner());
-        let i = s.iter().position(|n| n.as_deref() == Some(name))?;
+        let i = match s
+            .iter()
+            .position(|h| h.as_ref().is_some_and(|h| h.name == name))
+        {
+            Some(i) => i,
+            None => s.iter().position(Option::is_none)?,
+        };
+        s[i] = Some(Holder {
+            name: name.to_string(),
+            session,
+        });
+        self.seq[i].store(0, Ordering::Release);
+        Some(i as u8)
+    }
+
+    /// Frees the slot of a token that went away, if it still holds it (a name's older token
+    /// going after a newer one came leaves the newer one in place).
+    pub fn leave(&self, name: &str, session: u64) -> Option<u8> {
+        let mut s = self.slots.lock().unwrap_or_else(|p| p.into_inner());
+        let i = s.iter().position(|h| {
+            h.as_ref()
+                .is_some_and(|h| h.name == name && h.session == session)
+        })?;
         s[i] = None;
         Some(i as u8)
     }
@@ -183,52 +244,62 @@ impl Front {
         ok
     }
 
-    /// Checks a command payload and hands it to the tick, or counts its rejection.
-    pub fn on_command(&self, bytes: &[u8], driver: bool) {
+    /// Checks a command that arrived on `key` and hands it to the tick, or counts its
+    /// rejection. The sender is the key's `<controller>`, never a field of the payload.
+    pub fn on_command(&self, key: &str, bytes: &[u8], driver: bool) {
         if bytes.len() > MAX_COMMAND_BYTES {
             self.reject(RejectReason::Decode);
             return;
         }
+        let Some(sender) = self.id.sender_of(key) else {
+            self.reject(RejectReason::Name);
+            return;
+        };
         let lim = *self.limits.lock().unwrap_or_else(|p| p.into_inner());
         let checked = if driver {
             check::driver(bytes, &lim)
         } else {
             check::wheels(bytes, &lim)
         };
-        match checked {
-            // Only a controller whose liveliness token is live holds a slot: a name without one
-            // acts on nothing and takes nothing.
-            Ok(c) => match self.registry.find(&c.controller) {
-                Some(slot) => {
-                    if let Some(k) = c.answers {
-                        let now = self.shared.tick.load(Ordering::Relaxed);
-                        if k > now || now - k > MAX_ANSWER_AGE_TICKS {
-                            self.reject(RejectReason::Tick);
-                            return;
-                        }
-                        self.shared.record_answer(k);
-                    }
-                    self.push(Inbound::Command {
-                        slot,
-                        answers: c.answers,
-                        period_ticks: c.period_ticks,
-                        cmd: c.cmd,
-                    });
-                }
-                None => self.reject(RejectReason::Name),
-            },
-            Err(reason) => self.reject(reason),
+        let c = match checked {
+            Ok(c) => c,
+            Err(reason) => return self.reject(reason),
+        };
+        let now = self.shared.tick.load(Ordering::Relaxed);
+        // Only a controller whose liveliness token is live holds a slot: a name without one acts
+        // on nothing and takes nothing.
+        let slot = match self.registry.admit(&sender, c.session, c.seq, now) {
+            Admit::Slot(s) => s,
+            Admit::Refused(reason) => return self.reject(reason),
+        };
+        if let Some(k) = c.answers {
+            if k > now || now - k > MAX_ANSWER_AGE_TICKS {
+                self.reject(RejectReason::Tick);
+                return;
+            }
+            self.shared.record_answer(k);
         }
+        self.push(Inbound::Command {
+            slot,
+            answers: c.answers,
+            period_ticks: c.period_ticks,
+            cmd: c.cmd,
+        });
     }
 
     /// A liveliness sample under `alive/**`.
     pub fn on_liveliness(&self, key: &str, put: bool) {
-        let Some((name, lockstep)) = self.id.controller_of(key) else {
+        let Some(Alive {
+            name,
+            lockstep,
+            session,
+        }) = self.id.controller_of(key)
+        else {
             return;
         };
         let send = |k: EventKind| raise(&self.events, &self.shared, k);
         if put {
-            match self.registry.slot(&name) {
+            match self.registry.join(&name, session) {
                 Some(slot) => {
                     tracing::info!(controller = %name, lockstep, slot, "controller joined");
                     self.push(Inbound::Join {
@@ -240,7 +311,7 @@ impl Front {
                 }
                 None => tracing::warn!(controller = %name, "no free controller slot; ignored"),
             }
-        } else if let Some(slot) = self.registry.free(&name) {
+        } else if let Some(slot) = self.registry.leave(&name, session) {
             tracing::info!(controller = %name, slot, "controller left");
             self.push(Inbound::Leave { slot });
             send(EventKind::ControllerLeft { name });
@@ -248,12 +319,78 @@ impl Front {
     }
 }
 
-/// The Zenoh configuration of the daemon: a peer listening on `listen`, multicast scouting off
-/// unless a configuration file says otherwise.
+/// The Zenoh transport limits every daemon runs with, whatever its configuration file says
+/// (a file may set them lower): the key, the value, and why.
+pub const TRANSPORT_LIMITS: [(&str, u64); 4] = [
+    // The largest message the daemon takes is a 1 KiB command: reassembly stops here, before
+    // memory is taken (Zenoh's default is 1 GiB, and an ACL-denied put was reassembled first).
+    ("transport/link/rx/max_message_size", 65_536),
+    // Peers at once: controllers, observers, viewers of one vehicle.
+    ("transport/unicast/max_sessions", 64),
+    // Handshakes under way at once, and how long one may take, ms.
+    ("transport/unicast/accept_pending", 16),
+    ("transport/unicast/accept_timeout", 5_000),
+];
+
+/// Who can reach a daemon, as its start-up line says.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Access {
+    /// No authentication, on loopback: every local user and process can command it.
+    LocalOpen,
+    /// No authentication, beyond loopback, asked for with `--insecure`.
+    Insecure,
+    /// Peers authenticate (user name and password, or a client certificate).
+    Authenticated(&'static str),
+}
+
+impl std::fmt::Display for Access {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Access::LocalOpen => f.write_str(
+                "no authentication: every local user and process can command this daemon \
+                 (ops/zenoh/daemon-usrpwd.json5 or daemon-mtls.json5 with --zenoh-config restrict it)",
+            ),
+            Access::Insecure => f.write_str(
+                "--insecure: no authentication, and reachable beyond this machine: anyone who \
+                 reaches the endpoint can command this daemon",
+            ),
+            Access::Authenticated(how) => write!(f, "peers authenticate by {how}"),
+        }
+    }
+}
+
+/// Whether an endpoint (`proto/addr[?…][#…]`) can be reached only from this machine.
+pub fn is_local(endpoint: &str) -> bool {
+    let Some((proto, rest)) = endpoint.split_once('/') else {
+        return false;
+    };
+    if proto.starts_with("unixsock") {
+        return true;
+    }
+    let addr = rest.split(['?', '#']).next().unwrap_or(rest);
+    let host = match addr.strip_prefix('[') {
+        Some(v6) => v6.split(']').next().unwrap_or(""),
+        None => addr.rsplit_once(':').map_or(addr, |(h, _)| h),
+    };
+    host == "localhost"
+        || host
+            .parse::<std::net::IpAddr>()
+            .is_ok_and(|ip| ip.is_loopback())
+}
+
+/// The Zenoh configuration of the daemon: a peer listening on `listen` (one endpoint), with
+/// [`TRANSPORT_LIMITS`], multicast scouting off unless a configuration file says otherwise; and
+/// who can reach it. An endpoint beyond loopback needs a configuration that authenticates its
+/// peers, or `insecure`.
 pub fn server_config(
     listen: &str,
     file: Option<&std::path::Path>,
-) -> anyhow::Result<zenoh::Config> {
+    insecure: bool,
+) -> anyhow::Result<(zenoh::Config, Access)> {
+    let endpoint: zenoh::config::EndPoint = listen
+        .parse()
+        .map_err(|e| anyhow!("--listen {listen:?}: not one Zenoh endpoint ({e})"))?;
+    let listen = endpoint.to_string();
     let mut c = match file {
         Some(f) => {
             let c = zenoh::Config::from_file(f).map_err(|e| anyhow!("{}: {e}", f.display()))?;
@@ -261,7 +398,7 @@ pub fn server_config(
             // default (or a careless) --listen.
             let configured = c.get_json("listen/endpoints").unwrap_or_default();
             let secure = |ep: &str| ep.contains("tls/") || ep.contains("quic/");
-            if secure(&configured) && !secure(listen) {
+            if secure(&configured) && !secure(&listen) {
                 return Err(anyhow!(
                     "{}: listens over TLS ({configured}); --listen {listen} would drop it (give a tls/ endpoint)",
                     f.display()
@@ -276,9 +413,39 @@ pub fn server_config(
             c
         }
     };
-    c.insert_json5("listen/endpoints", &format!("[\"{listen}\"]"))
+    for (key, limit) in TRANSPORT_LIMITS {
+        let set = c.get_json(key).ok().and_then(|v| v.parse::<u64>().ok());
+        if set.is_none_or(|v| v > limit) {
+            c.insert_json5(key, &limit.to_string())
+                .map_err(|e| anyhow!("{key}: {e}"))?;
+        }
+    }
+    let quoted = serde_json::to_string(&[listen.as_str()])?;
+    c.insert_json5("listen/endpoints", &quoted)
         .map_err(|e| anyhow!("--listen {listen}: {e}"))?;
-    Ok(c)
+    let usrpwd = c
+        .get_json("transport/auth/usrpwd/dictionary_file")
+        .is_ok_and(|v| v != "null" && v != "\"\"");
+    let mtls = c
+        .get_json("transport/link/tls/enable_mtls")
+        .is_ok_and(|v| v == "true")
+        && listen.starts_with("tls/");
+    let access = if mtls {
+        Access::Authenticated("client certificate (mTLS)")
+    } else if usrpwd {
+        Access::Authenticated("user name and password")
+    } else if is_local(&listen) {
+        Access::LocalOpen
+    } else if insecure {
+        Access::Insecure
+    } else {
+        return Err(anyhow!(
+            "--listen {listen}: reachable beyond this machine, and no authentication is configured: \
+             give --zenoh-config ops/zenoh/daemon-usrpwd.json5 (passwords) or ops/zenoh/daemon-mtls.json5 \
+             (certificates), or --insecure for a closed lab network"
+        ));
+    };
+    Ok((c, access))
 }
 
 /// Publishes states from the ring until the tick has finished and the ring is empty.
@@ -371,6 +538,12 @@ pub fn diag_loop(
                 TickEvent::Swapped => {
                     send_event(shared.tick.load(Ordering::Relaxed), EventKind::Reset)
                 }
+                TickEvent::LockstepLeft { tick, name } => send_event(
+                    tick,
+                    EventKind::LockstepLeft {
+                        name: name.as_str().to_string(),
+                    },
+                ),
             }
         }
         while let Ok(kind) = events_rx.try_recv() {
@@ -412,6 +585,8 @@ pub fn diag_loop(
                 skipped: shared.skipped.load(Ordering::Relaxed),
                 srv_dropped: shared.srv_dropped.load(Ordering::Relaxed),
                 recorder_failed: shared.recorder_failed.load(Ordering::Relaxed),
+                denied: super::log::denied(),
+                log_suppressed: super::log::suppressed(),
             };
             if let Err(e) = diag.put(wire::encode(&msg)).wait() {
                 tracing::warn!("diag publish failed: {e}");
@@ -425,8 +600,8 @@ pub fn diag_loop(
     Ok(())
 }
 
-/// Builds a simulation of a scenario file.
-pub type BuildSim = Box<dyn Fn(&std::path::Path) -> anyhow::Result<super::Built> + Send + Sync>;
+/// Builds a simulation of a world (read into memory beforehand: nothing is read from disk).
+pub type BuildSim = Box<dyn Fn(TapeWorld) -> anyhow::Result<super::Built> + Send + Sync>;
 
 /// What the service thread needs to answer queries.
 pub struct Services {
@@ -436,10 +611,10 @@ pub struct Services {
     pub rate_hz: f64,
     /// Clock.
     pub clock: ClockMode,
-    /// Scenario in force.
-    pub scenario: Mutex<std::path::PathBuf>,
-    /// The folder `srv/scenario` resolves names in.
-    pub root: std::path::PathBuf,
+    /// The world in force (what `srv/reset` builds again, without reading a file).
+    pub world: Mutex<TapeWorld>,
+    /// The folder `srv/scenario` resolves names in (`None`: it refuses every name).
+    pub root: Option<std::path::PathBuf>,
     /// Builds a simulation of a scenario (with the daemon's step configuration and watchdog).
     pub build: BuildSim,
     /// The `srv/params` reply of the scenario in force.
@@ -477,12 +652,13 @@ pub fn service_loop(
                 vehicle_id: services.id.to_string(),
                 rate_hz: services.rate_hz,
                 clock: services.clock,
+                // The scenario's name: where the daemon's files live is not a peer's business.
                 scenario: services
-                    .scenario
+                    .world
                     .lock()
                     .unwrap_or_else(|p| p.into_inner())
-                    .display()
-                    .to_string(),
+                    .scenario_name
+                    .clone(),
                 tick: front.shared.tick.load(Ordering::Relaxed),
             }),
             Service::Params => {
@@ -490,23 +666,35 @@ pub fn service_loop(
             }
             Service::Step => wire::encode(&step(front, services, &payload)),
             Service::Reset => {
-                let path = services
-                    .scenario
+                let world = services
+                    .world
                     .lock()
                     .unwrap_or_else(|p| p.into_inner())
                     .clone();
-                wire::encode(&swap(front, services, &path))
+                wire::encode(&swap(front, services, world).unwrap_or_else(|e| refused(front, e)))
             }
-            Service::Scenario => match wire::decode::<ScenarioRequest>(&payload) {
-                Ok(r) => match confined(&services.root, &r.path) {
-                    Ok(path) => wire::encode(&swap(front, services, &path)),
+            Service::Scenario => {
+                let reply = wire::decode::<ScenarioRequest>(&payload)
+                    .map_err(|e| confine::Refusal(format!("undecodable request: {e}")))
+                    .and_then(|r| {
+                        let root = services.root.as_deref().ok_or_else(|| {
+                            confine::Refusal(
+                                "the daemon was started without a scenario root".into(),
+                            )
+                        })?;
+                        confine::world_under(root, &r.path)
+                            .map_err(|w| confine::Refusal(format!("{:?}: {w}", r.path)))
+                    })
+                    .and_then(|world| swap(front, services, world).map_err(confine::Refusal));
+                match reply {
+                    Ok(ack) => wire::encode(&ack),
                     Err(why) => {
-                        tracing::warn!(name = %r.path.escape_debug(), %why, "srv/scenario refused");
+                        super::log::count(Denial::Scenario);
+                        tracing::warn!(%why, "srv/scenario refused");
                         wire::encode(&refused(front, SCENARIO_REFUSED.into()))
                     }
-                },
-                Err(e) => wire::encode(&refused(front, format!("bad scenario request: {e}"))),
-            },
+                }
+            }
         };
         if let Err(e) = query.reply(query.key_expr().clone(), reply).wait() {
             tracing::warn!("reply to {service} failed: {e}");
@@ -517,34 +705,6 @@ pub fn service_loop(
 /// All a peer learns of a refused `srv/scenario`: whether a file exists, and what it holds,
 /// stay in the daemon's log.
 pub const SCENARIO_REFUSED: &str = "scenario refused (see the daemon's log)";
-
-/// The scenario a peer names, if it lies inside the root with its vehicle file: a regular file
-/// each, small enough, parsed (see `confine`).
-fn confined(root: &std::path::Path, name: &str) -> Result<std::path::PathBuf, confine::Refusal> {
-    let path = confine::scenario_path(root, name)?;
-    let text = confine::read_capped(&path)?;
-    let scenario = secv_schemas::scenario::ScenarioFile::parse(&path, &text)
-        .map_err(|e| confine::Refusal(format!("{e}")))?;
-    let vehicle = confine::inside(root, &scenario.vehicle_path())?;
-    let vtext = confine::read_capped(&vehicle)?;
-    let v = secv_schemas::vehicle::VehicleFile::parse(&vehicle, &vtext)
-        .map_err(|e| confine::Refusal(format!("{e}")))?;
-    if let Some(t) = v
-        .tire
-        .table
-        .as_ref()
-        .filter(|_| v.tire.kind == TireKind::Table)
-    {
-        for csv in [Some(&t.fx_csv), Some(&t.fy_csv), t.mz_csv.as_ref()]
-            .into_iter()
-            .flatten()
-        {
-            let real = confine::inside(root, &v.resolve(csv))?;
-            confine::read_capped(&real)?;
-        }
-    }
-    Ok(path)
-}
 
 fn refused(front: &Front, error: String) -> AckReply {
     AckReply {
@@ -591,40 +751,38 @@ fn step(front: &Front, services: &Services, payload: &[u8]) -> AckReply {
     }
 }
 
-fn swap(front: &Front, services: &Services, path: &std::path::Path) -> AckReply {
+/// Builds a simulation of `source` and swaps it in; `Err` says why not (for the log).
+fn swap(front: &Front, services: &Services, source: TapeWorld) -> Result<AckReply, String> {
     let super::Built {
         sim,
         params,
         limits,
         world,
-    } = match (services.build)(path) {
-        Ok(x) => x,
-        Err(e) => return refused(front, format!("{e:#}")),
-    };
+    } = (services.build)(source.clone()).map_err(|e| format!("{e:#}"))?;
     // Free what earlier swaps left behind before handing over a new one.
     while front.queues.graveyard.pop().is_some() {}
     let swaps = front.shared.swaps.load(Ordering::SeqCst);
     if !front.push(Inbound::Swap(sim)) {
-        return refused(front, "inbox full".into());
+        return Err("inbox full".into());
     }
     let deadline = Instant::now() + Duration::from_secs(5);
     while front.shared.swaps.load(Ordering::SeqCst) == swaps {
         if Instant::now() > deadline {
-            return refused(front, "the loop did not take the new scenario".into());
+            return Err("the loop did not take the new scenario".into());
         }
         std::thread::sleep(Duration::from_millis(1));
     }
-    *services.scenario.lock().unwrap_or_else(|p| p.into_inner()) = path.to_path_buf();
+    *services.world.lock().unwrap_or_else(|p| p.into_inner()) = source;
     *services.params.lock().unwrap_or_else(|p| p.into_inner()) = params;
     *front.limits.lock().unwrap_or_else(|p| p.into_inner()) = limits;
     if let Some(tx) = &services.recorder {
         to_recorder(tx, &front.shared, Extra::World(world));
     }
-    AckReply {
+    Ok(AckReply {
         schema: SCHEMA_VERSION,
         tick: front.shared.tick.load(Ordering::Relaxed),
         error: None,
-    }
+    })
 }
 
 /// Declares the queryables, forwarding each query to the service thread.
@@ -670,14 +828,23 @@ pub fn declare_inputs(
     let mut subs = Vec::new();
     for driver in [true, false] {
         let f = front.clone();
-        let key = if driver {
-            front.id.cmd_driver()
-        } else {
-            front.id.cmd_wheels()
-        };
         let s = session
-            .declare_subscriber(key)
-            .callback(move |sample| f.on_command(&sample.payload().to_bytes(), driver))
+            .declare_subscriber(front.id.cmd_any(driver))
+            .callback(move |sample| {
+                f.on_command(
+                    sample.key_expr().as_str(),
+                    &sample.payload().to_bytes(),
+                    driver,
+                )
+            })
+            .wait()
+            .map_err(zerr)?;
+        subs.push(s);
+        // Schema 2's keys named no sender: what still arrives there is refused, and counted.
+        let f = front.clone();
+        let s = session
+            .declare_subscriber(front.id.cmd_old(driver))
+            .callback(move |_| f.reject(RejectReason::OldKey))
             .wait()
             .map_err(zerr)?;
         subs.push(s);
@@ -710,9 +877,55 @@ mod tests {
             r#"{ mode: "peer", listen: { endpoints: ["tls/127.0.0.1:7448"] } }"#,
         )
         .unwrap();
-        let err = server_config("tcp/127.0.0.1:7447", Some(&f)).unwrap_err();
+        let err = server_config("tcp/127.0.0.1:7447", Some(&f), false).unwrap_err();
         assert!(err.to_string().contains("would drop it"), "{err}");
-        assert!(server_config("tls/127.0.0.1:7449", Some(&f)).is_ok());
+        assert!(server_config("tls/127.0.0.1:7449", Some(&f), false).is_ok());
         std::fs::remove_file(&f).unwrap();
+    }
+
+    /// Beyond loopback without authentication: refused unless `--insecure`; on loopback, open
+    /// and said so; a quote cannot smuggle in a second endpoint; the transport limits hold.
+    #[test]
+    fn who_can_reach_the_daemon_is_decided_before_it_listens() {
+        let err = server_config("tcp/0.0.0.0:7447", None, false)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("daemon-usrpwd.json5") && err.contains("--insecure"),
+            "{err}"
+        );
+        assert_eq!(
+            server_config("tcp/0.0.0.0:7447", None, true).unwrap().1,
+            Access::Insecure
+        );
+        for local in ["tcp/127.0.0.1:7447", "tcp/[::1]:7447", "tcp/localhost:7447"] {
+            assert_eq!(
+                server_config(local, None, false).unwrap().1,
+                Access::LocalOpen,
+                "{local}"
+            );
+        }
+        let two = r#"tcp/127.0.0.1:7447","tcp/0.0.0.0:7448"#;
+        match server_config(two, None, false) {
+            Err(_) => {}
+            Ok((c, _)) => {
+                let eps = c.get_json("listen/endpoints").unwrap();
+                assert!(!eps.contains("0.0.0.0:7448\""), "{eps}");
+            }
+        }
+        let (c, _) = server_config("tcp/127.0.0.1:7447", None, false).unwrap();
+        for (key, limit) in TRANSPORT_LIMITS {
+            assert_eq!(c.get_json(key).unwrap(), limit.to_string(), "{key}");
+        }
+        for shipped in ["daemon-usrpwd.json5", "daemon-mtls.json5"] {
+            let f = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("../ops/zenoh")
+                .join(shipped);
+            let file = zenoh::Config::from_file(&f).unwrap();
+            for (key, limit) in TRANSPORT_LIMITS {
+                let v: u64 = file.get_json(key).unwrap().parse().unwrap();
+                assert!(v <= limit, "{shipped}: {key} = {v}");
+            }
+        }
     }
 }

@@ -26,6 +26,7 @@ pub mod check;
 pub mod clock;
 pub mod confine;
 pub mod front;
+pub mod log;
 pub mod rt;
 pub mod tick;
 
@@ -37,7 +38,7 @@ use std::time::Duration;
 use anyhow::{Context, anyhow};
 use secv_schemas::SCHEMA_VERSION;
 use secv_schemas::keys::VehicleId;
-use secv_schemas::tape::TapeRecord;
+use secv_schemas::tape::{TapeRecord, TapeWorld};
 use secv_schemas::wire::{ClockMode, EventKind, ParamsReply, RtStatus, VehicleSummary};
 use zenoh::Wait;
 
@@ -52,9 +53,11 @@ use tick::{Queues, Shared, TickCore};
 /// How the daemon runs.
 #[derive(Debug, Clone)]
 pub struct ServeConfig {
-    /// Scenario file.
-    pub scenario: PathBuf,
-    /// The folder `srv/scenario` resolves names in (`None`: the folder of `scenario`).
+    /// Scenario file (`None`: the default scenario built into the program,
+    /// [`crate::record::tape::default_world`]).
+    pub scenario: Option<PathBuf>,
+    /// The folder `srv/scenario` resolves names in (`None`: the folder of `scenario`; with the
+    /// built-in scenario and no root, `srv/scenario` refuses every name).
     pub scenario_root: Option<PathBuf>,
     /// Vehicle id of the key space.
     pub vehicle_id: String,
@@ -76,13 +79,18 @@ pub struct ServeConfig {
     pub watchdog_ms: f64,
     /// Spin this long before each deadline instead of sleeping, µs.
     pub spin_us: u64,
+    /// Lockstep: how long a member may keep the others (or a `srv/step`) waiting before it
+    /// leaves lockstep, ms.
+    pub lockstep_silence_ms: f64,
+    /// Listen beyond loopback without authentication.
+    pub insecure: bool,
 }
 
 impl ServeConfig {
     /// The embedded defaults of CONTRACT.md for a scenario.
     pub fn defaults(scenario: PathBuf) -> Self {
         ServeConfig {
-            scenario,
+            scenario: Some(scenario),
             scenario_root: None,
             vehicle_id: "secv".into(),
             rate_hz: 1000.0,
@@ -94,17 +102,40 @@ impl ServeConfig {
             duration_s: None,
             watchdog_ms: 100.0,
             spin_us: 0,
+            lockstep_silence_ms: 1000.0,
+            insecure: false,
         }
     }
 
-    /// The folder `srv/scenario` resolves names in.
-    pub fn scenario_root(&self) -> PathBuf {
-        self.scenario_root.clone().unwrap_or_else(|| {
-            self.scenario
-                .parent()
-                .filter(|p| !p.as_os_str().is_empty())
-                .map_or_else(|| PathBuf::from("."), Path::to_path_buf)
+    /// The folder `srv/scenario` resolves names in, if any.
+    pub fn scenario_root(&self) -> Option<PathBuf> {
+        self.scenario_root.clone().or_else(|| {
+            self.scenario.as_ref().map(|s| {
+                s.parent()
+                    .filter(|p| !p.as_os_str().is_empty())
+                    .map_or_else(|| PathBuf::from("."), Path::to_path_buf)
+            })
         })
+    }
+
+    /// The world the daemon starts with: the scenario file and what it names, read once, or
+    /// the built-in default.
+    pub fn world(&self) -> anyhow::Result<TapeWorld> {
+        match &self.scenario {
+            Some(p) => crate::record::tape::world_of(p),
+            None => Ok(crate::record::tape::default_world()),
+        }
+    }
+
+    /// How the start-up line and the recording name the scenario.
+    pub fn scenario_label(&self) -> String {
+        match &self.scenario {
+            Some(p) => p.display().to_string(),
+            None => format!(
+                "{} (built into the program)",
+                crate::record::tape::DEFAULT_SCENARIO_NAME
+            ),
+        }
     }
 
     fn step_config(&self) -> StepConfig {
@@ -127,17 +158,16 @@ pub struct Built {
     pub world: Box<World>,
 }
 
-/// Builds the simulation of a scenario for the daemon, from its files read once into memory
-/// (which the simulation keeps, for the tape).
-pub fn build_sim(path: &Path, config: StepConfig, watchdog_s: f64) -> anyhow::Result<Built> {
-    let source = crate::record::tape::world_of(path)?;
+/// Builds the simulation of a world for the daemon (the simulation keeps the world, for the
+/// tape); nothing is read from disk.
+pub fn build_sim(source: TapeWorld, config: StepConfig, watchdog_s: f64) -> anyhow::Result<Built> {
     let (scenario, vehicle, tables) = crate::record::tape::parse_world(&source)?;
     let params = crate::sim::params::params_from(&vehicle, tables).map_err(anyhow::Error::msg)?;
     let limits = Limits::of(&params);
     let summary = vehicle_summary(&params, scenario.road.mu, config.rate_hz);
     let mut sim = Box::new(Sim::new(&scenario, params, config));
     sim.set_watchdog_s(watchdog_s);
-    let world = Box::new(World::of(&sim, path));
+    let world = Box::new(World::of(&sim, &source.scenario_name));
     let params = ParamsReply {
         schema: SCHEMA_VERSION,
         name: vehicle_name(&source.vehicle_toml),
@@ -315,6 +345,12 @@ impl Daemon {
         if !(cfg.rate_hz >= 10.0 && cfg.rate_hz <= 10_000.0) {
             return Err(anyhow!("--rate-hz {}: must lie in 10..=10000", cfg.rate_hz));
         }
+        if !(cfg.lockstep_silence_ms.is_finite() && cfg.lockstep_silence_ms > 0.0) {
+            return Err(anyhow!(
+                "--lockstep-silence-ms {}: must be positive",
+                cfg.lockstep_silence_ms
+            ));
+        }
         if !(cfg.watchdog_ms.is_finite() && cfg.watchdog_ms > 0.0) {
             return Err(anyhow!(
                 "--watchdog-ms {}: must be positive",
@@ -324,12 +360,14 @@ impl Daemon {
         let id = VehicleId::new(&cfg.vehicle_id).map_err(|e| anyhow!("--vehicle-id: {e}"))?;
         let step_config = cfg.step_config();
         let watchdog_s = cfg.watchdog_ms / 1000.0;
+        let start_world = cfg.world()?;
         let Built {
             sim,
             params: params_reply,
             limits,
             world,
-        } = build_sim(&cfg.scenario, step_config, watchdog_s)?;
+        } = build_sim(start_world.clone(), step_config, watchdog_s)?;
+        let label = cfg.scenario_label();
         let period_ns = (1e9 / cfg.rate_hz).round() as u64;
         let end_tick = cfg.duration_s.map(|d| (d * cfg.rate_hz).round() as u64);
         // The files are created before anything starts, so that a path that cannot be written
@@ -347,7 +385,7 @@ impl Daemon {
             Some(Recorder::create(
                 &record,
                 &world,
-                &format!("secv {} {}", cfg.vehicle_id, cfg.scenario.display()),
+                &format!("secv {} {label}", cfg.vehicle_id),
                 header.as_ref(),
             )?)
         } else {
@@ -360,12 +398,9 @@ impl Daemon {
         let shared = Arc::new(Shared::new(period_ns));
         // Every Zenoh declaration comes before the first thread, so that a refusal leaves
         // nothing running.
-        let session = zenoh::open(front::server_config(
-            &cfg.listen,
-            cfg.zenoh_config.as_deref(),
-        )?)
-        .wait()
-        .map_err(zerr)?;
+        let (zenoh_config, access) =
+            front::server_config(&cfg.listen, cfg.zenoh_config.as_deref(), cfg.insecure)?;
+        let session = zenoh::open(zenoh_config).wait().map_err(zerr)?;
         let (events_tx, events_rx) = mpsc::sync_channel::<EventKind>(front::EVENT_QUEUE);
         let front = Arc::new(Front {
             id: id.clone(),
@@ -410,6 +445,7 @@ impl Daemon {
                 let (q, sh) = (queues.clone(), shared.clone());
                 let wake = Some(publisher.thread().clone());
                 let (rt_mode, clock, spin_ns) = (cfg.rt, cfg.clock, cfg.spin_us * 1000);
+                let silence_ns = (cfg.lockstep_silence_ms * 1e6) as u64;
                 spawn("tick", &stopper, move || {
                     let status = match rt_mode {
                         RtMode::Off => Ok(RtStatus::Normal),
@@ -429,6 +465,7 @@ impl Daemon {
                     }
                     let mut core = TickCore::new(sim, q, sh, wake);
                     core.set_end_tick(end_tick);
+                    core.set_lockstep_silence_ns(silence_ns);
                     core.publish();
                     match clock {
                         ClockMode::Realtime => core.run_realtime(period_ns, spin_ns),
@@ -452,13 +489,17 @@ impl Daemon {
                 &events_tx,
                 &shared,
                 EventKind::ScenarioStart {
-                    scenario: cfg.scenario.display().to_string(),
+                    scenario: label.clone(),
                 },
             );
             tracing::info!(
                 vehicle = %id, listen = %cfg.listen, clock = ?cfg.clock, rt = ?rt_status,
-                rate_hz = cfg.rate_hz, scenario = %cfg.scenario.display(), "serving"
+                rate_hz = cfg.rate_hz, scenario = %label, "serving"
             );
+            match access {
+                front::Access::Authenticated(_) => tracing::info!("access: {access}"),
+                _ => tracing::warn!("access: {access}"),
+            }
 
             let diag = {
                 let (s, i, q, sh) = (session.clone(), id.clone(), queues.clone(), shared.clone());
@@ -482,9 +523,9 @@ impl Daemon {
                     id: id.clone(),
                     rate_hz: cfg.rate_hz,
                     clock: cfg.clock,
-                    scenario: Mutex::new(cfg.scenario.clone()),
+                    world: Mutex::new(start_world),
                     root: cfg.scenario_root(),
-                    build: Box::new(move |p: &Path| build_sim(p, step_config, watchdog_s)),
+                    build: Box::new(move |w: TapeWorld| build_sim(w, step_config, watchdog_s)),
                     params: Mutex::new(params_reply),
                     recorder: extra_tx,
                 };

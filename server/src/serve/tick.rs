@@ -167,6 +167,13 @@ pub enum TickEvent {
     },
     /// A new simulation was swapped in.
     Swapped,
+    /// A lockstep member kept the others waiting too long and left lockstep.
+    LockstepLeft {
+        /// Tick.
+        tick: u64,
+        /// Its name.
+        name: SlotName,
+    },
 }
 
 /// Counters shared between the tick and the threads that report them.
@@ -298,6 +305,11 @@ pub struct TickCore {
     queues: Queues,
     shared: Arc<Shared>,
     lockstep_member: [bool; MAX_CONTROLLERS],
+    /// Per slot: the name of the controller that joined into it, and when (ns, monotonic).
+    names: [SlotName; MAX_CONTROLLERS],
+    joined_ns: [u64; MAX_CONTROLLERS],
+    /// How long a lockstep member may keep others waiting before it leaves lockstep, ns.
+    lockstep_silence_ns: u64,
     /// Per lockstep controller: the tick up to which (exclusive) its answers let the daemon run.
     answered: [Option<u64>; MAX_CONTROLLERS],
     step_budget: u64,
@@ -320,6 +332,9 @@ impl TickCore {
             queues,
             shared,
             lockstep_member: [false; MAX_CONTROLLERS],
+            names: [SlotName::new(""); MAX_CONTROLLERS],
+            joined_ns: [0; MAX_CONTROLLERS],
+            lockstep_silence_ns: u64::MAX,
             answered: [None; MAX_CONTROLLERS],
             step_budget: 0,
             wake,
@@ -344,6 +359,12 @@ impl TickCore {
         self.tape(TapeEvent::Progress {
             tick: self.sim.tick(),
         });
+    }
+
+    /// How long a lockstep member may keep the others (or a `srv/step`) waiting before it
+    /// leaves lockstep, ns.
+    pub fn set_lockstep_silence_ns(&mut self, ns: u64) {
+        self.lockstep_silence_ns = ns;
     }
 
     /// Stops the loop once the simulation reaches `tick`.
@@ -398,6 +419,8 @@ impl TickCore {
                 } => {
                     if let Some(m) = self.lockstep_member.get_mut(slot as usize) {
                         *m = lockstep;
+                        self.names[slot as usize] = name;
+                        self.joined_ns[slot as usize] = clock::now_ns();
                     }
                     self.tape(TapeEvent::Join {
                         tick: self.sim.tick(),
@@ -466,6 +489,33 @@ impl TickCore {
             }
         }
         members > 0
+    }
+
+    /// Whether lockstep member `s` holds the next tick back.
+    fn blocks(&self, s: usize) -> bool {
+        self.lockstep_member[s] && self.answered[s].is_none_or(|until| until <= self.sim.tick())
+    }
+
+    /// Lockstep members that have kept someone waiting (a `srv/step`, or a member that has
+    /// answered) for longer than the silence limit since the last tick (or since they joined)
+    /// leave lockstep, each with an event. A member alone, with nobody waiting, may take as
+    /// long as it likes: a learning agent may pause to train.
+    fn expel_silent(&mut self, now_ns: u64, last_progress_ns: u64) {
+        let someone_waits = self.step_budget > 0
+            || (0..MAX_CONTROLLERS).any(|s| self.lockstep_member[s] && !self.blocks(s));
+        if !someone_waits {
+            return;
+        }
+        for s in 0..MAX_CONTROLLERS {
+            let since = last_progress_ns.max(self.joined_ns[s]);
+            if self.blocks(s) && now_ns.saturating_sub(since) > self.lockstep_silence_ns {
+                self.lockstep_member[s] = false;
+                self.event(TickEvent::LockstepLeft {
+                    tick: self.sim.tick(),
+                    name: self.names[s],
+                });
+            }
+        }
     }
 
     /// Whether the loop should end.
@@ -581,6 +631,7 @@ impl TickCore {
                 continue;
             }
             let now = clock::now_ns();
+            self.expel_silent(now, last_progress);
             if now - last_progress > republish_ns {
                 self.publish();
                 last_progress = now;

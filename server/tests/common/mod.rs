@@ -18,6 +18,13 @@ pub fn scenarios_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios")
 }
 
+/// A program of the project's Python environment (`.venv/`, made by ops/setup.sh).
+pub fn venv_tool(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../.venv/bin")
+        .join(name)
+}
+
 /// The seed vehicle, or the corrected one.
 pub fn vehicle_file(name: &str) -> VehicleFile {
     VehicleFile::load(&scenarios_dir().join("vehicles").join(name)).unwrap()
