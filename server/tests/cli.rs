@@ -164,3 +164,69 @@ fn a_scenario_whose_vehicle_is_missing_names_the_vehicle_file() {
         &["missing-vehicle.toml"],
     );
 }
+
+/// A `--listen` beyond loopback without authentication is refused before anything listens,
+/// and the message names the fix; a quote cannot make a second endpoint of one `--listen`.
+#[test]
+fn a_listen_beyond_loopback_needs_authentication() {
+    check(
+        &[
+            "serve",
+            "--listen",
+            "tcp/0.0.0.0:17601",
+            "--duration-s",
+            "0.1",
+        ],
+        2,
+        &[],
+        &["daemon-usrpwd.json5", "daemon-mtls.json5", "--insecure"],
+    );
+    check(
+        &[
+            "serve",
+            "--listen",
+            r#"tcp/127.0.0.1:17602","tcp/0.0.0.0:17603"#,
+            "--duration-s",
+            "0.1",
+        ],
+        2,
+        &[],
+        &["--listen"],
+    );
+}
+
+/// With no `--scenario` the daemon serves the scenario built into the program, from a folder
+/// that holds nothing of the repository, records there, and says which scenario it serves and
+/// who can command it.
+#[test]
+fn the_built_in_scenario_is_served_from_an_empty_folder() {
+    let dir = tmp("empty-folder");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_secv-server"))
+        .args([
+            "serve",
+            "--listen",
+            "tcp/127.0.0.1:17604",
+            "--duration-s",
+            "0.2",
+            "--record",
+            "secv.rrd",
+            "--rt",
+            "off",
+        ])
+        .current_dir(&dir)
+        .output()
+        .unwrap();
+    let se = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{se}");
+    assert!(
+        se.contains("dlc-1kmh.toml (built into the program)"),
+        "the start-up line does not name the built-in scenario:\n{se}"
+    );
+    assert!(
+        se.contains("every local user and process can command"),
+        "the start-up line does not say who can command it:\n{se}"
+    );
+    assert!(dir.join("secv.rrd").metadata().unwrap().len() > 0);
+}

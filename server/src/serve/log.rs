@@ -11,8 +11,9 @@
 //! Zenoh has no interface through which the program learns what its access control refused or
 //! which logins failed; it says so only in its log, at levels below the default. The gate
 //! counts those lines by kind ([`denied`], in `diag`) and drops them:
-//! - `zenoh::net::routing::interceptor::access_control` at TRACE, "… is unauthorized to …":
-//!   one message or declaration refused by the ACL;
+//! - `zenoh::net::routing::interceptor::access_control` at TRACE, "… is unauthorized to …"
+//!   outside its permission-cache computation ([`acl_denial`]): one message or declaration
+//!   refused by the ACL;
 //! - `zenoh_transport::unicast::establishment` at ERROR, and `zenoh_link_tls` at DEBUG
 //!   "Can not accept TLS connection" or at WARN "… fatal alert …": a session that failed to
 //!   open (bad password, certificate or handshake).
@@ -76,7 +77,7 @@ fn denial_of(event: &Event<'_>) -> Option<Denial> {
     let target = m.target();
     if target.starts_with("zenoh::net::routing::interceptor::access_control") {
         if *m.level() == Level::TRACE {
-            return message_contains(event, "is unauthorized").then_some(Denial::Acl);
+            return acl_denial(event).then_some(Denial::Acl);
         }
     } else if target.starts_with("zenoh_transport::unicast::establishment") {
         if *m.level() == Level::ERROR {
@@ -89,6 +90,44 @@ fn denial_of(event: &Event<'_>) -> Option<Denial> {
         return Some(Denial::Handshake);
     }
     None
+}
+
+thread_local! {
+    /// Where this thread is in a block of the access control's cache computation: 0 outside,
+    /// 1 inside, 2 past its last action (which the next other line ends).
+    static PRECOMPUTING: std::cell::Cell<u8> = const { std::cell::Cell::new(0) };
+}
+
+/// Whether an access-control TRACE line reports a refused message or declaration.
+///
+/// Zenoh writes "… is unauthorized to …" both for a real refusal and while it computes a key
+/// expression's permissions ahead of use: "ACL (ingress|egress): caching permissions for `K`",
+/// then one line per message kind, the last "Declare Liveliness Subscriber", all on the same
+/// thread. Those lines are not refusals. A refusal is a "Using cached result: … is
+/// unauthorized" line, or an "is unauthorized" line outside such a block.
+fn acl_denial(event: &Event<'_>) -> bool {
+    if message_contains(event, "caching permissions") {
+        PRECOMPUTING.with(|p| p.set(1));
+        return false;
+    }
+    if message_contains(event, "Using cached result") {
+        PRECOMPUTING.with(|p| p.set(0));
+        return message_contains(event, "is unauthorized");
+    }
+    let last = message_contains(event, "Declare Liveliness Subscriber (");
+    let inside = PRECOMPUTING.with(|p| match (p.get(), last) {
+        (0, _) => false,
+        (_, true) => {
+            p.set(2);
+            true
+        }
+        (1, false) => true,
+        _ => {
+            p.set(0);
+            false
+        }
+    });
+    !inside && message_contains(event, "is unauthorized")
 }
 
 /// Whether the event's message holds `needle` (looked for in its first 256 bytes, formatted

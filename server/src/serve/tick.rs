@@ -310,6 +310,8 @@ pub struct TickCore {
     joined_ns: [u64; MAX_CONTROLLERS],
     /// How long a lockstep member may keep others waiting before it leaves lockstep, ns.
     lockstep_silence_ns: u64,
+    /// When the wait for the next lockstep tick began (someone ready, a member not), ns.
+    wait_start_ns: Option<u64>,
     /// Per lockstep controller: the tick up to which (exclusive) its answers let the daemon run.
     answered: [Option<u64>; MAX_CONTROLLERS],
     step_budget: u64,
@@ -335,6 +337,7 @@ impl TickCore {
             names: [SlotName::new(""); MAX_CONTROLLERS],
             joined_ns: [0; MAX_CONTROLLERS],
             lockstep_silence_ns: u64::MAX,
+            wait_start_ns: None,
             answered: [None; MAX_CONTROLLERS],
             step_budget: 0,
             wake,
@@ -497,17 +500,19 @@ impl TickCore {
     }
 
     /// Lockstep members that have kept someone waiting (a `srv/step`, or a member that has
-    /// answered) for longer than the silence limit since the last tick (or since they joined)
-    /// leave lockstep, each with an event. A member alone, with nobody waiting, may take as
-    /// long as it likes: a learning agent may pause to train.
-    fn expel_silent(&mut self, now_ns: u64, last_progress_ns: u64) {
+    /// answered) for longer than the silence limit (counted from when the waiting began, or
+    /// from when they joined if later) leave lockstep, each with an event. A member alone, with
+    /// nobody waiting, may take as long as it likes: a learning agent may pause to train.
+    fn expel_silent(&mut self, now_ns: u64) {
         let someone_waits = self.step_budget > 0
             || (0..MAX_CONTROLLERS).any(|s| self.lockstep_member[s] && !self.blocks(s));
         if !someone_waits {
+            self.wait_start_ns = None;
             return;
         }
+        let began = *self.wait_start_ns.get_or_insert(now_ns);
         for s in 0..MAX_CONTROLLERS {
-            let since = last_progress_ns.max(self.joined_ns[s]);
+            let since = began.max(self.joined_ns[s]);
             if self.blocks(s) && now_ns.saturating_sub(since) > self.lockstep_silence_ns {
                 self.lockstep_member[s] = false;
                 self.event(TickEvent::LockstepLeft {
@@ -627,11 +632,12 @@ impl TickCore {
             self.drain_inbox();
             if self.lockstep_ready() {
                 self.step();
+                self.wait_start_ns = None;
                 last_progress = clock::now_ns();
                 continue;
             }
             let now = clock::now_ns();
-            self.expel_silent(now, last_progress);
+            self.expel_silent(now);
             if now - last_progress > republish_ns {
                 self.publish();
                 last_progress = now;
