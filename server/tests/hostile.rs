@@ -150,8 +150,19 @@ fn diag_until(sub: &Ring, done: impl Fn(&DiagMsg) -> bool, within: Duration) -> 
     last
 }
 
-/// States a subscriber saw over `ticks` ticks of the daemon (counted by tick, not by clock).
+/// States a subscriber saw over `ticks` ticks of the daemon (counted by tick, not by clock;
+/// the rate per wall-clock second is printed, not asserted).
 fn states_over(sub: &Ring, ticks: u64) -> (u64, u64) {
+    let t0 = std::time::Instant::now();
+    let (seen, span) = states_counted(sub, ticks);
+    eprintln!(
+        "{seen} states over {span} ticks, {:.0} states/s",
+        seen as f64 / t0.elapsed().as_secs_f64()
+    );
+    (seen, span)
+}
+
+fn states_counted(sub: &Ring, ticks: u64) -> (u64, u64) {
     let tick_of = |s: zenoh::sample::Sample| {
         wire::decode::<StateMsg>(&s.payload().to_bytes())
             .unwrap()

@@ -1,6 +1,6 @@
 //! The Rerun recordings: read back with the rerun crates' own decoder and checked against the
 //! run (entities, samples, time range); `rerun rrd verify` (the viewer's command line, from
-//! `pip install rerun-sdk==0.36.3` in ops/setup.sh) on the files of `run`, of `serve` stopped by
+//! `rerun-sdk==0.36.3`, which ops/setup.sh installs into .venv/) on the files of `run`, of `serve` stopped by
 //! SIGTERM and of `serve` killed by SIGKILL.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 

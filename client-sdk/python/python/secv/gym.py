@@ -1,4 +1,4 @@
-"""Gymnasium environments of the SECV (``pip install gymnasium``).
+"""Gymnasium environments of the SECV (the package's ``[gym]`` extra brings gymnasium).
 
 ``SecvEnv``: one simulation. An observation is the state's CSV row (``secv.COLUMNS``, SI units,
 float64). An action is sixteen numbers in [-1, 1]: eight motor currents as fractions of the
