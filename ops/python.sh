@@ -11,9 +11,22 @@ cd "$(dirname "$0")/.."
 venv=$PWD/.venv
 [ -x "$venv/bin/maturin" ] || { echo "ops/python.sh: no $venv/bin/maturin: run ops/setup.sh first" >&2; exit 1; }
 rm -rf target/wheels
+# The interpreter maturin finds on PATH only labels the build: the wheel is abi3, for every
+# CPython from 3.9.
 "$venv/bin/maturin" build --locked --profile dev -m client-sdk/python/Cargo.toml -o target/wheels --quiet
 whl=$(ls target/wheels/secv-*-abi3-*.whl)
-sum=$(sha256sum "$whl" | cut -d' ' -f1)
+# The wheel's files' names and contents, not its bytes (which hold the build's timestamps), less
+# the software bill of materials maturin writes with a new random serial number every build (and
+# RECORD, which lists its hash): an unchanged tree installs nothing.
+sum=$("$venv/bin/python" -c '
+import hashlib, sys, zipfile
+z = zipfile.ZipFile(sys.argv[1])
+h = hashlib.sha256()
+for name in sorted(z.namelist()):
+    if "/sboms/" in name or name.endswith("/RECORD"):
+        continue
+    h.update(name.encode() + b"\0" + z.read(name))
+print(h.hexdigest())' "$whl")
 if [ "$sum" != "$(cat "$venv/secv-wheel.sha256" 2>/dev/null || true)" ]; then
   "$venv/bin/python" -m pip install -q --disable-pip-version-check --no-input --force-reinstall --no-deps "$whl"
   echo "$sum" > "$venv/secv-wheel.sha256"

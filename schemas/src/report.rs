@@ -23,6 +23,57 @@ pub struct ValidationMetrics {
     pub measured: Option<MeasuredComparison>,
     /// The same manoeuvre in each steering mode (course manoeuvres only).
     pub modes: Vec<ModeMetrics>,
+    /// What the steering geometry decides, which no driver parameter moves (a course manoeuvre
+    /// that steers).
+    #[serde(default)]
+    pub kinematic: Option<KinematicMetrics>,
+}
+
+/// The kinematic steering gain: how much path curvature a wheel angle gives. At 1–2 km/h the
+/// SECV turns kinematically (its peak lateral acceleration is below 0.02 g), so its yaw rate is
+/// speed × curvature and the curvature is set by the steering geometry from the wheel angles:
+/// this is the vehicle property a double lane change at these speeds can test, whatever line
+/// the driver took.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct KinematicMetrics {
+    /// Per wheel (`1l 1r 2l 2r 3l 3r 4l 4r`): the least-squares gain of path curvature
+    /// (yaw rate / speed) on tan(wheel angle) over the moving samples, 1/m; `None` for a wheel
+    /// that did not steer.
+    pub curvature_per_tan_steer: Vec<Option<f64>>,
+    /// Peak path curvature over tan(peak wheel angle 1l), 1/m: the figure the seed's data sets
+    /// also give.
+    pub peak_curvature_per_tan_steer_1l: f64,
+    /// The steering geometry's own gain for wheel 1l (Ackermann about its turn-centre line) at
+    /// the run's peak curvature, 1/m.
+    pub ackermann_curvature_per_tan_steer_1l: f64,
+    /// The gain the unsteered axles' tire scrub leaves of the Ackermann gain, 1/m: with linear
+    /// tires (each axle's cornering stiffness at its static load) and no lateral acceleration,
+    /// the lateral forces and their yaw moment must both vanish, which moves the turn centre off
+    /// the geometry's line when more than one axle does not steer (Winkler's equivalent
+    /// wheelbase of a tandem): curvature / geometric curvature = (S0·P1 − S1·P0) / (S0·S2 − S1²)
+    /// with S_k = Σ C_a x_a^k over all axles and P_k = Σ C_a x_a^k (x_a − x_c) over the steered.
+    pub scrub_curvature_per_tan_steer_1l: f64,
+    /// Body x of the turn-centre line that wheel 1l's least-squares gain implies, m ahead of
+    /// the sprung-mass centre.
+    pub turn_centre_x_m: Option<f64>,
+    /// Body x of the steering geometry's turn-centre line, m.
+    pub ackermann_turn_centre_x_m: f64,
+    /// Peak yaw rate over (course mean speed × peak curvature of the driven reference line):
+    /// 1 for a vehicle that follows its line kinematically.
+    pub yaw_over_speed_times_line_curvature: Option<f64>,
+    /// The seed's data sets, read the same way.
+    pub seed: Vec<KinematicSeed>,
+}
+
+/// A seed data set's peaks read kinematically.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct KinematicSeed {
+    /// `simulation` (TruckSim) or `experiment` (road test).
+    pub source: String,
+    /// Peak yaw rate over mean speed, 1/m: the peak curvature the data set drove.
+    pub implied_peak_curvature_per_m: f64,
+    /// That over tan(peak wheel angle 1l), 1/m, when the data set gives the angle.
+    pub curvature_per_tan_steer_1l: Option<f64>,
 }
 
 /// Signals of one run.

@@ -9,8 +9,8 @@ use anyhow::Context;
 use secv_schemas::SCHEMA_VERSION;
 use secv_schemas::measured::MeasuredLog;
 use secv_schemas::report::{
-    MeasuredComparison, ModeMetrics, RunMetrics, SeedComparison, SignalComparison,
-    ValidationMetrics,
+    KinematicMetrics, KinematicSeed, MeasuredComparison, ModeMetrics, RunMetrics, SeedComparison,
+    SignalComparison, ValidationMetrics,
 };
 use secv_schemas::scenario::{Maneuver, OffsetReading, ScenarioFile, SeedReference, SteeringMode};
 use secv_schemas::vehicle::{WHEEL_NAMES, WHEELS};
@@ -123,6 +123,185 @@ pub fn run_metrics(trace: &Trace, sim: &Sim) -> RunMetrics {
         cones_struck: sim.cones_struck(),
         cone_strikes: sim.cone_strikes().map(|s| (s.cone, s.t_s)).collect(),
     }
+}
+
+/// The kinematic steering gain of a run (see [`KinematicMetrics`]), and the seed's data sets read
+/// the same way; `None` for crab steering (no turn centre) or a run that did not steer.
+pub fn kinematic_metrics(
+    trace: &Trace,
+    sim: &Sim,
+    run: &RunMetrics,
+    mode: SteeringMode,
+    mu: f64,
+    seed: Option<&SeedReference>,
+) -> Option<KinematicMetrics> {
+    if mode == SteeringMode::Crab {
+        return None;
+    }
+    let model_mode = crate::sim::params::steering_mode(mode);
+    let geometry = &sim.vehicle().params().steering;
+    // Least squares through the origin of curvature on tan(wheel angle), over moving samples
+    // whose wheel angle is not negligible (0.3°: the actuators' noise floor at rest).
+    let gain = |w: usize| -> Option<f64> {
+        let (mut sxy, mut sxx) = (0.0, 0.0);
+        for i in 0..trace.t_s.len() {
+            let v = trace.vx_mps[i].hypot(trace.vy_mps[i]);
+            let t = trace.steer_rad[w][i].tan();
+            if trace.vx_mps[i] > MOVING_MPS && t.abs() > 0.3f64.to_radians().tan() {
+                let k = trace.yaw_rate_radps[i] / v;
+                sxy += t * k;
+                sxx += t * t;
+            }
+        }
+        (sxx > 0.0).then(|| sxy / sxx)
+    };
+    let gains: Vec<Option<f64>> = (0..WHEELS).map(gain).collect();
+    let peak_tan = run.peak_wheel_angle_1l_deg.to_radians().tan();
+    if peak_tan <= 0.0 {
+        return None;
+    }
+    let k_peak = run.peak_path_curvature_per_m;
+    let sw = geometry.steering_wheel_for(model_mode, k_peak);
+    let ackermann_1l = k_peak / geometry.wheel_angles(model_mode, sw)[0].tan();
+    let layout = geometry.layout(model_mode);
+    let x_1l = geometry.wheel_x_m[0];
+    // The tandem's scrub (see `KinematicMetrics::scrub_curvature_per_tan_steer_1l`).
+    let summary = crate::serve::vehicle_summary(sim.vehicle().params(), mu, sim.config().rate_hz);
+    let (mut s0, mut s1, mut s2, mut p0, mut p1) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for a in 0..summary.axle_x_m.len() {
+        let (c, x) = (
+            summary.axle_cornering_stiffness_n_per_rad[a],
+            summary.axle_x_m[a],
+        );
+        s0 += c;
+        s1 += c * x;
+        s2 += c * x * x;
+        if layout.steered[a] {
+            p0 += c * (x - layout.centre_x_m);
+            p1 += c * x * (x - layout.centre_x_m);
+        }
+    }
+    let scrub_ratio = (s0 * p1 - s1 * p0) / (s0 * s2 - s1 * s1);
+    let speed_mps = run.mean_speed_kmh / 3.6;
+    let seed_rows = seed
+        .map(|s| {
+            [
+                (
+                    "simulation",
+                    s.sim_peak_yaw_rate_deg_s,
+                    s.sim_mean_speed_kmh,
+                    s.sim_peak_wheel_angle_1l_deg,
+                ),
+                (
+                    "experiment",
+                    s.exp_peak_yaw_rate_deg_s,
+                    s.exp_mean_speed_kmh,
+                    s.exp_peak_wheel_angle_1l_deg,
+                ),
+            ]
+            .into_iter()
+            .filter_map(|(source, yaw, speed, angle)| {
+                let k = yaw?.to_radians() / (speed? / 3.6);
+                Some(KinematicSeed {
+                    source: source.to_string(),
+                    implied_peak_curvature_per_m: k,
+                    curvature_per_tan_steer_1l: angle.map(|a| k / a.to_radians().tan()),
+                })
+            })
+            .collect()
+        })
+        .unwrap_or_default();
+    Some(KinematicMetrics {
+        curvature_per_tan_steer: gains.clone(),
+        peak_curvature_per_tan_steer_1l: k_peak / peak_tan,
+        ackermann_curvature_per_tan_steer_1l: ackermann_1l,
+        scrub_curvature_per_tan_steer_1l: ackermann_1l * scrub_ratio,
+        turn_centre_x_m: gains[0].filter(|g| *g > 0.0).map(|g| x_1l - 1.0 / g),
+        ackermann_turn_centre_x_m: layout.centre_x_m,
+        yaw_over_speed_times_line_curvature: run
+            .course_peak_curvature_per_m
+            .filter(|k| *k > 0.0 && speed_mps > 0.0)
+            .map(|k| run.peak_yaw_rate_deg_s.to_radians() / (speed_mps * k)),
+        seed: seed_rows,
+    })
+}
+
+/// The report's section on the kinematic steering gain.
+fn kinematic_section(r: &mut String, k: &KinematicMetrics, run: &RunMetrics) {
+    let _ = writeln!(
+        r,
+        "## What the data can test: the kinematic steering gain\n"
+    );
+    let _ = writeln!(
+        r,
+        "Peak lateral acceleration {:.3} g: the vehicle turns kinematically, so its yaw rate is its speed times the curvature of the line it drives, whatever that line is. What the vehicle itself decides is how much curvature a wheel angle gives: curvature / tan(wheel angle), 1/m (the inverse of the lever from the wheel to the turn-centre line). No driver parameter moves it.\n",
+        run.peak_lateral_accel_mps2 / 9.80665
+    );
+    let _ = writeln!(r, "| figure | curvature per tan δ1l (1/m) |\n| --- | --- |");
+    let _ = writeln!(
+        r,
+        "| secv, at its peaks (peak curvature / tan peak δ1l) | {:.3} |",
+        k.peak_curvature_per_tan_steer_1l
+    );
+    if let Some(g) = k.curvature_per_tan_steer[0] {
+        let _ = writeln!(r, "| secv, least squares over the run | {g:.3} |");
+    }
+    let _ = writeln!(
+        r,
+        "| the steering geometry's Ackermann gain at that curvature | {:.3} |",
+        k.ackermann_curvature_per_tan_steer_1l
+    );
+    let _ = writeln!(
+        r,
+        "| Ackermann less the unsteered axles' scrub (linear tires, no lateral acceleration) | {:.3} |",
+        k.scrub_curvature_per_tan_steer_1l
+    );
+    for s in &k.seed {
+        match s.curvature_per_tan_steer_1l {
+            Some(g) => {
+                let _ = writeln!(
+                    r,
+                    "| seed {} (peak yaw rate / mean speed = {:.3} 1/m, over tan peak δ1l) | {g:.3} |",
+                    s.source, s.implied_peak_curvature_per_m
+                );
+            }
+            None => {
+                let _ = writeln!(
+                    r,
+                    "| seed {} (peak yaw rate / mean speed = {:.3} 1/m; no wheel angle given) | — |",
+                    s.source, s.implied_peak_curvature_per_m
+                );
+            }
+        }
+    }
+    let _ = writeln!(r);
+    let names: Vec<String> = k
+        .curvature_per_tan_steer
+        .iter()
+        .zip(WHEEL_NAMES)
+        .map(|(g, n)| match g {
+            Some(g) => format!("{n} {g:.3}"),
+            None => format!("{n} —"),
+        })
+        .collect();
+    let _ = writeln!(
+        r,
+        "Per wheel (least squares): {}. Turn-centre line: {} m ahead of the mass centre from wheel 1l's gain, {:.3} m in the steering geometry.",
+        names.join(", "),
+        k.turn_centre_x_m
+            .map_or_else(|| "—".to_string(), |x| format!("{x:.3}")),
+        k.ackermann_turn_centre_x_m
+    );
+    if let Some(q) = k.yaw_over_speed_times_line_curvature {
+        let _ = writeln!(
+            r,
+            "Peak yaw rate / (mean speed × peak curvature of the reference line) = {q:.3}: how closely the vehicle followed its line (1 for a kinematic vehicle on it)."
+        );
+    }
+    let _ = writeln!(
+        r,
+        "\nA data set whose gain exceeds the geometry's turned tighter for a wheel angle than Ackermann steering allows: a wheel angle measured short of the angle the wheel ran at (the seed reports a fault in the top control arm), or tire scrub turning the vehicle; one below it turned wider (tire slip, or a turn centre farther back).\n"
+    );
 }
 
 /// The seed's values beside secv's.
@@ -385,6 +564,16 @@ pub fn validate(
         .as_ref()
         .map(|(p, log)| compare_measured(&trace, log, &p.display().to_string()));
     let modes = mode_metrics(scenario, &params);
+    let kinematic = sim.course().and_then(|_| {
+        kinematic_metrics(
+            &trace,
+            &sim,
+            &run,
+            scenario.steering.mode,
+            scenario.road.mu,
+            scenario.seed.as_ref(),
+        )
+    });
     let metrics = ValidationMetrics {
         schema_version: SCHEMA_VERSION,
         scenario: scenario.path.display().to_string(),
@@ -394,6 +583,7 @@ pub fn validate(
         seed,
         measured: cmp,
         modes,
+        kinematic,
     };
     plots(
         out,
@@ -659,8 +849,15 @@ fn report(scenario: &ScenarioFile, m: &ValidationMetrics, sim: &Sim) -> String {
         }
         let _ = writeln!(r);
     }
+    if let Some(k) = &m.kinematic {
+        kinematic_section(&mut r, k, &m.run);
+    }
     if !m.seed.is_empty() {
         let _ = writeln!(r, "## Against the seed\n");
+        let _ = writeln!(
+            r,
+            "At these speeds a peak is speed × the curvature of the line driven: the table tests the reading of the course and the driver's line as much as the vehicle (the kinematic gain above is what tests the vehicle).\n"
+        );
         if let Some(s) = &scenario.seed {
             let _ = writeln!(r, "Source: {}.\n", s.source);
         }

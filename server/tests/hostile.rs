@@ -80,20 +80,27 @@ impl Daemon {
 
     /// A session of `user`, with the shipped peer configuration.
     fn session(&self, user: &str) -> zenoh::Session {
+        zenoh::open(self.config(user, &format!("pw-{user}")))
+            .wait()
+            .unwrap()
+    }
+
+    /// The shipped peer configuration for `user` and `password`, connecting to this daemon.
+    fn config(&self, user: &str, password: &str) -> zenoh::Config {
         let f = self.dir.join(format!("{user}.json5"));
         std::fs::write(
             &f,
             std::fs::read_to_string(ops().join("peer-usrpwd.json5"))
                 .unwrap()
                 .replace("CHANGE-ME-user", user)
-                .replace("CHANGE-ME-password", &format!("pw-{user}")),
+                .replace("CHANGE-ME-password", password),
         )
         .unwrap();
         let mut c = zenoh::Config::from_file(&f).unwrap();
         c.insert_json5("connect/endpoints", &format!("[\"{}\"]", self.endpoint))
             .unwrap();
         c.insert_json5("connect/timeout_ms", "10000").unwrap();
-        zenoh::open(c).wait().unwrap()
+        c
     }
 
     fn rss_kb(&self) -> u64 {
@@ -273,4 +280,33 @@ fn denied_declarations_are_counted_not_logged_line_by_line() {
     );
     assert!(lines <= 60, "{lines} log lines for {n} denials");
     assert_eq!(seen, span, "the state stream missed ticks");
+}
+
+/// A login with a wrong password fails, and the daemon counts it in `diag` (`Handshake`).
+#[test]
+fn a_failed_login_is_counted() {
+    let d = Daemon::start("hostile-login", 17614);
+    let watch = d.session("observer");
+    let id = VehicleId::new("secv").unwrap();
+    let diag = ring(&watch, id.diag());
+    let before = diag_until(&diag, |_| true, Duration::from_secs(10)).unwrap();
+    let mut bad = d.config("driver", "not-the-password");
+    bad.insert_json5("connect/timeout_ms", "1000").unwrap();
+    bad.insert_json5("connect/exit_on_failure", "true").unwrap();
+    assert!(
+        zenoh::open(bad).wait().is_err(),
+        "a wrong password opened a session"
+    );
+    let login = |m: &DiagMsg| m.denied[Denial::Handshake.index()];
+    let after = diag_until(
+        &diag,
+        |m| login(m) > login(&before),
+        Duration::from_secs(10),
+    )
+    .unwrap();
+    eprintln!("failed logins: {:?} -> {:?}", before.denied, after.denied);
+    assert!(
+        login(&after) > login(&before),
+        "the failed login was not counted"
+    );
 }

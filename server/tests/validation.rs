@@ -276,3 +276,108 @@ fn a_measured_log_made_from_a_run_gives_back_its_shift_and_noise() {
     assert_eq!(back.rows, trace.t_s.len().div_ceil(100));
     assert!((back.shift_s - shift).abs() < 0.03);
 }
+
+/// What the DLC at 1–2 km/h can test, whatever line the driver took: the kinematic steering
+/// gain, curvature per tan(wheel angle 1l).
+///
+/// - In a steady turn at 1 km/h (the 3 m circle: 0.003 g) it is below the steering geometry's
+///   Ackermann gain by what the two unsteered axles' scrub takes (the linear moment balance of
+///   `KinematicMetrics::scrub_curvature_per_tan_steer_1l`): the lateral acceleration's own share
+///   of the wheel angle (an understeer gradient of a few deg/g) is below 0.1 % of the 10° the
+///   circle takes. (A first bound of 2 % about the Ackermann gain itself, set before the run,
+///   failed at 1.586 against 1.775: it had left the tandem's scrub out.)
+/// - The seed's data sets read the same way give the figures their published peaks imply
+///   (TARGETS.md: the simulation's 0.116 1/m over tan 4.75°, the experiment's 0.29 over
+///   tan 7.70°), computed from the scenario files' `[seed]` values.
+///
+/// The DLC's own figures (least squares, and at the peaks) are printed and reported, not bounded:
+/// in a lane change the curvature lags the wheel angle, which lowers both by an amount of the
+/// vehicle's transient response.
+#[test]
+fn the_kinematic_steering_gain_is_the_geometrys_and_the_seeds_is_read_alike() {
+    let circle = ScenarioFile::load(&scenarios_dir().join("circle-3m-1kmh.toml")).unwrap();
+    let p = params_of(&circle.load_vehicle().unwrap()).unwrap();
+    let (trace, sim) = secv_server::validate::run_traced(&circle, p);
+    let run = secv_server::validate::run_metrics(&trace, &sim);
+    let k = secv_server::validate::kinematic_metrics(
+        &trace,
+        &sim,
+        &run,
+        circle.steering.mode,
+        circle.road.mu,
+        None,
+    )
+    .unwrap();
+    let lsq = k.curvature_per_tan_steer[0].unwrap();
+    let (ack, scrub) = (
+        k.ackermann_curvature_per_tan_steer_1l,
+        k.scrub_curvature_per_tan_steer_1l,
+    );
+    eprintln!(
+        "circle-3m-1kmh: curvature per tan δ1l {lsq:.4} (least squares), {:.4} (peaks), Ackermann {ack:.4}, less the tandem's scrub {scrub:.4}, peak lateral acceleration {:.4} g",
+        k.peak_curvature_per_tan_steer_1l,
+        run.peak_lateral_accel_mps2 / 9.80665
+    );
+    // Two unsteered axles scrub: the gain is below the geometry's, by what the linear moment
+    // balance predicts (3 %: the aligning moments and the tires' curvature it leaves out).
+    assert!(lsq < ack, "{lsq:.4} against the geometry's {ack:.4}");
+    assert!(
+        (lsq / scrub - 1.0).abs() < 0.03,
+        "{lsq:.4} against {scrub:.4}"
+    );
+    // The rear axles do not steer in this mode.
+    assert!(k.curvature_per_tan_steer[4..].iter().all(Option::is_none));
+    for file in [
+        "dlc-1kmh.toml",
+        "dlc-2kmh.toml",
+        "dlc-1kmh-trucksim.toml",
+        "dlc-2kmh-trucksim.toml",
+    ] {
+        let s = ScenarioFile::load(&scenarios_dir().join(file)).unwrap();
+        let p = params_of(&s.load_vehicle().unwrap()).unwrap();
+        let m = validate(&s, p, None, &out_dir(&format!("kinematic-{file}"))).unwrap();
+        let k = m.kinematic.as_ref().expect("no kinematic figures");
+        eprintln!(
+            "{file}: curvature per tan δ1l {:.3} (least squares), {:.3} (peaks), Ackermann {:.3}; seed {:?}",
+            k.curvature_per_tan_steer[0].unwrap_or(f64::NAN),
+            k.peak_curvature_per_tan_steer_1l,
+            k.ackermann_curvature_per_tan_steer_1l,
+            k.seed
+        );
+        let seed = s.seed.as_ref().unwrap();
+        let published = [
+            (
+                "simulation",
+                seed.sim_peak_yaw_rate_deg_s,
+                seed.sim_mean_speed_kmh,
+                seed.sim_peak_wheel_angle_1l_deg,
+            ),
+            (
+                "experiment",
+                seed.exp_peak_yaw_rate_deg_s,
+                seed.exp_mean_speed_kmh,
+                seed.exp_peak_wheel_angle_1l_deg,
+            ),
+        ];
+        let expected: Vec<_> = published
+            .iter()
+            .filter_map(|(source, yaw, speed, angle)| {
+                let implied = (*yaw)?.to_radians() / ((*speed)? / 3.6);
+                Some((
+                    *source,
+                    implied,
+                    angle.map(|a| implied / a.to_radians().tan()),
+                ))
+            })
+            .collect();
+        assert_eq!(k.seed.len(), expected.len(), "{file}");
+        for (got, (source, implied, gain)) in k.seed.iter().zip(&expected) {
+            assert_eq!(got.source, *source);
+            assert!((got.implied_peak_curvature_per_m - implied).abs() < 1e-12);
+            assert_eq!(got.curvature_per_tan_steer_1l.is_some(), gain.is_some());
+            if let (Some(a), Some(b)) = (got.curvature_per_tan_steer_1l, gain) {
+                assert!((a - b).abs() < 1e-12);
+            }
+        }
+    }
+}

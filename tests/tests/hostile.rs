@@ -170,3 +170,32 @@ fn links_swapped_in_during_srv_scenario_are_never_followed() {
     assert!(ops.step(10).is_ok());
     d.stop().unwrap();
 }
+
+/// One controller's flood of commands within one tick: four are accepted, the rest rejected
+/// (`Rate`) and counted, so that no source grows the tape or the inbox faster than that.
+#[test]
+fn a_controller_gets_four_commands_a_tick() {
+    let d = lockstep_daemon(&scenarios_dir().join("straight-2kmh.toml"), 17623);
+    let id = VehicleId::new("secv").unwrap();
+    let raw = zenoh::open(client("watch", &d.endpoint, false).zenoh().unwrap())
+        .wait()
+        .unwrap();
+    let diag = raw.declare_subscriber(id.diag()).wait().unwrap();
+    let flood = connect("flood", &d, false);
+    std::thread::sleep(Duration::from_millis(200));
+    // In lockstep nothing steps: every command lands in the same tick.
+    for _ in 0..50 {
+        flood
+            .send_wheels(
+                [secv_schemas::wire::WheelCmd::NONE; secv_schemas::vehicle::WHEELS],
+                None,
+            )
+            .unwrap();
+    }
+    let rate = secv_schemas::wire::RejectReason::Rate.index();
+    let m =
+        secv_tests::diag_until(&diag, |m| m.rejected[rate] >= 46, Duration::from_secs(5)).unwrap();
+    assert_eq!(m.rejected[rate], 46, "{:?}", m.rejected);
+    assert_eq!(m.tick, 0);
+    d.stop().unwrap();
+}
