@@ -14,7 +14,8 @@
 //! - `zenoh::net::routing::interceptor::access_control` at TRACE, "… is unauthorized to …"
 //!   outside its permission-cache computation ([`acl_denial`]): one message or declaration
 //!   refused by the ACL;
-//! - `zenoh_transport::unicast::establishment` at ERROR, and `zenoh_link_tls` at DEBUG
+//! - `zenoh_transport::unicast::establishment` at ERROR or (`::accept`) at DEBUG, and
+//!   `zenoh_link_tls` at DEBUG
 //!   "Can not accept TLS connection" or at WARN "… fatal alert …": a session that failed to
 //!   open (bad password, certificate or handshake).
 //!
@@ -57,7 +58,14 @@ pub fn suppressed() -> u64 {
 
 /// The directives the gate needs on top of the user's (`RUST_LOG`, default `info`): the levels
 /// at which Zenoh reports denials.
-const COUNTED: &str = "zenoh::net::routing::interceptor::access_control=trace,zenoh_link_tls=debug";
+const COUNTED: &str = "zenoh::net::routing::interceptor::access_control=trace,zenoh_link_tls=debug,zenoh_transport::unicast::establishment::accept=debug";
+
+/// The targets whose levels [`COUNTED`] raises: their lines below INFO are counted, not written.
+const RAISED: [&str; 3] = [
+    "zenoh::net::routing::interceptor::access_control",
+    "zenoh_link_tls",
+    "zenoh_transport::unicast::establishment::accept",
+];
 
 /// Installs the program's log: `RUST_LOG` (default `info`) to standard error, through the gate.
 pub fn init() {
@@ -80,7 +88,15 @@ fn denial_of(event: &Event<'_>) -> Option<Denial> {
             return acl_denial(event).then_some(Denial::Acl);
         }
     } else if target.starts_with("zenoh_transport::unicast::establishment") {
-        if *m.level() == Level::ERROR {
+        // A handshake that fails (a wrong password, a broken exchange) ends in one DEBUG line
+        // of the accepting side's error; its success and a peer's own close over its link limit
+        // are DEBUG lines too, and not denials.
+        if *m.level() == Level::ERROR
+            || (*m.level() == Level::DEBUG
+                && target.ends_with("::accept")
+                && !message_contains(event, "New transport link accepted")
+                && !message_contains(event, "MAX_LINKS"))
+        {
             return Some(Denial::Handshake);
         }
     } else if target.starts_with("zenoh_link_tls")
@@ -230,12 +246,7 @@ impl<S: Subscriber> Layer<S> for Gate {
         }
         // The levels raised for counting let through other lines of those targets: drop them.
         let m = event.metadata();
-        if *m.level() > Level::INFO
-            && (m
-                .target()
-                .starts_with("zenoh::net::routing::interceptor::access_control")
-                || m.target().starts_with("zenoh_link_tls"))
-        {
+        if *m.level() > Level::INFO && RAISED.iter().any(|t| m.target().starts_with(t)) {
             return false;
         }
         self.admit(event)
