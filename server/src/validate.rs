@@ -211,12 +211,13 @@ pub fn kinematic_metrics(
             .collect()
         })
         .unwrap_or_default();
+    let turn_centre_x_m = gains[0].filter(|g| *g > 0.0).map(|g| x_1l - 1.0 / g);
     Some(KinematicMetrics {
-        curvature_per_tan_steer: gains.clone(),
+        curvature_per_tan_steer: gains,
         peak_curvature_per_tan_steer_1l: k_peak / peak_tan,
         ackermann_curvature_per_tan_steer_1l: ackermann_1l,
         scrub_curvature_per_tan_steer_1l: ackermann_1l * scrub_ratio,
-        turn_centre_x_m: gains[0].filter(|g| *g > 0.0).map(|g| x_1l - 1.0 / g),
+        turn_centre_x_m,
         ackermann_turn_centre_x_m: layout.centre_x_m,
         yaw_over_speed_times_line_curvature: run
             .course_peak_curvature_per_m

@@ -27,6 +27,13 @@ fn lockstep_daemon(scenario: &Path, port: u16) -> Daemon {
     Daemon::start(cfg, port)
 }
 
+/// A plain session on the daemon: no token, it only watches.
+fn watcher(d: &Daemon) -> zenoh::Session {
+    zenoh::open(client("watch", &d.endpoint, false).zenoh().unwrap())
+        .wait()
+        .unwrap()
+}
+
 fn connect(name: &str, d: &Daemon, lockstep: bool) -> Vehicle {
     let v = Vehicle::connect(&client(name, &d.endpoint, lockstep), "secv").unwrap();
     v.wait_for_server(Duration::from_secs(10)).unwrap();
@@ -41,9 +48,7 @@ fn connect(name: &str, d: &Daemon, lockstep: bool) -> Vehicle {
 fn a_silent_lockstep_member_leaves_lockstep_instead_of_stalling_the_world() {
     let d = lockstep_daemon(&scenarios_dir().join("straight-2kmh.toml"), 17621);
     let id = VehicleId::new("secv").unwrap();
-    let raw = zenoh::open(client("watch", &d.endpoint, false).zenoh().unwrap())
-        .wait()
-        .unwrap();
+    let raw = watcher(&d);
     let events = raw.declare_subscriber(id.event()).wait().unwrap();
     let ops = connect("ops", &d, false);
     assert_eq!(ops.step(10).unwrap(), 10);
@@ -177,9 +182,7 @@ fn links_swapped_in_during_srv_scenario_are_never_followed() {
 fn a_controller_gets_four_commands_a_tick() {
     let d = lockstep_daemon(&scenarios_dir().join("straight-2kmh.toml"), 17623);
     let id = VehicleId::new("secv").unwrap();
-    let raw = zenoh::open(client("watch", &d.endpoint, false).zenoh().unwrap())
-        .wait()
-        .unwrap();
+    let raw = watcher(&d);
     let diag = raw.declare_subscriber(id.diag()).wait().unwrap();
     let flood = connect("flood", &d, false);
     std::thread::sleep(Duration::from_millis(200));

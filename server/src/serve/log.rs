@@ -56,22 +56,22 @@ pub fn suppressed() -> u64 {
     SUPPRESSED.load(Ordering::Relaxed)
 }
 
-/// The directives the gate needs on top of the user's (`RUST_LOG`, default `info`): the levels
-/// at which Zenoh reports denials.
-const COUNTED: &str = "zenoh::net::routing::interceptor::access_control=trace,zenoh_link_tls=debug,zenoh_transport::unicast::establishment::accept=debug";
-
-/// The targets whose levels [`COUNTED`] raises: their lines below INFO are counted, not written.
-const RAISED: [&str; 3] = [
-    "zenoh::net::routing::interceptor::access_control",
-    "zenoh_link_tls",
-    "zenoh_transport::unicast::establishment::accept",
+/// The targets and levels the gate needs on top of the user's directives (`RUST_LOG`, default
+/// `info`): where and how verbosely Zenoh reports denials. Their lines below INFO are counted,
+/// never written.
+const RAISED: [(&str, &str); 3] = [
+    ("zenoh::net::routing::interceptor::access_control", "trace"),
+    ("zenoh_link_tls", "debug"),
+    ("zenoh_transport::unicast::establishment::accept", "debug"),
 ];
 
 /// Installs the program's log: `RUST_LOG` (default `info`) to standard error, through the gate.
 pub fn init() {
     let user = std::env::var("RUST_LOG").unwrap_or_else(|_| "info".into());
-    let filter = tracing_subscriber::EnvFilter::try_new(format!("{user},{COUNTED}"))
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(format!("info,{COUNTED}")));
+    let counted: Vec<String> = RAISED.iter().map(|(t, l)| format!("{t}={l}")).collect();
+    let counted = counted.join(",");
+    let filter = tracing_subscriber::EnvFilter::try_new(format!("{user},{counted}"))
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(format!("info,{counted}")));
     let _ = tracing_subscriber::registry()
         .with(filter)
         .with(Gate::default())
@@ -246,7 +246,7 @@ impl<S: Subscriber> Layer<S> for Gate {
         }
         // The levels raised for counting let through other lines of those targets: drop them.
         let m = event.metadata();
-        if *m.level() > Level::INFO && RAISED.iter().any(|t| m.target().starts_with(t)) {
+        if *m.level() > Level::INFO && RAISED.iter().any(|(t, _)| m.target().starts_with(t)) {
             return false;
         }
         self.admit(event)
