@@ -541,6 +541,10 @@ pub fn mode_metrics(scenario: &ScenarioFile, params: &Params) -> Vec<ModeMetrics
         .collect()
 }
 
+/// How secv reads the seed's course, from the thesis's text alone: the first section of every
+/// report, committed before the comparisons it governs.
+pub const COURSE_READING: &str = include_str!("reading.md");
+
 /// Chord over which a course path's curvature is read, m: a tenth of a lane change of the seed's
 /// course, long against the path's 2 cm point spacing.
 const COURSE_CHORD_M: f64 = 0.2;
@@ -606,9 +610,10 @@ pub fn validate(
 pub fn comparison(all: &[ValidationMetrics]) -> String {
     let mut r = String::new();
     let _ = writeln!(r, "# Validation against the seed\n");
+    let _ = writeln!(r, "{COURSE_READING}");
     let _ = writeln!(
         r,
-        "Each scenario is compared with the seed's data set that drove its course: the road-test scenarios with the experiment, the TruckSim scenarios with the seed's simulation. Each has its own report beside this one.\n"
+        "Both of the seed's data sets drove one course (the reading above): the road-test scenarios are compared with the experiment, the TruckSim scenarios, the same course, with the seed's simulation. Each has its own report beside this one.\n"
     );
     let _ = writeln!(
         r,
@@ -656,7 +661,7 @@ pub fn comparison(all: &[ValidationMetrics]) -> String {
     }
     let _ = writeln!(
         r,
-        "\nThe seed's simulation implies 1.85 deg/s / 0.278 m/s = 0.116 1/m and 3.8 / 0.556 = 0.119 1/m; its road test 4.1 / 0.247 = 0.29 and 7.5 / 0.519 = 0.25 1/m (TARGETS.md). The two differ by a factor of about 2.3 at both speeds: they drove different paths, and no one course can reproduce both. The TruckSim scenarios lay out the full-size course scaled 1:6 and hold its centre lines, as TruckSim's path follower does; the road-test scenarios lay out the taped course with its displacement read as the shift of the centre lines, the standards' convention, and the built-in driver uses half of each lane's slack, as the person with the gamepad could. Each scenario's report sets out the other readings."
+        "\nThe seed's simulation implies 1.85 deg/s / 0.278 m/s = 0.116 1/m and 3.8 / 0.556 = 0.119 1/m; its road test 4.1 / 0.247 = 0.29 and 7.5 / 0.519 = 0.25 1/m (TARGETS.md). The two differ by a factor of about 2.3 at both speeds, while the reading gives them one course: the seed's two runs did not drive one line, and the table above shows how far each is from the line the reading lays out. That is a check of the reading of the course, not of the vehicle."
     );
     r
 }
@@ -772,6 +777,9 @@ fn report(scenario: &ScenarioFile, m: &ValidationMetrics, sim: &Sim) -> String {
     let mut r = String::new();
     let run = &m.run;
     let _ = writeln!(r, "# Validation: {}\n", scenario.path.display());
+    if scenario.seed.is_some() {
+        let _ = writeln!(r, "{COURSE_READING}");
+    }
     let _ = writeln!(
         r,
         "Vehicle: {}. Road mu {}. Steering mode {:?}. Simulated {:.1} s at 1 kHz.\n",
@@ -1082,7 +1090,7 @@ fn seed_discussion(m: &ValidationMetrics, scenario: &ScenarioFile, params: &Para
     {
         let _ = writeln!(
             r,
-            "- **The course.** A vehicle on one path has one curvature at any low speed. The driver's line through this course peaks at {k:.3} 1/m; where the seed's figures imply a different curvature above, the seed drove a different line, and yaw rate and wheel angle scale with the curvature, not with the vehicle. `dlc-*kmh.toml` lay out the road test's taped course, `dlc-*kmh-trucksim.toml` the seed's TruckSim course (the full-size layout scaled 1:6); each is compared with the data set that drove it."
+            "- **The course.** A vehicle on one path has one curvature at any low speed. The driver's line through this course peaks at {k:.3} 1/m; where the seed's figures imply a different curvature above, the seed drove a different line, and yaw rate and wheel angle scale with the curvature, not with the vehicle. `dlc-*kmh.toml` and `dlc-*kmh-trucksim.toml` lay out the one course of the reading at the top of this report and are compared with the road test and with TruckSim respectively."
         );
     }
     let _ = writeln!(
