@@ -40,6 +40,8 @@ pub struct Trace {
     pub ay_mps2: Vec<f64>,
     /// Wheel angles, rad.
     pub steer_rad: [Vec<f64>; WHEELS],
+    /// Whether the driver had finished its course and was stopping.
+    pub stopping: Vec<bool>,
 }
 
 impl Trace {
@@ -56,6 +58,7 @@ impl Trace {
         for w in 0..WHEELS {
             self.steer_rad[w].push(s.steer_rad[w]);
         }
+        self.stopping.push(sim.driver().finished());
     }
 }
 
@@ -70,8 +73,12 @@ pub fn run_traced(scenario: &ScenarioFile, params: Params) -> (Trace, Sim) {
     (trace, sim)
 }
 
-fn peak(v: &[f64]) -> f64 {
-    v.iter().fold(0.0, |m, x| m.max(x.abs()))
+/// The largest magnitude of a signal before the driver's stop.
+fn peak_before_stop(v: &[f64], trace: &Trace) -> f64 {
+    v.iter()
+        .zip(&trace.stopping)
+        .filter(|(_, s)| !**s)
+        .fold(0.0, |m, (x, _)| m.max(x.abs()))
 }
 
 /// Speed below which side slip and curvature are not defined, m/s.
@@ -102,7 +109,8 @@ pub fn run_metrics(trace: &Trace, sim: &Sim) -> RunMetrics {
     };
     let mut side_slip: f64 = 0.0;
     let mut curvature: f64 = 0.0;
-    for i in 0..n {
+    // The stop at the end of a course is no part of the manoeuvre: the peaks are taken before it.
+    for i in (0..n).filter(|&i| !trace.stopping[i]) {
         let v = trace.vx_mps[i].hypot(trace.vy_mps[i]);
         if trace.vx_mps[i] > MOVING_MPS {
             side_slip = side_slip.max(trace.vy_mps[i].atan2(trace.vx_mps[i]).abs());
@@ -112,10 +120,10 @@ pub fn run_metrics(trace: &Trace, sim: &Sim) -> RunMetrics {
     RunMetrics {
         duration_s: trace.t_s.last().copied().unwrap_or(0.0),
         mean_speed_kmh: mean_speed * 3.6,
-        peak_yaw_rate_deg_s: peak(&trace.yaw_rate_radps).to_degrees(),
-        peak_wheel_angle_1l_deg: peak(&trace.steer_rad[0]).to_degrees(),
+        peak_yaw_rate_deg_s: peak_before_stop(&trace.yaw_rate_radps, trace).to_degrees(),
+        peak_wheel_angle_1l_deg: peak_before_stop(&trace.steer_rad[0], trace).to_degrees(),
         peak_side_slip_deg: side_slip.to_degrees(),
-        peak_lateral_accel_mps2: peak(&trace.ay_mps2),
+        peak_lateral_accel_mps2: peak_before_stop(&trace.ay_mps2, trace),
         peak_path_curvature_per_m: curvature,
         course_peak_curvature_per_m: sim
             .course()
@@ -529,11 +537,11 @@ pub fn mode_metrics(scenario: &ScenarioFile, params: &Params) -> Vec<ModeMetrics
                 cones_struck: m.cones_struck,
                 peak_yaw_rate_deg_s: m.peak_yaw_rate_deg_s,
                 peak_side_slip_deg: m.peak_side_slip_deg,
-                peak_yaw_deg: peak(&trace.yaw_rad).to_degrees(),
+                peak_yaw_deg: peak_before_stop(&trace.yaw_rad, &trace).to_degrees(),
                 peak_wheel_angle_deg: trace
                     .steer_rad
                     .iter()
-                    .map(|v| peak(v))
+                    .map(|v| peak_before_stop(v, &trace))
                     .fold(0.0, f64::max)
                     .to_degrees(),
             }
@@ -954,17 +962,56 @@ fn report(scenario: &ScenarioFile, m: &ValidationMetrics, sim: &Sim) -> String {
                 .map(|ab| (ab[1][1] - ab[0][1]).atan2(ab[1][0] - ab[0][0]).abs())
                 .fold(0.0, f64::max);
             let limit = sim.vehicle().params().steering.max_wheel_angle_rad;
+            let crab = crate::sim::course::DriverLine::new(
+                scenario.driver.lane_use,
+                SteeringMode::Crab,
+                sim.vehicle().params(),
+            );
+            let crab_course = match &scenario.maneuver {
+                Maneuver::DoubleLaneChange {
+                    standard,
+                    length_m,
+                    offset_m,
+                    offset_is,
+                    run_up_m,
+                } => Some(crate::sim::course::double_lane_change(
+                    *standard,
+                    *length_m,
+                    *offset_m,
+                    *offset_is,
+                    *run_up_m,
+                    sim.vehicle().params().body_size_m[1],
+                    crab,
+                )),
+                _ => None,
+            };
             let _ = writeln!(
                 r,
-                "The course's reference path is at its steepest {:.1}° off the straight; crab steering travels at its wheels' angle, which the actuators limit to {:.1}°: {}.\n",
+                "This scenario's line is at its steepest {:.1}° off the straight. Crab steering travels at its wheels' angle, which the actuators limit to {:.1}°, so its driver takes the line that uses the least more of the lanes' slack that keeps its heading within {:.1}° (the rest is the path follower's room to correct).",
                 steepest.to_degrees(),
                 limit.to_degrees(),
-                if steepest <= limit {
-                    "it can follow the path"
-                } else {
-                    "it cannot follow the path where it is steeper, and must cut across the lanes there"
-                }
+                crab.max_heading_rad.unwrap_or(limit).to_degrees(),
             );
+            if let Some(cc) = crab_course {
+                let crab_steepest = cc
+                    .path
+                    .points()
+                    .windows(2)
+                    .map(|ab| (ab[1][1] - ab[0][1]).atan2(ab[1][0] - ab[0][0]).abs())
+                    .fold(0.0, f64::max);
+                let _ = writeln!(
+                    r,
+                    "Here it uses {:.2} of the slack (the scenario asks for {:.2}) and runs at most {:.1}° off the straight{}.\n",
+                    cc.lane_use,
+                    scenario.driver.lane_use,
+                    crab_steepest.to_degrees(),
+                    if crab_steepest > crab.max_heading_rad.unwrap_or(limit) + 1e-3 {
+                        ": even the whole slack leaves the line steeper than the actuators allow, and the run cuts across the lanes where it is"
+                    } else {
+                        ""
+                    }
+                );
+            }
         }
     }
     r

@@ -46,6 +46,9 @@ pub struct Course {
     pub path: Path,
     /// Arc length along the path at which the course is done, m.
     pub end_m: f64,
+    /// The share of each lane's slack the driver's line uses: the scenario's `driver.lane_use`,
+    /// or more where the vehicle's heading limit asks for it ([`DriverLine::max_heading_rad`]).
+    pub lane_use: f64,
 }
 
 /// Sections and lane widths of a double lane change at full size.
@@ -117,7 +120,16 @@ pub struct DriverLine {
     /// How far before a lane's start and after its end the line keeps to the lane's band, m
     /// ([`DriverLine::new`]).
     pub hold_m: [f64; 2],
+    /// The steepest the line may run off the course's axis, rad, when the vehicle travels in
+    /// the direction its wheels point (crab steering: the actuators' limit, less a margin for
+    /// the path follower's corrections); `None` for yawing modes.
+    pub max_heading_rad: Option<f64>,
 }
+
+/// Share of the actuators' limit a crabbing line may use for its own heading; the rest is the
+/// path follower's room to correct its offset (a 5 cm offset closed over a 0.6 m preview asks
+/// for about 5°, a sixth of 30°).
+const CRAB_HEADING_SHARE: f64 = 0.8;
 
 impl DriverLine {
     /// The line of the scenario's `lane_use` for a vehicle steering in `mode`. How far it keeps
@@ -128,12 +140,18 @@ impl DriverLine {
     /// about the line is what the slack's unused share is kept for.
     pub fn new(lane_use: f64, mode: SteeringMode, p: &Params) -> Self {
         let (front, length) = (p.body_front_x_m, p.body_size_m[0]);
-        let hold_m = if mode == SteeringMode::Crab {
+        let crab = mode == SteeringMode::Crab;
+        let hold_m = if crab {
             [front.max(0.0), (length - front).max(0.0)]
         } else {
             [0.0, 0.0]
         };
-        DriverLine { lane_use, hold_m }
+        let max_heading_rad = crab.then_some(CRAB_HEADING_SHARE * p.steering.max_wheel_angle_rad);
+        DriverLine {
+            lane_use,
+            hold_m,
+            max_heading_rad,
+        }
     }
 }
 
@@ -149,7 +167,11 @@ pub fn double_lane_change(
     width_m: f64,
     line: DriverLine,
 ) -> Course {
-    let DriverLine { lane_use, hold_m } = line;
+    let DriverLine {
+        lane_use,
+        hold_m,
+        max_heading_rad,
+    } = line;
     let l = layout(standard);
     let full: f64 = l.sections_m.iter().sum();
     let s = length_m.map_or(1.0, |len| len / full);
@@ -218,52 +240,90 @@ pub fn double_lane_change(
     let knots = (((end_x + 1.0) / LINE_STEP_M).ceil() as usize).clamp(64, LINE_KNOTS_MAX);
     let h = (end_x + 1.0) / knots as f64;
     let xs: Vec<f64> = (0..=knots).map(|i| -1.0 + i as f64 * h).collect();
-    let band = |lane: &Lane| {
-        let slack = (0.5 * (lane.width_m - width_m) - CONE_RADIUS_M).max(0.0);
-        let room = lane_use.clamp(0.0, 1.0) * slack;
-        (lane.y_m - room, lane.y_m + room)
-    };
-    let (lo, hi): (Vec<f64>, Vec<f64>) = xs
-        .iter()
-        .map(|&x| {
-            if x <= 0.0 {
-                return (0.0, 0.0);
-            }
-            if x > bounds[5] {
-                return band(&lanes[2]);
-            }
-            // Within a lane's hold, in that lane's band (where two holds meet, in both).
-            // A held stretch of knots acts one knot shorter at each end than it is (see
-            // `line::HELD_EDGE_KNOTS`): each lane's band reaches one knot further.
-            let edge = line::HELD_EDGE_KNOTS as f64 * h;
-            let mut b = (f64::NEG_INFINITY, f64::INFINITY);
-            for (k, l) in lanes.iter().enumerate() {
-                let from = if k == 0 {
-                    0.0
-                } else {
-                    l.x0_m - hold_m[0] - edge
-                };
-                if x >= from && x <= l.x1_m + hold_m[1] + edge {
-                    let (lo, hi) = band(l);
-                    b = (b.0.max(lo), b.1.min(hi));
+    let solve = |lane_use: f64| {
+        let band = |lane: &Lane| {
+            let slack = (0.5 * (lane.width_m - width_m) - CONE_RADIUS_M).max(0.0);
+            let room = lane_use.clamp(0.0, 1.0) * slack;
+            (lane.y_m - room, lane.y_m + room)
+        };
+        let (lo, hi): (Vec<f64>, Vec<f64>) = xs
+            .iter()
+            .map(|&x| {
+                if x <= 0.0 {
+                    return (0.0, 0.0);
                 }
+                if x > bounds[5] {
+                    return band(&lanes[2]);
+                }
+                // Within a lane's hold, in that lane's band (where two holds meet, in both).
+                // A held stretch of knots acts one knot shorter at each end than it is (see
+                // `line::HELD_EDGE_KNOTS`): each lane's band reaches one knot further.
+                let edge = line::HELD_EDGE_KNOTS as f64 * h;
+                let mut b = (f64::NEG_INFINITY, f64::INFINITY);
+                for (k, l) in lanes.iter().enumerate() {
+                    let from = if k == 0 {
+                        0.0
+                    } else {
+                        l.x0_m - hold_m[0] - edge
+                    };
+                    if x >= from && x <= l.x1_m + hold_m[1] + edge {
+                        let (lo, hi) = band(l);
+                        b = (b.0.max(lo), b.1.min(hi));
+                    }
+                }
+                if b.0 > b.1 {
+                    let mid = 0.5 * (b.0 + b.1);
+                    b = (mid, mid);
+                }
+                b
+            })
+            .unzip();
+        match line::smoothest_within(&lo, &hi) {
+            Ok(ys) => ys,
+            Err(e) => {
+                // Not seen on any layout; the lanes' centre lines joined by the quintic are the
+                // line with no slack used, and the run goes on.
+                tracing::warn!(
+                    "double lane change: the driver's line: {e}; it holds the centre lines"
+                );
+                xs.iter().map(|&x| centre_lines(x)).collect()
             }
-            if b.0 > b.1 {
-                let mid = 0.5 * (b.0 + b.1);
-                b = (mid, mid);
-            }
-            b
-        })
-        .unzip();
-    let ys = match line::smoothest_within(&lo, &hi) {
-        Ok(ys) => ys,
-        Err(e) => {
-            // Not seen on any layout; the lanes' centre lines joined by the quintic are the
-            // line with no slack used, and the run goes on.
-            tracing::warn!("double lane change: the driver's line: {e}; it holds the centre lines");
-            xs.iter().map(|&x| centre_lines(x)).collect()
         }
     };
+    let steepest = |ys: &[f64]| {
+        ys.windows(2)
+            .map(|w| ((w[1] - w[0]) / h).atan().abs())
+            .fold(0.0, f64::max)
+    };
+    let mut ys = solve(lane_use);
+    let mut used = lane_use;
+    // A vehicle that travels where its wheels point (crab) cannot take a line steeper than its
+    // actuators: it uses more of the lanes' slack, the least more that brings the line within
+    // them (bisection on the share; the line flattens as the share grows). Where even the whole
+    // slack is too little, it takes the whole slack and the report says so.
+    if let Some(limit) = max_heading_rad
+        && steepest(&ys) > limit
+    {
+        let full = solve(1.0);
+        used = 1.0;
+        if steepest(&full) > limit {
+            ys = full;
+        } else {
+            let (mut lo_use, mut hi_use, mut best) = (lane_use, 1.0, full);
+            for _ in 0..12 {
+                let mid = 0.5 * (lo_use + hi_use);
+                let y = solve(mid);
+                if steepest(&y) > limit {
+                    lo_use = mid;
+                } else {
+                    hi_use = mid;
+                    best = y;
+                }
+            }
+            ys = best;
+            used = hi_use;
+        }
+    }
     let n = ((end_x + 1.0) / PATH_STEP_M).ceil() as usize;
     let pts = (0..=n)
         .map(|i| -1.0 + i as f64 * PATH_STEP_M)
@@ -277,6 +337,7 @@ pub fn double_lane_change(
         lanes,
         path,
         end_m,
+        lane_use: used,
     }
 }
 
@@ -311,6 +372,7 @@ pub fn slalom(spacing_m: f64, cones: u32, amplitude_m: f64, run_up_m: f64) -> Co
         lanes: Vec::new(),
         path,
         end_m,
+        lane_use: 0.0,
     }
 }
 

@@ -100,7 +100,20 @@ impl Powertrain {
                 if !saturated {
                     self.integral_m += e * dt_s;
                 }
-                unclamped.clamp(-max_a, max_a)
+                let out = unclamped.clamp(-max_a, max_a);
+                if target == 0.0 {
+                    // A stop: the loop brakes the motion there is and never drives the vehicle
+                    // past rest (what it braked with would otherwise carry it backward), and
+                    // its integral starts again from rest.
+                    if speed_mps > 0.0 {
+                        out.min(0.0)
+                    } else {
+                        self.integral_m = 0.0;
+                        if speed_mps < 0.0 { out.max(0.0) } else { 0.0 }
+                    }
+                } else {
+                    out
+                }
             }
         }
     }
@@ -328,14 +341,25 @@ impl Driver {
                 self.held_steering_wheel_rad
             }
         };
+        // Past the end of its path the driver stops as it started, at the ramp's rate, and then
+        // holds zero: a step to zero would overshoot through it and roll the vehicle back.
         let speed = match self.speed {
-            _ if self.finished => SpeedDemand::TargetMps(0.0),
             SpeedDemand::TargetMps(v) => {
+                let goal = if self.finished { 0.0 } else { v };
                 let step = self.ramp_mps2 * dt_s;
-                self.ramped_target_mps += (v - self.ramped_target_mps).clamp(-step, step);
+                self.ramped_target_mps += (goal - self.ramped_target_mps).clamp(-step, step);
                 SpeedDemand::TargetMps(self.ramped_target_mps)
             }
-            t @ SpeedDemand::Throttle(_) => t,
+            _ if self.finished => {
+                let step = self.ramp_mps2 * dt_s;
+                self.ramped_target_mps -= self.ramped_target_mps.clamp(-step, step);
+                SpeedDemand::TargetMps(self.ramped_target_mps)
+            }
+            t @ SpeedDemand::Throttle(_) => {
+                // The stop's ramp starts from the speed the throttle reached.
+                self.ramped_target_mps = vehicle.speed_mps();
+                t
+            }
         };
         DriverCommand {
             speed,

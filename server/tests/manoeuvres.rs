@@ -1,0 +1,99 @@
+//! The shipped scenarios are what their names say: a manoeuvre begins at its named speed, no
+//! run rolls back when it stops, and the set reaches the limit lateral accelerations a
+//! vehicle-dynamics reader looks for.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+mod common;
+
+use common::{Sample, run, scenarios_dir};
+use secv_schemas::scenario::{Maneuver, ScenarioFile};
+
+/// Every shipped scenario, with its samples.
+fn shipped() -> Vec<(String, ScenarioFile, Vec<Sample>)> {
+    let mut files: Vec<_> = std::fs::read_dir(scenarios_dir())
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    files.sort();
+    files
+        .into_iter()
+        .map(|p| {
+            let s = ScenarioFile::load(&p).unwrap();
+            let samples = run(&s);
+            (
+                p.file_name().unwrap().to_string_lossy().into_owned(),
+                s,
+                samples,
+            )
+        })
+        .collect()
+}
+
+/// When an open-loop steering programme begins, s.
+fn steering_begins_s(m: &Maneuver) -> Option<f64> {
+    match m {
+        Maneuver::StepSteer { at_s, .. }
+        | Maneuver::JTurn { at_s, .. }
+        | Maneuver::Fishhook { at_s, .. }
+        | Maneuver::SineWithDwell { at_s, .. } => Some(*at_s),
+        _ => None,
+    }
+}
+
+/// Lateral acceleration of a sample, m/s²: speed × yaw rate plus the side velocity's rate is
+/// what an accelerometer reads; the tests use the steady part, speed × yaw rate.
+fn lateral_g(s: &Sample) -> f64 {
+    s.vx_mps.hypot(s.vy_mps) * s.yaw_rate_radps.abs() / 9.81
+}
+
+/// The most a run may travel backward, mm. A stop rocks the body back on its tires and springs
+/// (its mass centre moves a fraction of a millimetre as it pitches); a roll-back is travel.
+const ROLL_BACK_MM: f64 = 1.0;
+
+/// The tick, s.
+const DT_S: f64 = 1e-3;
+
+#[test]
+fn the_shipped_scenarios_are_what_their_names_say() {
+    let all = shipped();
+    let mut report = Vec::new();
+    let mut peak_g: f64 = 0.0;
+    let mut failed = Vec::new();
+    for (name, s, samples) in &all {
+        // No roll-back: once moving forward, a run never goes backward, through its stop too.
+        let min_vx = samples
+            .iter()
+            .map(|x| x.vx_mps)
+            .fold(f64::INFINITY, f64::min);
+        let back_mm = samples.iter().map(|x| (-x.vx_mps).max(0.0)).sum::<f64>() * DT_S * 1e3;
+        let g = samples.iter().map(lateral_g).fold(0.0, f64::max);
+        peak_g = peak_g.max(g);
+        let at = steering_begins_s(&s.maneuver).zip(s.driver.speed_kmh);
+        let begin = at.map(|(t, _)| {
+            let i = samples.iter().position(|x| x.t_s >= t).unwrap();
+            samples[i].vx_mps * 3.6
+        });
+        report.push(format!(
+            "{name}: min vx {min_vx:+.4} m/s, backward {back_mm:.3} mm, peak {g:.3} g, speed at steering {begin:?} km/h"
+        ));
+        if back_mm > ROLL_BACK_MM {
+            failed.push(format!(
+                "{name}: rolls back {back_mm:.3} mm (down to {min_vx:.4} m/s)"
+            ));
+        }
+        if let (Some((_, named)), Some(v)) = (at, begin)
+            && (v - named).abs() > 0.02 * named
+        {
+            failed.push(format!(
+                "{name}: steering begins at {v:.3} km/h, named {named}"
+            ));
+        }
+    }
+    eprintln!("{}", report.join("\n"));
+    assert!(failed.is_empty(), "{}", failed.join("\n"));
+    assert!(
+        peak_g > 0.6,
+        "no shipped scenario passes 0.6 g (peak {peak_g:.3} g)"
+    );
+}
