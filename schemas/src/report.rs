@@ -27,6 +27,64 @@ pub struct ValidationMetrics {
     /// that steers).
     #[serde(default)]
     pub kinematic: Option<KinematicMetrics>,
+    /// How much each figure moves when one parameter of the vehicle, the road or the driver
+    /// moves (`validate --sensitivity`).
+    #[serde(default)]
+    pub sensitivity: Option<Sensitivity>,
+    /// The limit lateral acceleration under each drive architecture (a scenario with `[seed]`).
+    #[serde(default)]
+    pub drive_limits: Vec<DriveLimit>,
+}
+
+/// The limit lateral acceleration of one drive architecture at one speed: ISO 4138's
+/// constant-speed method, the steering wheel turned slowly to full lock while the speed loop
+/// holds the speed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DriveLimit {
+    /// `seed-mean-current` or `per-wheel-speed`.
+    pub powertrain: String,
+    /// The speed asked for, km/h.
+    pub speed_kmh: f64,
+    /// The largest steady lateral acceleration (speed × yaw rate), g.
+    pub limit_lateral_g: f64,
+    /// The speed at that instant, km/h.
+    pub speed_at_limit_kmh: f64,
+    /// The wheel angle 1l at that instant, deg.
+    pub wheel_angle_1l_at_limit_deg: f64,
+}
+
+/// The sensitivity table: the run's figures again with one parameter changed at a time.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Sensitivity {
+    /// The figures, in the order of every row's values.
+    pub figures: Vec<String>,
+    /// Their values in the run as given (`None` where the run has no such figure).
+    pub base: Vec<Option<f64>>,
+    /// One parameter changed each.
+    pub rows: Vec<SensitivityRow>,
+    /// A figure that moves less than this under a row's changes, %, is not a test of its
+    /// parameter.
+    pub tested_threshold_pct: f64,
+}
+
+/// One parameter, changed down and up.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SensitivityRow {
+    /// What was changed, e.g. `cornering stiffness`.
+    pub parameter: String,
+    /// `vehicle`, `road` or `driver`.
+    pub group: String,
+    /// The two changes, e.g. `×0.5` and `×1.5`, or the values set.
+    pub low: String,
+    /// See `low`.
+    pub high: String,
+    /// Each figure's change under `low`, % of its base value (`None` where either is missing).
+    pub low_change_pct: Vec<Option<f64>>,
+    /// See `low_change_pct`.
+    pub high_change_pct: Vec<Option<f64>>,
+    /// Whether the figure moves at least the threshold under either change: whether it is a
+    /// test of this parameter.
+    pub tests: Vec<bool>,
 }
 
 /// The kinematic steering gain: how much path curvature a wheel angle gives. At 1–2 km/h the
@@ -74,6 +132,19 @@ pub struct KinematicSeed {
     pub implied_peak_curvature_per_m: f64,
     /// That over tan(peak wheel angle 1l), 1/m, when the data set gives the angle.
     pub curvature_per_tan_steer_1l: Option<f64>,
+    /// The implied peak curvature over the peak curvature of the reference line the reading
+    /// of the course lays out: 1 for a data set that drove that line.
+    pub over_line_curvature: Option<f64>,
+    /// The data set's own peak wheel angle 1l, deg, when it gives one.
+    pub wheel_angle_1l_deg: Option<f64>,
+    /// The angle secv's wheel 1l takes at the data set's implied curvature, deg (secv's
+    /// least-squares gain: atan(curvature / gain)).
+    pub secv_wheel_angle_1l_deg: Option<f64>,
+    /// The steering geometry's Ackermann angle of wheel 1l at that curvature, deg: the least a
+    /// rigid vehicle without scrub needs.
+    pub ackermann_wheel_angle_1l_deg: f64,
+    /// The Ackermann angle with the unsteered axles' scrub, deg (the scrub gain's angle).
+    pub scrub_wheel_angle_1l_deg: f64,
 }
 
 /// Signals of one run.

@@ -244,10 +244,28 @@ pub struct SteeringModeSection {
     pub mode: SteeringMode,
 }
 
+/// How the onboard controller turns a speed demand into the eight motors' currents.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum PowertrainKind {
+    /// The seed's Simulink architecture (§2.3): one speed loop on the vehicle's speed gives one
+    /// mean current, and every motor gets it.
+    #[default]
+    SeedMeanCurrent,
+    /// The real SECV's (§3.1): eight closed speed loops, one per wheel on its encoder, as the
+    /// Roboteq controllers run them. Each wheel's target is the ground speed its position asks
+    /// for in the turn the steering commands (faster outside, slower inside), and each loop sets
+    /// its own motor's current with the speed gains of `[driver]`.
+    PerWheelSpeed,
+}
+
 /// `[driver]`: the built-in driver and the seed's powertrain controller.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DriverSection {
+    /// The onboard controller's architecture (default `seed-mean-current`).
+    #[serde(default)]
+    pub powertrain: PowertrainKind,
     /// Target speed for the PD(+I) speed controller, km/h.
     pub speed_kmh: Option<f64>,
     /// Open-loop throttle, 0..1 of the motors' maximum current (used when no speed is set).

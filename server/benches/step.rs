@@ -126,6 +126,7 @@ fn main() {
         let cmd = *half.last_command();
         let mut powertrain = secv_server::sim::driver::Powertrain::new(
             secv_server::sim::driver::SpeedGains::from_scenario(&straight.0.driver),
+            straight.0.driver.powertrain,
         );
         let geometry = v.params().steering;
         let mode = secv_server::sim::params::steering_mode(cmd.mode);

@@ -86,6 +86,10 @@ enum Command {
         /// Folder for report.md, metrics.json and the plots.
         #[arg(long, default_value = "validation")]
         out: PathBuf,
+        /// Add to every report the sensitivity table: each figure's change under ±50 % of the
+        /// vehicle's parameters, of friction, and under the driver's.
+        #[arg(long)]
+        sensitivity: bool,
     },
     /// Audit vehicle parameter files.
     Params {
@@ -228,7 +232,8 @@ fn main() -> ExitCode {
             scenario,
             measured,
             out,
-        }) => validate(&scenario, measured.as_deref(), &out),
+            sensitivity,
+        }) => validate(&scenario, measured.as_deref(), &out, sensitivity),
         Some(Command::Params {
             command: ParamsCommand::Check { file },
         }) => check(&file),
@@ -419,12 +424,14 @@ fn validate(
     scenarios: &[PathBuf],
     measured: Option<&Path>,
     out: &Path,
+    sensitivity: bool,
 ) -> anyhow::Result<ExitCode> {
     let several = scenarios.len() > 1;
     let mut all = Vec::new();
     for scenario in scenarios {
         let s = secv_schemas::scenario::ScenarioFile::load(scenario)?;
-        let params = params_of(&s.load_vehicle()?)?;
+        let vehicle = s.load_vehicle()?;
+        let params = params_of(&vehicle)?;
         let log = match measured {
             Some(p) => Some((p, secv_schemas::measured::MeasuredLog::load(p)?)),
             None => None,
@@ -434,7 +441,13 @@ fn validate(
         } else {
             out.to_path_buf()
         };
-        let m = secv_server::validate::validate(&s, params, log, &dir)?;
+        let m = secv_server::validate::validate(
+            &s,
+            params,
+            log,
+            &dir,
+            sensitivity.then_some(&vehicle),
+        )?;
         println!(
             "{}: mean speed {:.3} km/h, peak yaw rate {:.3} deg/s, peak wheel angle 1l {:.3} deg, cones struck {}; report in {}",
             scenario.display(),

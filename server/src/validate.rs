@@ -9,10 +9,13 @@ use anyhow::Context;
 use secv_schemas::SCHEMA_VERSION;
 use secv_schemas::measured::MeasuredLog;
 use secv_schemas::report::{
-    KinematicMetrics, KinematicSeed, MeasuredComparison, ModeMetrics, RunMetrics, SeedComparison,
-    SignalComparison, ValidationMetrics,
+    DriveLimit, KinematicMetrics, KinematicSeed, MeasuredComparison, ModeMetrics, RunMetrics,
+    SeedComparison, Sensitivity, SensitivityRow, SignalComparison, ValidationMetrics,
 };
-use secv_schemas::scenario::{Maneuver, OffsetReading, ScenarioFile, SeedReference, SteeringMode};
+use secv_schemas::scenario::{
+    Maneuver, OffsetReading, PowertrainKind, ScenarioFile, SeedReference, SteeringMode,
+};
+use secv_schemas::vehicle::VehicleFile;
 use secv_schemas::vehicle::{WHEEL_NAMES, WHEELS};
 
 use crate::model::Params;
@@ -191,6 +194,18 @@ pub fn kinematic_metrics(
     }
     let scrub_ratio = (s0 * p1 - s1 * p0) / (s0 * s2 - s1 * s1);
     let speed_mps = run.mean_speed_kmh / 3.6;
+    let line_k = run.course_peak_curvature_per_m.filter(|k| *k > 0.0);
+    // Wheel 1l's angle at a curvature: the geometry's, with the scrub's gain, and secv's own.
+    let ackermann_deg = |k: f64| {
+        let sw = geometry.steering_wheel_for(model_mode, k);
+        geometry.wheel_angles(model_mode, sw)[0].to_degrees()
+    };
+    let scrub_deg = |k: f64| {
+        let sw = geometry.steering_wheel_for(model_mode, k);
+        let ack = k / geometry.wheel_angles(model_mode, sw)[0].tan();
+        (k / (ack * scrub_ratio)).atan().to_degrees()
+    };
+    let secv_gain = gains[0].filter(|g| *g > 0.0);
     let seed_rows = seed
         .map(|s| {
             [
@@ -214,6 +229,11 @@ pub fn kinematic_metrics(
                     source: source.to_string(),
                     implied_peak_curvature_per_m: k,
                     curvature_per_tan_steer_1l: angle.map(|a| k / a.to_radians().tan()),
+                    over_line_curvature: line_k.map(|l| k / l),
+                    wheel_angle_1l_deg: angle,
+                    secv_wheel_angle_1l_deg: secv_gain.map(|g| (k / g).atan().to_degrees()),
+                    ackermann_wheel_angle_1l_deg: ackermann_deg(k),
+                    scrub_wheel_angle_1l_deg: scrub_deg(k),
                 })
             })
             .collect()
@@ -305,6 +325,34 @@ fn kinematic_section(r: &mut String, k: &KinematicMetrics, run: &RunMetrics) {
         let _ = writeln!(
             r,
             "Peak yaw rate / (mean speed × peak curvature of the reference line) = {q:.3}: how closely the vehicle followed its line (1 for a kinematic vehicle on it)."
+        );
+    }
+    if !k.seed.is_empty() {
+        let _ = writeln!(
+            r,
+            "\nWheel 1l at each data set's driven curvature (its peak yaw rate over its mean speed), and that curvature beside the peak of the reference line the reading lays out:\n"
+        );
+        let _ = writeln!(
+            r,
+            "| data set | driven curvature (1/m) | over the line's peak | its δ1l (deg) | secv's δ1l there (deg) | Ackermann (deg) | Ackermann with scrub (deg) |\n| --- | --- | --- | --- | --- | --- | --- |"
+        );
+        let opt = |v: Option<f64>, p: usize| v.map_or("—".to_string(), |v| format!("{v:.p$}"));
+        for s in &k.seed {
+            let _ = writeln!(
+                r,
+                "| {} | {:.3} | {} | {} | {} | {:.2} | {:.2} |",
+                s.source,
+                s.implied_peak_curvature_per_m,
+                opt(s.over_line_curvature, 2),
+                opt(s.wheel_angle_1l_deg, 2),
+                opt(s.secv_wheel_angle_1l_deg, 2),
+                s.ackermann_wheel_angle_1l_deg,
+                s.scrub_wheel_angle_1l_deg
+            );
+        }
+        let _ = writeln!(
+            r,
+            "\nThe Ackermann angle is the least wheel angle a vehicle that does not slip needs for that curvature; the tandem's scrub asks for a little more. A data set whose wheel angle is below the Ackermann angle turned tighter than its wheels can account for. A data set whose driven curvature is not 1 × the line's did not drive the line the reading lays out: that is a finding about the course and the driver, not about the vehicle."
         );
     }
     let _ = writeln!(
@@ -557,12 +605,394 @@ pub const COURSE_READING: &str = include_str!("reading.md");
 /// course, long against the path's 2 cm point spacing.
 const COURSE_CHORD_M: f64 = 0.2;
 
-/// Runs the whole validation and writes the report into `out`.
+/// The figures of the sensitivity table, and how each is read off a run.
+const SENSITIVITY_FIGURES: [&str; 9] = [
+    "peak yaw rate (deg/s)",
+    "peak wheel angle 1l (deg)",
+    "peak path curvature driven (1/m)",
+    "peak yaw rate / (speed × line's peak curvature)",
+    "peak curvature / tan peak δ1l (1/m)",
+    "least-squares curvature / tan δ1l (1/m)",
+    "mean speed (km/h)",
+    "peak lateral acceleration (m/s²)",
+    "peak side slip (deg)",
+];
+
+fn sensitivity_figures(run: &RunMetrics, k: Option<&KinematicMetrics>) -> Vec<Option<f64>> {
+    vec![
+        Some(run.peak_yaw_rate_deg_s),
+        Some(run.peak_wheel_angle_1l_deg),
+        Some(run.peak_path_curvature_per_m),
+        k.and_then(|k| k.yaw_over_speed_times_line_curvature),
+        k.map(|k| k.peak_curvature_per_tan_steer_1l),
+        k.and_then(|k| k.curvature_per_tan_steer[0]),
+        Some(run.mean_speed_kmh),
+        Some(run.peak_lateral_accel_mps2),
+        Some(run.peak_side_slip_deg),
+    ]
+}
+
+/// A figure that moves less than this under ±50 % of a parameter, %, does not test it.
+pub const TESTED_THRESHOLD_PCT: f64 = 1.0;
+
+/// One row of the sensitivity table: how to change the scenario and its vehicle, down and up.
+struct Knob {
+    parameter: &'static str,
+    group: &'static str,
+    low: String,
+    high: String,
+    apply: fn(&mut ScenarioFile, &mut VehicleFile, bool) -> bool,
+}
+
+/// ×0.5 for `low`, ×1.5 for `high`.
+fn half(low: bool) -> f64 {
+    if low { 0.5 } else { 1.5 }
+}
+
+fn knobs(scenario: &ScenarioFile) -> Vec<Knob> {
+    let x = || ("×0.5".to_string(), "×1.5".to_string());
+    let lane = scenario.driver.lane_use;
+    let lane_lo = (lane + 0.25).min(1.0);
+    let lane_hi = (lane + 0.5).min(1.0);
+    let row = |parameter, group, apply| {
+        let (low, high) = x();
+        Knob {
+            parameter,
+            group,
+            low,
+            high,
+            apply,
+        }
+    };
+    vec![
+        row("cornering stiffness", "vehicle", |_, v, low| {
+            match v.tire.magic_formula.as_mut() {
+                Some(mf) => {
+                    mf.cornering_stiffness_per_load_per_rad *= half(low);
+                    true
+                }
+                None => false,
+            }
+        }),
+        row("mass (sprung and unsprung)", "vehicle", |_, v, low| {
+            let f = half(low);
+            v.mass.total_kg *= f;
+            v.mass.sprung_kg *= f;
+            for m in &mut v.mass.axle_unsprung_kg {
+                *m *= f;
+            }
+            true
+        }),
+        row("yaw inertia", "vehicle", |_, v, low| {
+            v.mass.yaw_inertia_kgm2 *= half(low);
+            true
+        }),
+        row("CG height", "vehicle", |_, v, low| {
+            v.mass.cg_height_mm *= half(low);
+            true
+        }),
+        row("relaxation lengths", "vehicle", |_, v, low| {
+            v.tire.relaxation_length_x_mm *= half(low);
+            v.tire.relaxation_length_y_mm *= half(low);
+            true
+        }),
+        row("friction (road mu)", "road", |s, _, low| {
+            s.road.mu *= half(low);
+            true
+        }),
+        Knob {
+            parameter: "lane use (driver.lane_use)",
+            group: "driver",
+            low: format!("{lane_lo:.2}"),
+            high: format!("{lane_hi:.2}"),
+            apply: |s, _, low| {
+                let lane = s.driver.lane_use;
+                s.driver.lane_use = (lane + if low { 0.25 } else { 0.5 }).min(1.0);
+                true
+            },
+        },
+        row(
+            "preview time (driver.preview_time_s)",
+            "driver",
+            |s, _, low| {
+                s.driver.preview_time_s *= half(low);
+                true
+            },
+        ),
+        row(
+            "least preview (driver.preview_min_m)",
+            "driver",
+            |s, _, low| {
+                s.driver.preview_min_m *= half(low);
+                true
+            },
+        ),
+        row(
+            "speed loop gain (driver.speed_kp_a_per_mps)",
+            "driver",
+            |s, _, low| {
+                s.driver.speed_kp_a_per_mps *= half(low);
+                true
+            },
+        ),
+    ]
+}
+
+/// The sensitivity table of a scenario whose run as given measured `base`.
+pub fn sensitivity(
+    scenario: &ScenarioFile,
+    vehicle: &VehicleFile,
+    base: &[Option<f64>],
+) -> anyhow::Result<Sensitivity> {
+    let figures_of = |s: &ScenarioFile, v: &VehicleFile| -> anyhow::Result<Vec<Option<f64>>> {
+        let params = crate::sim::params_of(v)?;
+        let (trace, sim) = run_traced(s, params);
+        let run = run_metrics(&trace, &sim);
+        let k = kinematic_metrics(&trace, &sim, &run, s.steering.mode, s.road.mu, None);
+        Ok(sensitivity_figures(&run, k.as_ref()))
+    };
+    let change = |new: &[Option<f64>]| -> Vec<Option<f64>> {
+        new.iter()
+            .zip(base)
+            .map(|(n, b)| match (n, b) {
+                (Some(n), Some(b)) if b.abs() > 1e-12 => Some(100.0 * (n - b) / b.abs()),
+                _ => None,
+            })
+            .collect()
+    };
+    let mut rows = Vec::new();
+    for knob in knobs(scenario) {
+        let mut changed = [None, None];
+        for (slot, low) in [(0, true), (1, false)] {
+            let (mut s, mut v) = (scenario.clone(), vehicle.clone());
+            if !(knob.apply)(&mut s, &mut v, low) {
+                continue;
+            }
+            changed[slot] = Some(change(&figures_of(&s, &v)?));
+        }
+        let [Some(lo), Some(hi)] = changed else {
+            continue;
+        };
+        let tests = lo
+            .iter()
+            .zip(&hi)
+            .map(|(a, b)| {
+                a.unwrap_or(0.0).abs().max(b.unwrap_or(0.0).abs()) >= TESTED_THRESHOLD_PCT
+            })
+            .collect();
+        rows.push(SensitivityRow {
+            parameter: knob.parameter.to_string(),
+            group: knob.group.to_string(),
+            low: knob.low,
+            high: knob.high,
+            low_change_pct: lo,
+            high_change_pct: hi,
+            tests,
+        });
+    }
+    Ok(Sensitivity {
+        figures: SENSITIVITY_FIGURES.iter().map(|s| s.to_string()).collect(),
+        base: base.to_vec(),
+        rows,
+        tested_threshold_pct: TESTED_THRESHOLD_PCT,
+    })
+}
+
+/// The report's sensitivity section and its conclusion.
+fn sensitivity_section(r: &mut String, s: &Sensitivity) {
+    let _ = writeln!(
+        r,
+        "## Sensitivity: what each figure is a test of
+"
+    );
+    let _ = writeln!(
+        r,
+        "Each row runs the scenario again with one parameter changed (vehicle parameters and friction ×0.5 and ×1.5; the driver's lane use raised by 0.25 and 0.5), and gives each figure's change in % of its value in the run as given. A figure that moves less than {:.0} % under both changes is not a test of that parameter (shown as ·).\n",
+        s.tested_threshold_pct
+    );
+    let _ = writeln!(r, "| figure | as given |\n| --- | --- |");
+    for (i, (f, b)) in s.figures.iter().zip(&s.base).enumerate() {
+        let _ = writeln!(
+            r,
+            "| F{} {f} | {} |",
+            i + 1,
+            b.map_or("—".to_string(), |b| format!("{b:.4}"))
+        );
+    }
+    let heads: Vec<String> = (1..=s.figures.len()).map(|i| format!("F{i}")).collect();
+    let _ = writeln!(
+        r,
+        "\n| parameter | change | {} |\n| --- | --- |{}",
+        heads.join(" | "),
+        " --- |".repeat(heads.len())
+    );
+    for row in &s.rows {
+        for (label, ch) in [
+            (&row.low, &row.low_change_pct),
+            (&row.high, &row.high_change_pct),
+        ] {
+            let cells: Vec<String> = ch
+                .iter()
+                .map(|c| match c {
+                    None => "—".to_string(),
+                    Some(c) if c.abs() < s.tested_threshold_pct => "·".to_string(),
+                    Some(c) => format!("{c:+.1}"),
+                })
+                .collect();
+            let _ = writeln!(
+                r,
+                "| {} ({}) | {label} | {} |",
+                row.parameter,
+                row.group,
+                cells.join(" | ")
+            );
+        }
+    }
+    // The conclusion, from the table: which parameters some figure tests, which none does.
+    let tested = |row: &SensitivityRow, figs: &[usize]| figs.iter().any(|&i| row.tests[i]);
+    let names = |rows: Vec<&SensitivityRow>| -> String {
+        if rows.is_empty() {
+            "none".to_string()
+        } else {
+            rows.iter()
+                .map(|r| r.parameter.as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
+        }
+    };
+    let all: Vec<usize> = (0..s.figures.len()).collect();
+    // The figures the seed's data sets give: peak yaw rate, peak wheel angle, mean speed.
+    let seed_figs = [0, 1, 6];
+    let vehicle: Vec<&SensitivityRow> = s.rows.iter().filter(|r| r.group == "vehicle").collect();
+    let moved_by_vehicle = names(
+        vehicle
+            .iter()
+            .copied()
+            .filter(|r| tested(r, &seed_figs))
+            .collect(),
+    );
+    let untested = names(
+        vehicle
+            .iter()
+            .copied()
+            .filter(|r| !tested(r, &all))
+            .collect(),
+    );
+    let driver = names(
+        s.rows
+            .iter()
+            .filter(|r| r.group == "driver" && tested(r, &seed_figs))
+            .collect(),
+    );
+    let _ = writeln!(
+        r,
+        "\n**What this run validates.** Of the figures the seed's data sets give (F1 peak yaw rate, F2 peak wheel angle, F7 mean speed), the vehicle parameters that move any by {:.0} % or more are: {moved_by_vehicle}; the driver's parameters that do: {driver}. Vehicle parameters that move no figure of this run by {:.0} %: {untested} — this run cannot test them, whatever it matches. What is left for it to test is what the sections above compare after normalising by the curvature driven: the speed loop (F7 against the target) and the steering geometry (F5, F6 against the Ackermann and scrub gains). The tires, the inertias, the suspension and the powertrain's limits need manoeuvres that load them (the high-g set: `circle-ramp-2m`, `sine-with-dwell-esc`).\n",
+        s.tested_threshold_pct, s.tested_threshold_pct
+    );
+}
+
+/// Rate at which the limit test turns the wheels, deg/s of wheel angle: slow enough that the
+/// vehicle is in a steady turn at every instant (ISO 4138's constant-speed method asks for a
+/// quasi-steady increase).
+const LIMIT_WHEEL_RATE_DEG_S: f64 = 2.0;
+
+/// The limit lateral acceleration of both drive architectures at 10 and 15 km/h, on the
+/// scenario's road and vehicle: the steering wheel turned from straight to full lock at
+/// [`LIMIT_WHEEL_RATE_DEG_S`] once the launch has settled.
+pub fn drive_limits(scenario: &ScenarioFile, params: &Params) -> Vec<DriveLimit> {
+    let gear = params.steering.gear_ratio;
+    let lock_deg = params.steering.max_wheel_angle_rad.to_degrees();
+    let mut out = Vec::new();
+    for (kind, name) in [
+        (PowertrainKind::SeedMeanCurrent, "seed-mean-current"),
+        (PowertrainKind::PerWheelSpeed, "per-wheel-speed"),
+    ] {
+        for speed_kmh in [10.0, 15.0] {
+            let mut s = scenario.clone();
+            s.seed = None;
+            s.steering.mode = SteeringMode::FrontTwoAxle;
+            s.driver.powertrain = kind;
+            s.driver.speed_kmh = Some(speed_kmh);
+            s.driver.throttle = None;
+            let at_s = speed_kmh / 3.6 / s.driver.speed_ramp_mps2 + 2.0;
+            s.maneuver = Maneuver::JTurn {
+                steering_wheel_deg: gear * lock_deg,
+                at_s,
+                rate_deg_s: gear * LIMIT_WHEEL_RATE_DEG_S,
+            };
+            s.duration_s = at_s + lock_deg / LIMIT_WHEEL_RATE_DEG_S + 1.0;
+            let (trace, _) = run_traced(&s, params.clone());
+            let (mut best, mut at) = (0.0, 0);
+            for i in 0..trace.t_s.len() {
+                let g = trace.vx_mps[i].hypot(trace.vy_mps[i]) * trace.yaw_rate_radps[i].abs()
+                    / 9.80665;
+                if g > best {
+                    (best, at) = (g, i);
+                }
+            }
+            out.push(DriveLimit {
+                powertrain: name.to_string(),
+                speed_kmh,
+                limit_lateral_g: best,
+                speed_at_limit_kmh: trace.vx_mps.get(at).copied().unwrap_or(0.0) * 3.6,
+                wheel_angle_1l_at_limit_deg: trace.steer_rad[0]
+                    .get(at)
+                    .copied()
+                    .unwrap_or(0.0)
+                    .to_degrees(),
+            });
+        }
+    }
+    out
+}
+
+/// The report's section on the two drive architectures.
+fn drive_section(r: &mut String, limits: &[DriveLimit], mu: f64, lock_deg: f64) {
+    let _ = writeln!(
+        r,
+        "## The drive architecture: the seed's beside the real vehicle's
+"
+    );
+    let _ = writeln!(
+        r,
+        "The seed's Simulink model gives all eight motors one mean current from one speed loop (`driver.powertrain = \"seed-mean-current\"`); the real SECV runs a speed loop per wheel on its encoder (`\"per-wheel-speed\"`). The limit lateral acceleration of each on this road (mu {mu}), by ISO 4138's constant-speed method: the speed held, the wheels turned at {LIMIT_WHEEL_RATE_DEG_S} deg/s to full lock, the largest speed × yaw rate.\n"
+    );
+    let _ = writeln!(
+        r,
+        "| powertrain | speed asked (km/h) | limit lateral acceleration (g) | speed there (km/h) | δ1l there (deg) | what ends it |\n| --- | --- | --- | --- | --- | --- |"
+    );
+    for l in limits {
+        let at_lock = l.wheel_angle_1l_at_limit_deg.abs() >= lock_deg - 0.05;
+        let _ = writeln!(
+            r,
+            "| {} | {:.0} | {:.3} | {:.2} | {:.2} | {} |",
+            l.powertrain,
+            l.speed_kmh,
+            l.limit_lateral_g,
+            l.speed_at_limit_kmh,
+            l.wheel_angle_1l_at_limit_deg,
+            match (at_lock, l.speed_at_limit_kmh < 0.97 * l.speed_kmh) {
+                (true, false) => "the steering lock",
+                (true, true) => "the steering lock, the speed not held",
+                (false, false) => "the tires and the drive",
+                (false, true) => "the tires and the drive, the speed not held",
+            }
+        );
+    }
+    let _ = writeln!(
+        r,
+        "\nWith one shared current the outer wheels, which must turn faster, get the same current as the inner ones: near the motors' voltage limit they run short of torque while the inner wheels drive against them. Per-wheel loops give each wheel the ground speed its place in the turn asks for; they hold the wheels' speeds, not the vehicle's, so in a hard turn the tires' cornering drag slows the vehicle (the speed column). Compare the two at the same row's speed, not across speeds.\n"
+    );
+}
+
+/// Runs the whole validation and writes the report into `out`; with `sensitivity`, the vehicle
+/// file the run's parameters came from, every figure's sensitivity too.
 pub fn validate(
     scenario: &ScenarioFile,
     params: Params,
     measured: Option<(&Path, MeasuredLog)>,
     out: &Path,
+    sensitivity_of: Option<&VehicleFile>,
 ) -> anyhow::Result<ValidationMetrics> {
     std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create", out.display()))?;
     let name = params.name.clone();
@@ -587,6 +1017,19 @@ pub fn validate(
             scenario.seed.as_ref(),
         )
     });
+    let sens = match sensitivity_of {
+        Some(v) => Some(sensitivity(
+            scenario,
+            v,
+            &sensitivity_figures(&run, kinematic.as_ref()),
+        )?),
+        None => None,
+    };
+    let drive = if scenario.seed.is_some() {
+        drive_limits(scenario, &params)
+    } else {
+        Vec::new()
+    };
     let metrics = ValidationMetrics {
         schema_version: SCHEMA_VERSION,
         scenario: scenario.path.display().to_string(),
@@ -597,6 +1040,8 @@ pub fn validate(
         measured: cmp,
         modes,
         kinematic,
+        sensitivity: sens,
+        drive_limits: drive,
     };
     plots(
         out,
@@ -623,54 +1068,116 @@ pub fn comparison(all: &[ValidationMetrics]) -> String {
         r,
         "Both of the seed's data sets drove one course (the reading above): the road-test scenarios are compared with the experiment, the TruckSim scenarios, the same course, with the seed's simulation. Each has its own report beside this one.\n"
     );
+    let _ = writeln!(r, "## A check of the course, not of the vehicle\n");
     let _ = writeln!(
         r,
-        "| scenario | vehicle | against | signal | seed | secv | ratio | within 1.5x |\n| --- | --- | --- | --- | --- | --- | --- | --- |"
+        "At 1-2 km/h the SECV turns kinematically: yaw rate = speed × the curvature of the line driven. A data set's peak yaw rate over its speed is the peak curvature it drove; the reading's line has its own. Where the two differ, the data set did not drive the line the reading lays out, and the yaw peaks differ by the same factor whatever the vehicle.\n"
+    );
+    let _ = writeln!(
+        r,
+        "| scenario | against | line's peak (1/m) | secv drove (1/m) | the seed drove (1/m) | seed / line | secv peak yaw (deg/s) | seed peak yaw (deg/s) |\n| --- | --- | --- | --- | --- | --- | --- | --- |"
+    );
+    for m in all {
+        let line = m.run.course_peak_curvature_per_m;
+        for s in m.kinematic.iter().flat_map(|k| &k.seed) {
+            let seed_yaw = m
+                .seed
+                .iter()
+                .find(|c| c.source == s.source && c.signal == "peak yaw rate")
+                .map(|c| c.seed);
+            let _ = writeln!(
+                r,
+                "| {} | {} | {} | {:.3} | {:.3} | {} | {:.3} | {} |",
+                m.scenario,
+                s.source,
+                line.map_or("—".to_string(), |k| format!("{k:.3}")),
+                m.run.peak_path_curvature_per_m,
+                s.implied_peak_curvature_per_m,
+                s.over_line_curvature
+                    .map_or("—".to_string(), |k| format!("{k:.2}")),
+                m.run.peak_yaw_rate_deg_s,
+                seed_yaw.map_or("—".to_string(), |y| format!("{y:.3}"))
+            );
+        }
+    }
+    let _ = writeln!(
+        r,
+        "\nThe seed's simulation implies 1.85 deg/s / 0.278 m/s = 0.116 1/m and 3.8 / 0.556 = 0.119 1/m; its road test 4.1 / 0.247 = 0.29 and 7.5 / 0.519 = 0.25 1/m (TARGETS.md). The two differ by a factor of about 2.3 at both speeds while the reading gives them one course: the seed's two runs did not drive one line, and neither drove the reading's line at its centre.\n"
+    );
+    let _ = writeln!(
+        r,
+        "## What tests the vehicle: wheel 1l at the driven curvature\n"
+    );
+    let _ = writeln!(
+        r,
+        "| scenario | against | driven curvature (1/m) | seed δ1l (deg) | secv δ1l there (deg) | Ackermann (deg) | with the tandem's scrub (deg) | secv's gain at its peaks (1/m) | Ackermann gain (1/m) |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+    );
+    for m in all {
+        if let Some(k) = &m.kinematic {
+            for s in &k.seed {
+                let _ = writeln!(
+                    r,
+                    "| {} | {} | {:.3} | {} | {} | {:.2} | {:.2} | {:.3} | {:.3} |",
+                    m.scenario,
+                    s.source,
+                    s.implied_peak_curvature_per_m,
+                    s.wheel_angle_1l_deg
+                        .map_or("—".to_string(), |a| format!("{a:.2}")),
+                    s.secv_wheel_angle_1l_deg
+                        .map_or("—".to_string(), |a| format!("{a:.2}")),
+                    s.ackermann_wheel_angle_1l_deg,
+                    s.scrub_wheel_angle_1l_deg,
+                    k.peak_curvature_per_tan_steer_1l,
+                    k.ackermann_curvature_per_tan_steer_1l
+                );
+            }
+        }
+    }
+    let tighter: Vec<String> = all
+        .iter()
+        .flat_map(|m| m.kinematic.iter().flat_map(|k| &k.seed))
+        .filter_map(|s| {
+            let a = s.wheel_angle_1l_deg?;
+            (a < s.ackermann_wheel_angle_1l_deg).then(|| {
+                format!(
+                    "the {}'s {a:.2}° at {:.3} 1/m (Ackermann {:.2}°)",
+                    s.source, s.implied_peak_curvature_per_m, s.ackermann_wheel_angle_1l_deg
+                )
+            })
+        })
+        .collect();
+    let _ = writeln!(
+        r,
+        "\nA wheel angle below the Ackermann angle turned tighter than rolling wheels allow{}. A wheel angle above the scrub's asked for more slip than secv's tires need for that curvature.\n",
+        if tighter.is_empty() {
+            String::new()
+        } else {
+            let mut list = tighter;
+            list.dedup();
+            format!(
+                ": here {}, which fits the seed's fault in the top control arm (the wheel ran at more angle than was measured)",
+                list.join("; ")
+            )
+        }
+    );
+    let _ = writeln!(r, "## The peaks, labelled for what they test\n");
+    let _ = writeln!(
+        r,
+        "Each value against the data set its scenario is compared with. With the course read as above, the peak yaw rate and wheel angle follow from the line: the ratio is a check of the reading of the course and the driver, not of the vehicle (each report's sensitivity table, with `--sensitivity`, shows which parameters move each figure).\n"
+    );
+    let _ = writeln!(
+        r,
+        "| scenario | vehicle | against | signal | seed | secv | ratio |\n| --- | --- | --- | --- | --- | --- | --- |"
     );
     for m in all {
         for c in &m.seed {
             let _ = writeln!(
                 r,
-                "| {} | {} | {} | {} | {:.3} {} | {:.3} {} | {:.2} | {} |",
-                m.scenario,
-                m.vehicle,
-                c.source,
-                c.signal,
-                c.seed,
-                c.unit,
-                c.secv,
-                c.unit,
-                c.ratio,
-                if c.within_factor_1_5 { "yes" } else { "no" }
+                "| {} | {} | {} | {} | {:.3} {} | {:.3} {} | {:.2} |",
+                m.scenario, m.vehicle, c.source, c.signal, c.seed, c.unit, c.secv, c.unit, c.ratio
             );
         }
     }
-    let _ = writeln!(r, "\n## The paths driven\n");
-    let _ = writeln!(
-        r,
-        "At 1-2 km/h the SECV turns kinematically: yaw rate = speed × path curvature. A data set's peak yaw rate over its speed is the peak curvature of the path it drove, which one course has at any low speed. The driver's line through a course (its lanes' centre lines, or with `driver.lane_use` above 0 the least-jerk line within that share of each lane's slack) has a peak curvature of its geometry, which the driver, previewing it, rounds off a little.\n"
-    );
-    let _ = writeln!(
-        r,
-        "| scenario | lane use | line peak (1/m) | driven peak (1/m) | cones struck |\n| --- | --- | --- | --- | --- |"
-    );
-    for m in all {
-        let _ = writeln!(
-            r,
-            "| {} | {:.2} | {} | {:.3} | {} |",
-            m.scenario,
-            m.lane_use,
-            m.run
-                .course_peak_curvature_per_m
-                .map_or("—".to_string(), |k| format!("{k:.3}")),
-            m.run.peak_path_curvature_per_m,
-            m.run.cones_struck
-        );
-    }
-    let _ = writeln!(
-        r,
-        "\nThe seed's simulation implies 1.85 deg/s / 0.278 m/s = 0.116 1/m and 3.8 / 0.556 = 0.119 1/m; its road test 4.1 / 0.247 = 0.29 and 7.5 / 0.519 = 0.25 1/m (TARGETS.md). The two differ by a factor of about 2.3 at both speeds, while the reading gives them one course: the seed's two runs did not drive one line, and the table above shows how far each is from the line the reading lays out. That is a check of the reading of the course, not of the vehicle."
-    );
     r
 }
 
@@ -868,6 +1375,21 @@ fn report(scenario: &ScenarioFile, m: &ValidationMetrics, sim: &Sim) -> String {
     }
     if let Some(k) = &m.kinematic {
         kinematic_section(&mut r, k, &m.run);
+    }
+    if let Some(s) = &m.sensitivity {
+        sensitivity_section(&mut r, s);
+    }
+    if !m.drive_limits.is_empty() {
+        drive_section(
+            &mut r,
+            &m.drive_limits,
+            scenario.road.mu,
+            sim.vehicle()
+                .params()
+                .steering
+                .max_wheel_angle_rad
+                .to_degrees(),
+        );
     }
     if !m.seed.is_empty() {
         let _ = writeln!(r, "## Against the seed\n");

@@ -97,3 +97,82 @@ fn the_shipped_scenarios_are_what_their_names_say() {
         "no shipped scenario passes 0.6 g (peak {peak_g:.3} g)"
     );
 }
+
+/// `per-wheel-speed` gives each wheel the ground speed its place in the turn asks for: on a
+/// steady left-hand circle each right (outer) wheel turns faster than its left partner by the
+/// ratio of their radii about the turn centre, and the vehicle keeps its speed; the seed's
+/// shared current gives all eight motors one current.
+#[test]
+fn per_wheel_speed_loops_turn_each_wheel_at_its_own_speed() {
+    for (kind, per_wheel) in [("per-wheel-speed", true), ("seed-mean-current", false)] {
+        let s = common::scenario(&format!(
+            r#"
+vehicle = "vehicles/secv-corrected.toml"
+duration_s = 30.0
+[maneuver]
+kind = "constant-radius"
+radius_m = 3.0
+direction = "left"
+[driver]
+speed_kmh = 2.0
+powertrain = "{kind}"
+"#
+        ));
+        let p = secv_server::sim::params_of(&s.load_vehicle().unwrap()).unwrap();
+        let mut sim = secv_server::sim::Sim::new(&s, p, secv_server::sim::StepConfig::SECV_1KHZ);
+        for _ in 0..sim.duration_ticks() {
+            sim.step();
+        }
+        let v = sim.vehicle();
+        let st = v.state();
+        let pp = v.params();
+        let r = pp.tire_radius_m;
+        let speed = st.velocity_mps.x.hypot(st.velocity_mps.y);
+        assert!(
+            (speed * 3.6 - 2.0).abs() < 0.06,
+            "{kind}: {:.3} km/h",
+            speed * 3.6
+        );
+        let yaw = st.rate_radps.z;
+        for axle in 0..4 {
+            let (l, rt) = (2 * axle, 2 * axle + 1);
+            let ratio = st.spin_radps[rt] / st.spin_radps[l];
+            // Radii about the turn centre on the mass centre's circle (3 m), through the
+            // wheels' positions: the turn centre is where the yaw rate and velocity put it.
+            let centre = [-st.velocity_mps.y / yaw, st.velocity_mps.x / yaw];
+            let dist = |w: usize| (pp.wheel_x_m[w] - centre[0]).hypot(pp.wheel_y_m[w] - centre[1]);
+            let expected = dist(rt) / dist(l);
+            eprintln!(
+                "{kind} axle {}: right/left spin {ratio:.4}, radii {expected:.4}, ground {:.3} / {:.3} m/s",
+                axle + 1,
+                st.spin_radps[rt] * r,
+                st.spin_radps[l] * r
+            );
+            assert!(
+                ratio > 1.0,
+                "{kind}: the outer wheel of axle {} is not faster",
+                axle + 1
+            );
+            if per_wheel {
+                assert!(
+                    (ratio / expected - 1.0).abs() < 0.01,
+                    "{kind}: axle {} right/left {ratio:.4} against radii {expected:.4}",
+                    axle + 1
+                );
+            }
+        }
+        let currents: Vec<f64> = sim
+            .last_inputs()
+            .drive
+            .iter()
+            .map(|d| match d {
+                secv_server::model::Drive::CurrentA(a) => *a,
+                secv_server::model::Drive::WheelTorqueNm(_) => f64::NAN,
+            })
+            .collect();
+        let spread = currents.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+            - currents.iter().cloned().fold(f64::INFINITY, f64::min);
+        eprintln!("{kind}: currents {currents:.3?}");
+        assert_eq!(spread == 0.0, !per_wheel, "{kind}: currents {currents:?}");
+    }
+}

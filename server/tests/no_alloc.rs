@@ -160,3 +160,34 @@ fn the_counting_allocator_counts() {
     let (v, n) = counted(|| vec![1u8; 64]);
     assert!(n >= 1 && v.len() == 64);
 }
+
+/// The real vehicle's drive architecture, eight speed loops, on the tick: no allocation either.
+#[test]
+fn the_per_wheel_speed_loops_do_not_allocate() {
+    let s = common::scenario(
+        r#"
+vehicle = "vehicles/secv-corrected.toml"
+duration_s = 10.0
+[maneuver]
+kind = "constant-radius"
+radius_m = 3.0
+direction = "left"
+[driver]
+speed_kmh = 5.0
+powertrain = "per-wheel-speed"
+"#,
+    );
+    let p = secv_server::sim::params_of(&s.load_vehicle().unwrap()).unwrap();
+    let mut sim = Sim::new(&s, p, StepConfig::SECV_1KHZ);
+    sim.step();
+    let (_, n) = counted(|| {
+        for _ in 0..3000 {
+            sim.step();
+        }
+    });
+    assert_eq!(
+        n, 0,
+        "3000 per-wheel-speed ticks allocated or freed {n} times"
+    );
+    assert!(sim.vehicle().speed_mps() > 0.5, "the loops did not drive");
+}

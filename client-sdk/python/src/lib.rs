@@ -871,7 +871,7 @@ fn validate_json(
             Some(p) => Some((p.as_path(), secv_schemas::measured::MeasuredLog::load(p)?)),
             None => None,
         };
-        let m = secv_server::validate::validate(&s, params, log, &out)?;
+        let m = secv_server::validate::validate(&s, params, log, &out, None)?;
         Ok(serde_json::to_string(&m)?)
     })
     .map_err(|e| value_error(format!("{e:#}")))

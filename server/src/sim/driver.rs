@@ -2,7 +2,7 @@
 //! throttle, split equally over the eight motors), and the built-in driver that follows a
 //! scenario's path with preview.
 
-use secv_schemas::scenario::{DriverSection, SteeringMode};
+use secv_schemas::scenario::{DriverSection, PowertrainKind, SteeringMode};
 use secv_schemas::vehicle::WHEELS;
 
 use super::params::steering_mode;
@@ -52,26 +52,77 @@ impl SpeedGains {
 }
 
 /// The onboard powertrain controller: turns a driver command into motor currents and actuator
-/// angles. As in the seed, one mean current goes to all eight motors.
+/// angles. As in the seed, one mean current goes to all eight motors; or, as on the real SECV,
+/// each motor has its own speed loop ([`PowertrainKind`]).
 #[derive(Debug, Clone)]
 pub struct Powertrain {
+    kind: PowertrainKind,
     gains: SpeedGains,
     integral_m: f64,
     last_error_mps: Option<f64>,
+    /// The per-wheel loops' state (`per-wheel-speed`).
+    wheel_loops: [SpeedLoop; WHEELS],
     /// The steering geometry's last answer and what it was asked (the same question, bit for
     /// bit, gets it again without the trigonometry).
     last_steer: Option<(SteeringMode, u64, [f64; WHEELS])>,
 }
 
+/// One wheel's speed loop: a PI on its ground speed as its encoder reads it.
+#[derive(Debug, Clone, Copy, Default)]
+struct SpeedLoop {
+    integral_m: f64,
+}
+
+impl SpeedLoop {
+    /// The motor current for a target ground speed at the measured one, A, within ±`max_a`; a
+    /// target of zero brakes and never drives past rest (as [`Powertrain::mean_current_a`]).
+    fn current_a(&mut self, g: SpeedGains, target: f64, speed: f64, max_a: f64, dt_s: f64) -> f64 {
+        let e = target - speed;
+        let unclamped = g.kp_a_per_mps * e + g.ki_a_per_m * self.integral_m;
+        if !(unclamped.abs() >= max_a && unclamped.signum() == e.signum()) {
+            self.integral_m += e * dt_s;
+        }
+        let out = unclamped.clamp(-max_a, max_a);
+        if target != 0.0 {
+            return out;
+        }
+        if speed > 0.0 {
+            out.min(0.0)
+        } else {
+            self.integral_m = 0.0;
+            if speed < 0.0 { out.max(0.0) } else { 0.0 }
+        }
+    }
+}
+
 impl Powertrain {
     /// A controller at rest.
-    pub fn new(gains: SpeedGains) -> Self {
+    pub fn new(gains: SpeedGains, kind: PowertrainKind) -> Self {
         Powertrain {
+            kind,
             gains,
             integral_m: 0.0,
             last_error_mps: None,
+            wheel_loops: [SpeedLoop::default(); WHEELS],
             last_steer: None,
         }
+    }
+
+    /// Each wheel's target ground speed, m/s, for a vehicle speed `v` (at the mass centre) in
+    /// the turn a steering-wheel angle asks for: a rigid body turning about the centre that the
+    /// mode's geometry puts on its turn-centre line at radius 1/κ, each point's speed in
+    /// proportion to its distance from that centre.
+    fn wheel_targets(p: &crate::model::Params, cmd: &DriverCommand, v: f64) -> [f64; WHEELS] {
+        let mode = steering_mode(cmd.mode);
+        let k = p.steering.curvature_for(mode, cmd.steering_wheel_rad);
+        let xc = p.steering.layout(mode).centre_x_m;
+        let at = |x: f64, y: f64| ((1.0 - k * y).powi(2) + (k * (x - xc)).powi(2)).sqrt();
+        let cg = at(0.0, 0.0);
+        let mut out = [0.0; WHEELS];
+        for (w, o) in out.iter_mut().enumerate() {
+            *o = v * at(p.wheel_x_m[w], p.wheel_y_m[w]) / cg;
+        }
+        out
     }
 
     /// Mean motor current for a speed demand at the vehicle's speed, A, within ±max current.
@@ -122,7 +173,27 @@ impl Powertrain {
     /// angles on every actuator.
     pub fn inputs(&mut self, cmd: &DriverCommand, vehicle: &Vehicle, dt_s: f64) -> Inputs {
         let p = vehicle.params();
-        let i = self.mean_current_a(cmd.speed, vehicle.speed_mps(), p.max_current_a(), dt_s);
+        let max_a = p.max_current_a();
+        let drive = match (self.kind, cmd.speed) {
+            (PowertrainKind::PerWheelSpeed, SpeedDemand::TargetMps(v)) => {
+                let targets = Self::wheel_targets(p, cmd, v);
+                let spin = vehicle.state().spin_radps;
+                let mut drive = [Drive::CurrentA(0.0); WHEELS];
+                for w in 0..WHEELS {
+                    // The encoder reads the shaft's angle; the loop turns it into ground speed
+                    // with the tire's unloaded radius, as the onboard controller does.
+                    let measured = spin[w] * p.tire_radius_m;
+                    let i = self.wheel_loops[w]
+                        .current_a(self.gains, targets[w], measured, max_a, dt_s);
+                    drive[w] = Drive::CurrentA(i);
+                }
+                drive
+            }
+            _ => {
+                let i = self.mean_current_a(cmd.speed, vehicle.speed_mps(), max_a, dt_s);
+                [Drive::CurrentA(i); WHEELS]
+            }
+        };
         let asked = (cmd.mode, cmd.steering_wheel_rad.to_bits());
         let steer_rad = match self.last_steer {
             Some((mode, bits, angles)) if (mode, bits) == asked => angles,
@@ -134,10 +205,7 @@ impl Powertrain {
                 angles
             }
         };
-        Inputs {
-            drive: [Drive::CurrentA(i); WHEELS],
-            steer_rad,
-        }
+        Inputs { drive, steer_rad }
     }
 }
 

@@ -201,7 +201,10 @@ impl Sim {
             }
         };
         let driver = Driver::new(&scenario.driver, steer, mode, end_m);
-        let powertrain = Powertrain::new(SpeedGains::from_scenario(&scenario.driver));
+        let powertrain = Powertrain::new(
+            SpeedGains::from_scenario(&scenario.driver),
+            scenario.driver.powertrain,
+        );
         let last_command = DriverCommand {
             speed: driver::SpeedDemand::Throttle(0.0),
             steering_wheel_rad: 0.0,
