@@ -12,14 +12,17 @@ pub const WHEELS: usize = 8;
 /// Axles of the SECV.
 pub const AXLES: usize = 4;
 
+pub mod ground;
 mod lanes;
 pub mod motor;
 pub mod params;
 mod reference;
 pub mod steering;
+mod step;
 pub mod tire;
 pub mod vehicle;
 
+pub use ground::Ground;
 pub use params::Params;
 pub use steering::SteeringMode;
 pub use vehicle::{Drive, Health, Inputs, Outputs, State, StepIsa, Vehicle};

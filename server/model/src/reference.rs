@@ -12,21 +12,25 @@
 //! below are relative to the sprung-mass centre, in body axes: a wheel's suspension station at
 //! `(x, y, 0)`, its contact patch the body's height `z` below it, its centre at the wheel's world
 //! height less `z`.
+//!
+//! The ground (`ground.rs`) is met where each wheel stands: its height `g_h`, gradient and
+//! friction under the contact patch. The tire's load acts along the surface's normal `n` there,
+//! its longitudinal and lateral forces along the tangents `t` (the wheel's heading, lifted into
+//! the surface) and `b = n × t`; the flat plane is `g_h = 0`, `n` vertical.
 
 use crate::WHEELS;
 use nalgebra::Vector3;
 
+use super::ground::Ground;
 use super::params::{GRAVITY_MPS2, Params};
+use super::step::{Commands, Outputs, ROLLING_FADE_RADPS, STOP_STIFFNESS_RATIO, State, StepCache};
 use super::tire::{MAX_SLIP_RATIO, MAX_TAN_SLIP_ANGLE};
-use super::vehicle::{Commands, Outputs, STOP_STIFFNESS_RATIO, State, StepCache};
-
-/// Below this wheel spin, rad/s, rolling resistance fades in (as in the fast step).
-const ROLLING_FADE_RADPS: f64 = 0.5;
 
 /// One sub-step of `step.h` from `s` into `n`.
 pub(super) fn substep(
     p: &Params,
     mu: f64,
+    ground: Option<&Ground>,
     s: &State,
     n: &mut State,
     out: &mut Outputs,
@@ -48,10 +52,29 @@ pub(super) fn substep(
     let mut f_susp = [0.0; WHEELS];
     let mut fz = [0.0; WHEELS];
     let mut f_heading = [[0.0; 2]; WHEELS];
+    let mut f_up = [0.0; WHEELS];
     let mut mz = [0.0; WHEELS];
     for w in 0..WHEELS {
         let station = Vector3::new(p.wheel_x_m[w], p.wheel_y_m[w], 0.0);
         let patch = Vector3::new(p.wheel_x_m[w], p.wheel_y_m[w], -z);
+
+        // The ground under the patch, its gradient turned into the heading frame.
+        let (a, b) = (hx.dot(&patch), hy.dot(&patch));
+        let (wx, wy) = (
+            s.position_m.x + cy * a - sy * b,
+            s.position_m.y + sy * a + cy * b,
+        );
+        let c = ground.map_or(
+            crate::ground::Contact {
+                height_m: 0.0,
+                gradient: [0.0, 0.0],
+                mu,
+            },
+            |g| g.at(wx, wy, mu),
+        );
+        let gx = cy * c.gradient[0] + sy * c.gradient[1];
+        let gy = cy * c.gradient[1] - sy * c.gradient[0];
+        let normal = Vector3::new(-gx, -gy, 1.0).normalize();
 
         // The steering actuator: a first-order lag, rate- and angle-limited.
         let steer = step
@@ -71,20 +94,27 @@ pub(super) fn substep(
             + STOP_STIFFNESS_RATIO * p.spring_n_per_m[w] * stops;
         out.travel_m[w] = travel;
 
-        // The tire's load: a spring-damper that can only push, and its rolling radius.
-        let deflection = p.tire_radius_m - s.wheel_z_m[w];
+        // The wheel centre's velocity: the body's at the patch horizontally, its own vertically;
+        // the wheel's tangents in the surface: its heading lifted onto it, and across it.
+        let patch_v = v + om.cross(&patch);
+        let centre_v = Vector3::new(hx.dot(&patch_v), hy.dot(&patch_v), s.wheel_vz_mps[w]);
+        let along = Vector3::new(cd, sd, gx * cd + gy * sd).normalize();
+        let across = normal.cross(&along);
+
+        // The tire's load along the normal: a spring-damper on the wheel radius less the
+        // centre's distance from the surface's plane, which can only push; its rolling radius.
+        let deflection = p.tire_radius_m - (s.wheel_z_m[w] - c.height_m) * normal.z;
+        let closing = (centre_v.z - (gx * centre_v.x + gy * centre_v.y)) * normal.z;
         fz[w] = if deflection > 0.0 {
-            (p.tire_k_n_per_m * deflection - p.tire_c_n_s_per_m * s.wheel_vz_mps[w]).max(0.0)
+            (p.tire_k_n_per_m * deflection - p.tire_c_n_s_per_m * closing).max(0.0)
         } else {
             0.0
         };
         let rolling_radius = p.tire_radius_m - deflection.clamp(0.0, 0.5 * p.tire_radius_m) / 3.0;
 
-        // The contact patch's velocity in the wheel's frame.
-        let patch_v = v + om.cross(&patch);
-        let (vhx, vhy) = (hx.dot(&patch_v), hy.dot(&patch_v));
-        let vx = cd * vhx + sd * vhy;
-        let vy = cd * vhy - sd * vhx;
+        // The slip velocities, in the tangent plane.
+        let vx = along.dot(&centre_v);
+        let vy = across.dot(&centre_v);
 
         // Transient slip: the tread deflections relax toward the sliding velocity over the
         // relaxation lengths (an implicit step), and the slips are read off them with the
@@ -115,14 +145,17 @@ pub(super) fn substep(
         let wheel_torque = p.motor_table.torque_nm(command_a, motor_speed) * p.gear_ratio;
 
         // The tire's forces, and the wheel's spin under drive, tire and rolling resistance.
-        let f = p.tire.forces(slip_ratio, slip_angle, fz[w], mu);
+        let f = p.tire.forces(slip_ratio, slip_angle, fz[w], c.mu);
         let rolling = p.rolling_resistance
             * fz[w]
             * rolling_radius
             * (s.spin_radps[w] / ROLLING_FADE_RADPS).clamp(-1.0, 1.0);
         let spin_acc = (wheel_torque - f.fx_n * rolling_radius - rolling) / p.spin_inertia_kgm2;
         n.spin_radps[w] = s.spin_radps[w] + spin_acc * h;
-        f_heading[w] = [cd * f.fx_n - sd * f.fy_n, sd * f.fx_n + cd * f.fy_n];
+        // The tire's whole force: load along the normal, the others along the tangents.
+        let force = normal * fz[w] + along * f.fx_n + across * f.fy_n;
+        f_heading[w] = [force.x, force.y];
+        f_up[w] = force.z;
         mz[w] = f.mz_nm;
 
         out.fx_n[w] = f.fx_n;
@@ -165,13 +198,13 @@ pub(super) fn substep(
                 * p.inv_patch_y_m[w];
         // Spring and link push the body up and the wheel down.
         let lift = f_susp[w] + link_lift;
-        let wheel_acc = (fz[w] - lift) / m_u - g;
+        let wheel_acc = (f_up[w] - lift) / m_u - g;
         n.wheel_vz_mps[w] = s.wheel_vz_mps[w] + wheel_acc * h;
         n.wheel_z_m[w] = s.wheel_z_m[w] + n.wheel_vz_mps[w] * h;
 
         let horizontal = hx * f_heading[w][0] + hy * f_heading[w][1];
         horizontal_sum += horizontal;
-        force_xy += horizontal + up * fz[w];
+        force_xy += horizontal + up * f_up[w];
         lift_sum += lift;
         moment += patch.cross(&horizontal)
             + station.cross(&(up * lift))

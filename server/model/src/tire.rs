@@ -236,7 +236,7 @@ impl MagicFormula {
         slip_ratio: &Lanes,
         slip_angle_rad: &Lanes,
         fz_n: &Lanes,
-        mu: f64,
+        mu: &Lanes,
         out: &mut [Lanes; 3],
     ) {
         let zero: Lanes = [0.0; WHEELS];
@@ -244,7 +244,7 @@ impl MagicFormula {
         let (mut cell, mut t) = ([0; WHEELS], zero);
         let mut past_end = false;
         for w in 0..WHEELS {
-            slips[w] = self.normalise(slip_ratio[w], slip_angle_rad[w], fz_n[w], mu);
+            slips[w] = self.normalise(slip_ratio[w], slip_angle_rad[w], fz_n[w], mu[w]);
             let (c, f) = Curve::locate(slips[w].s);
             (cell[w], t[w]) = (lanes::whole_to_index(c), f);
             past_end |= slips[w].s >= Curve::COARSE_END;
@@ -272,7 +272,7 @@ impl MagicFormula {
         if past_end {
             for w in 0..WHEELS {
                 if slips[w].s >= Curve::COARSE_END && fz_n[w] > 0.0 {
-                    let f = self.forces(slip_ratio[w], slip_angle_rad[w], fz_n[w], mu);
+                    let f = self.forces(slip_ratio[w], slip_angle_rad[w], fz_n[w], mu[w]);
                     (out[0][w], out[1][w], out[2][w]) = (f.fx_n, f.fy_n, f.mz_nm);
                 }
             }
@@ -782,7 +782,7 @@ mod tests {
                 let alpha: Lanes = std::array::from_fn(|w| 0.8 * (0.23 * x - w as f64).cos());
                 let fz: Lanes = std::array::from_fn(|w| 60.0 * (0.11 * x + w as f64).sin());
                 let mut out = [[0.0; WHEELS]; 3];
-                m.forces_lanes(&kappa, &alpha, &fz, mu, &mut out);
+                m.forces_lanes(&kappa, &alpha, &fz, &[mu; WHEELS], &mut out);
                 for w in 0..WHEELS {
                     let one = model.forces(kappa[w], alpha[w], fz[w], mu);
                     assert_eq!(

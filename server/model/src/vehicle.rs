@@ -35,9 +35,13 @@
 use crate::WHEELS;
 use nalgebra::Vector3;
 
+use std::sync::Arc;
+
+use super::ground::Ground;
 use super::lanes::{self, Lanes};
 use super::params::{GRAVITY_MPS2, Params};
-use super::steering::ActuatorStep;
+use super::step::{Commands, ROLLING_FADE_RADPS, STOP_STIFFNESS_RATIO, StepCache};
+pub use super::step::{Outputs, State};
 use super::tire::{MAX_SLIP_RATIO, MAX_TAN_SLIP_ANGLE, TireModel};
 
 /// What drives one wheel's motor.
@@ -66,56 +70,6 @@ impl Inputs {
     };
 }
 
-/// The integrated state.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct State {
-    /// Sprung-mass centre in the world (x, y, z up), m.
-    pub position_m: Vector3<f64>,
-    /// Roll, pitch, yaw (Z-Y-X Euler angles), rad; yaw is continuous, not wrapped.
-    pub attitude_rad: Vector3<f64>,
-    /// Sprung-mass centre velocity in the body frame, m/s.
-    pub velocity_mps: Vector3<f64>,
-    /// Body angular velocity in the body frame (p, q, r), rad/s.
-    pub rate_radps: Vector3<f64>,
-    /// World height of each wheel centre, m.
-    pub wheel_z_m: [f64; WHEELS],
-    /// Vertical velocity of each wheel centre, m/s.
-    pub wheel_vz_mps: [f64; WHEELS],
-    /// Spin rate of each wheel, rad/s (positive rolls forward).
-    pub spin_radps: [f64; WHEELS],
-    /// Angle of each wheel, rad (left positive).
-    pub steer_rad: [f64; WHEELS],
-    /// Longitudinal tread deflection of each tire, m (transient slip state).
-    pub tread_x_m: [f64; WHEELS],
-    /// Lateral tread deflection of each tire, m (transient slip state).
-    pub tread_y_m: [f64; WHEELS],
-}
-
-/// What a step computed besides the new state: forces, currents, accelerations.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Outputs {
-    /// Tire longitudinal force in the wheel frame, N.
-    pub fx_n: [f64; WHEELS],
-    /// Tire lateral force in the wheel frame, N.
-    pub fy_n: [f64; WHEELS],
-    /// Tire vertical load, N.
-    pub fz_n: [f64; WHEELS],
-    /// Tire aligning moment, N·m.
-    pub mz_nm: [f64; WHEELS],
-    /// Transient slip ratio.
-    pub slip_ratio: [f64; WHEELS],
-    /// Transient slip angle, rad (positive pushes the tire to its left).
-    pub slip_angle_rad: [f64; WHEELS],
-    /// Motor current that flows, A.
-    pub current_a: [f64; WHEELS],
-    /// Drive torque at the wheel (motor torque times gear ratio), N·m.
-    pub wheel_torque_nm: [f64; WHEELS],
-    /// Suspension compression from static (positive: bump), m.
-    pub travel_m: [f64; WHEELS],
-    /// Acceleration of the sprung-mass centre in body axes, gravity excluded, m/s².
-    pub accel_mps2: [f64; 3],
-}
-
 /// Counters of what the model had to neutralise.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Health {
@@ -138,6 +92,8 @@ pub struct Vehicle {
     outputs: Outputs,
     health: Health,
     mu: f64,
+    /// The ground; `None` for the flat plane of `mu` (the step's flat path).
+    ground: Option<Arc<Ground>>,
     substeps: u32,
     /// Constants derived from the parameters, computed once.
     inv: Inverses,
@@ -192,28 +148,6 @@ impl StepIsa {
     }
 }
 
-/// The sub-step's length for a step's length, and the actuators' step over it (whose
-/// exponential is the step's only costly call).
-#[derive(Debug, Clone, Copy)]
-pub(super) struct StepCache {
-    dt_s: f64,
-    pub(super) h: f64,
-    inv_h: f64,
-    pub(super) actuators: ActuatorStep,
-}
-
-impl StepCache {
-    fn of(params: &Params, dt_s: f64, substeps: u32) -> Self {
-        let h = dt_s / f64::from(substeps);
-        StepCache {
-            dt_s,
-            h,
-            inv_h: 1.0 / h,
-            actuators: params.actuators.over(h),
-        }
-    }
-}
-
 /// Constants derived from the parameters once: inverses, so that the step multiplies instead of
 /// dividing, the stops' stiffness, and the wheels' mass distribution.
 #[derive(Debug, Clone, Copy)]
@@ -252,11 +186,6 @@ impl Inverses {
     }
 }
 
-/// Stiffness of the bump and rebound stops relative to the spring.
-pub(super) const STOP_STIFFNESS_RATIO: f64 = 10.0;
-/// Speed below which rolling resistance fades in, rad/s of wheel spin.
-const ROLLING_FADE_RADPS: f64 = 0.5;
-
 impl Vehicle {
     /// A vehicle at rest at the origin heading +x on a road of friction `mu`, not yet settled;
     /// `substeps` integration steps are taken per call of [`Vehicle::step`].
@@ -289,6 +218,7 @@ impl Vehicle {
             outputs: Outputs::default(),
             health: Health::default(),
             mu,
+            ground: None,
             substeps: substeps.max(1),
             isa: StepIsa::detect(),
             reference: false,
@@ -333,6 +263,48 @@ impl Vehicle {
     /// Road friction coefficient.
     pub fn mu(&self) -> f64 {
         self.mu
+    }
+
+    /// The ground the vehicle drives on (`None`: the flat plane of [`Vehicle::mu`]).
+    pub fn ground(&self) -> Option<&Ground> {
+        self.ground.as_deref()
+    }
+
+    /// Puts the vehicle on a ground where it stands: each wheel and the body raised by the
+    /// ground's height under it, the body pitched and rolled to the plane through the wheels'
+    /// contacts; then `settle_s` of simulated time with its wheels held (a parked vehicle on a
+    /// grade), so that it starts at rest on its tires. A flat ground is no ground.
+    pub fn put_on_ground(&mut self, ground: Arc<Ground>, dt_s: f64, settle_s: f64) {
+        if ground.is_flat() {
+            self.ground = None;
+            return;
+        }
+        let p = self.params.clone();
+        let s = &mut self.states[self.current];
+        let (px, py) = (s.position_m.x, s.position_m.y);
+        let centre = ground.at(px, py, self.mu);
+        let [gx, gy] = centre.gradient;
+        for w in 0..WHEELS {
+            let c = ground.at(px + p.wheel_x_m[w], py + p.wheel_y_m[w], self.mu);
+            s.wheel_z_m[w] += c.height_m;
+        }
+        s.position_m.z += centre.height_m;
+        s.attitude_rad.y = -gx.atan();
+        s.attitude_rad.x = gy.atan();
+        self.ground = Some(ground);
+        let n = (settle_s / dt_s).round() as u64;
+        for _ in 0..n {
+            self.step(&Inputs::ZERO, dt_s);
+            let s = &mut self.states[self.current];
+            s.spin_radps = [0.0; WHEELS];
+            s.velocity_mps.x *= 0.0;
+            s.velocity_mps.y *= 0.0;
+            s.position_m.x = px;
+            s.position_m.y = py;
+        }
+        let s = &mut self.states[self.current];
+        s.velocity_mps = nalgebra::Vector3::zeros();
+        s.rate_radps = nalgebra::Vector3::zeros();
     }
 
     /// Body-frame speed along x, m/s.
@@ -412,6 +384,7 @@ impl Vehicle {
             super::reference::substep(
                 &self.params,
                 self.mu,
+                self.ground.as_deref(),
                 old,
                 new,
                 &mut self.outputs,
@@ -423,6 +396,7 @@ impl Vehicle {
                 &self.params,
                 &self.inv,
                 self.mu,
+                self.ground.as_deref(),
                 old,
                 new,
                 &mut self.outputs,
@@ -487,6 +461,7 @@ impl Vehicle {
         p: &Params,
         inv: &Inverses,
         mu: f64,
+        ground: Option<&Ground>,
         s: &State,
         n: &mut State,
         out: &mut Outputs,
@@ -500,6 +475,7 @@ impl Vehicle {
         // frame (world axes turned by the yaw), in which the wheel's own frame is turned by its
         // steering angle alone: the yaw enters only where the position is integrated.
         let (roll, pitch, yaw) = (s.attitude_rad.x, s.attitude_rad.y, s.attitude_rad.z);
+        let (sy, cy) = lanes::sin_cos_unbounded(yaw);
         let (sr, cr) = lanes::sin_cos(roll);
         let (sp, cp_raw) = lanes::sin_cos(pitch);
         // The heading frame's x and y axes and the world vertical in body coordinates: rows of
@@ -542,54 +518,138 @@ impl Vehicle {
             n.steer_rad[w] = act.advance(s.steer_rad[w], commands.steer_rad[w]);
         }
         lanes::sin_cos_lanes(&n.steer_rad, &mut sin_steer, &mut cos_steer);
-        for w in 0..WHEELS {
-            let (sd, cd) = (sin_steer[w], cos_steer[w]);
-            let (xw, yw) = (p.wheel_x_m[w], p.wheel_y_m[w]);
+        // On a ground that is not flat (see `ground.rs`), each wheel meets it where it stands:
+        // the ground's height, gradient and friction under its contact patch; the tire's load
+        // along the surface's normal there and its slips and forces in the tangent plane.
+        let mut mu_w: Lanes = [mu; WHEELS];
+        // Per wheel: the surface normal and the tangents along and across the wheel, in the
+        // heading frame (x, y) and the world vertical (z).
+        let mut normal: [Lanes; 3] = [[0.0; WHEELS], [0.0; WHEELS], [1.0; WHEELS]];
+        let mut along: [Lanes; 3] = [[0.0; WHEELS]; 3];
+        let mut across: [Lanes; 3] = [[0.0; WHEELS]; 3];
+        if let Some(ground) = ground {
+            // Pass 0: the ground under each contact patch (a query per wheel, not vectorised).
+            let mut height: Lanes = [0.0; WHEELS];
+            let mut grad: [Lanes; 2] = [[0.0; WHEELS]; 2];
+            for w in 0..WHEELS {
+                let r = Vector3::new(p.wheel_x_m[w], p.wheel_y_m[w], -pz);
+                let (a, b) = (hx.dot(&r), hy.dot(&r));
+                let x = s.position_m.x + cy * a - sy * b;
+                let y = s.position_m.y + sy * a + cy * b;
+                let c = ground.at(x, y, mu);
+                height[w] = c.height_m;
+                mu_w[w] = c.mu;
+                // The gradient in the heading frame.
+                grad[0][w] = cy * c.gradient[0] + sy * c.gradient[1];
+                grad[1][w] = cy * c.gradient[1] - sy * c.gradient[0];
+            }
+            for w in 0..WHEELS {
+                let (sd, cd) = (sin_steer[w], cos_steer[w]);
+                let (xw, yw) = (p.wheel_x_m[w], p.wheel_y_m[w]);
+                let length = pz + (up.x * xw + up.y * yw) - s.wheel_z_m[w];
+                let length_rate = (up_v + up_om.x * xw + up_om.y * yw) - s.wheel_vz_mps[w];
+                let travel = p.static_length_m[w] - length;
+                let bump = lanes::max(travel - p.bump_travel_m, 0.0);
+                let rebound = lanes::max(-travel - p.rebound_travel_m, 0.0);
+                f_susp[w] = p.spring_n_per_m[w] * (p.free_length_m[w] - length)
+                    - p.damper_n_s_per_m[w] * length_rate
+                    + inv.stop_n_per_m[w] * (bump - rebound);
+                out.travel_m[w] = travel;
 
-            // Suspension: vertical distance from the body at the wheel's station to the wheel.
-            let length = pz + (up.x * xw + up.y * yw) - s.wheel_z_m[w];
-            let length_rate = (up_v + up_om.x * xw + up_om.y * yw) - s.wheel_vz_mps[w];
-            let travel = p.static_length_m[w] - length;
-            let bump = lanes::max(travel - p.bump_travel_m, 0.0);
-            let rebound = lanes::max(-travel - p.rebound_travel_m, 0.0);
-            f_susp[w] = p.spring_n_per_m[w] * (p.free_length_m[w] - length)
-                - p.damper_n_s_per_m[w] * length_rate
-                + inv.stop_n_per_m[w] * (bump - rebound);
-            out.travel_m[w] = travel;
+                // The surface's normal and the wheel's tangents.
+                let (gx, gy) = (grad[0][w], grad[1][w]);
+                let inv_n = 1.0 / (1.0 + gx * gx + gy * gy).sqrt();
+                let (nx, ny, nz) = (-gx * inv_n, -gy * inv_n, inv_n);
+                let rise = gx * cd + gy * sd;
+                let inv_t = 1.0 / (1.0 + rise * rise).sqrt();
+                let (tx, ty, tz) = (cd * inv_t, sd * inv_t, rise * inv_t);
+                let (bx, by, bz) = (ny * tz - nz * ty, nz * tx - nx * tz, nx * ty - ny * tx);
+                (normal[0][w], normal[1][w], normal[2][w]) = (nx, ny, nz);
+                (along[0][w], along[1][w], along[2][w]) = (tx, ty, tz);
+                (across[0][w], across[1][w], across[2][w]) = (bx, by, bz);
 
-            // Tire vertical load: a spring-damper that can only push.
-            let deflection = radius - s.wheel_z_m[w];
-            let push = lanes::max(k_tire * deflection - c_tire * s.wheel_vz_mps[w], 0.0);
-            let load = if deflection > 0.0 { push } else { 0.0 };
-            fz[w] = load;
-            // The rolling radius drops by a third of the deflection (a multiplication by the
-            // constant's inverse: a division by 3 would cost a divider pass per wheel).
-            r_eff[w] = radius - lanes::clamp(deflection, 0.0, 0.5 * radius) * (1.0 / 3.0);
+                // The wheel centre's velocity: the body's at the patch, horizontally, and the
+                // wheel's own vertically.
+                let vhx = hx_v + hx_om.x * xw + hx_om.y * yw;
+                let vhy = hy_v + hy_om.x * xw + hy_om.y * yw;
+                let vz = s.wheel_vz_mps[w];
 
-            // Contact-patch velocity in the heading frame, then in the wheel's.
-            let vhx = hx_v + hx_om.x * xw + hx_om.y * yw;
-            let vhy = hy_v + hy_om.x * xw + hy_om.y * yw;
-            let vx = cd * vhx + sd * vhy;
-            let vy = cd * vhy - sd * vhx;
+                // The tire's load along the normal: its deflection is the wheel radius less
+                // the centre's distance from the surface's plane, and that distance shrinks
+                // as the wheel sinks or the ground under it rises.
+                let deflection = radius - (s.wheel_z_m[w] - height[w]) * nz;
+                let closing = (vz - (gx * vhx + gy * vhy)) * nz;
+                let push = lanes::max(k_tire * deflection - c_tire * closing, 0.0);
+                let load = if deflection > 0.0 { push } else { 0.0 };
+                fz[w] = load;
+                r_eff[w] = radius - lanes::clamp(deflection, 0.0, 0.5 * radius) * (1.0 / 3.0);
 
-            // Transient slip: tread deflections relax toward the sliding velocity (see tire.rs).
-            let slide_x = s.spin_radps[w] * r_eff[w] - vx;
-            let ux_old = s.tread_x_m[w];
-            let uy_old = s.tread_y_m[w];
-            // The two implicit relaxation steps divide by 1 + |vx|·h/σ: one division for both.
-            let (den_x, den_y) = (1.0 + vx.abs() * h_sig_x, 1.0 + vx.abs() * h_sig_y);
-            let inv_both = 1.0 / (den_x * den_y);
-            let ux = lanes::clamp((ux_old + slide_x * h) * (den_y * inv_both), -max_ux, max_ux);
-            let uy = lanes::clamp((uy_old - vy * h) * (den_x * inv_both), -max_uy, max_uy);
-            let grounded = load > 0.0;
-            n.tread_x_m[w] = if grounded { ux } else { 0.0 };
-            n.tread_y_m[w] = if grounded { uy } else { 0.0 };
-            kappa[w] = (ux + tau_h * (ux - ux_old)) * inv_sig_x;
-            tan_alpha[w] = (uy + tau_h * (uy - uy_old)) * inv_sig_y;
+                // Slip velocities in the tangent plane.
+                let vx = tx * vhx + ty * vhy + tz * vz;
+                let vy = bx * vhx + by * vhy + bz * vz;
+                let slide_x = s.spin_radps[w] * r_eff[w] - vx;
+                let ux_old = s.tread_x_m[w];
+                let uy_old = s.tread_y_m[w];
+                let (den_x, den_y) = (1.0 + vx.abs() * h_sig_x, 1.0 + vx.abs() * h_sig_y);
+                let inv_both = 1.0 / (den_x * den_y);
+                let ux = lanes::clamp((ux_old + slide_x * h) * (den_y * inv_both), -max_ux, max_ux);
+                let uy = lanes::clamp((uy_old - vy * h) * (den_x * inv_both), -max_uy, max_uy);
+                let grounded = load > 0.0;
+                n.tread_x_m[w] = if grounded { ux } else { 0.0 };
+                n.tread_y_m[w] = if grounded { uy } else { 0.0 };
+                kappa[w] = (ux + tau_h * (ux - ux_old)) * inv_sig_x;
+                tan_alpha[w] = (uy + tau_h * (uy - uy_old)) * inv_sig_y;
+            }
+        } else {
+            for w in 0..WHEELS {
+                let (sd, cd) = (sin_steer[w], cos_steer[w]);
+                let (xw, yw) = (p.wheel_x_m[w], p.wheel_y_m[w]);
+
+                // Suspension: vertical distance from the body at the wheel's station to the wheel.
+                let length = pz + (up.x * xw + up.y * yw) - s.wheel_z_m[w];
+                let length_rate = (up_v + up_om.x * xw + up_om.y * yw) - s.wheel_vz_mps[w];
+                let travel = p.static_length_m[w] - length;
+                let bump = lanes::max(travel - p.bump_travel_m, 0.0);
+                let rebound = lanes::max(-travel - p.rebound_travel_m, 0.0);
+                f_susp[w] = p.spring_n_per_m[w] * (p.free_length_m[w] - length)
+                    - p.damper_n_s_per_m[w] * length_rate
+                    + inv.stop_n_per_m[w] * (bump - rebound);
+                out.travel_m[w] = travel;
+
+                // Tire vertical load: a spring-damper that can only push.
+                let deflection = radius - s.wheel_z_m[w];
+                let push = lanes::max(k_tire * deflection - c_tire * s.wheel_vz_mps[w], 0.0);
+                let load = if deflection > 0.0 { push } else { 0.0 };
+                fz[w] = load;
+                // The rolling radius drops by a third of the deflection (a multiplication by the
+                // constant's inverse: a division by 3 would cost a divider pass per wheel).
+                r_eff[w] = radius - lanes::clamp(deflection, 0.0, 0.5 * radius) * (1.0 / 3.0);
+
+                // Contact-patch velocity in the heading frame, then in the wheel's.
+                let vhx = hx_v + hx_om.x * xw + hx_om.y * yw;
+                let vhy = hy_v + hy_om.x * xw + hy_om.y * yw;
+                let vx = cd * vhx + sd * vhy;
+                let vy = cd * vhy - sd * vhx;
+
+                // Transient slip: tread deflections relax toward the sliding velocity (see tire.rs).
+                let slide_x = s.spin_radps[w] * r_eff[w] - vx;
+                let ux_old = s.tread_x_m[w];
+                let uy_old = s.tread_y_m[w];
+                // The two implicit relaxation steps divide by 1 + |vx|·h/σ: one division for both.
+                let (den_x, den_y) = (1.0 + vx.abs() * h_sig_x, 1.0 + vx.abs() * h_sig_y);
+                let inv_both = 1.0 / (den_x * den_y);
+                let ux = lanes::clamp((ux_old + slide_x * h) * (den_y * inv_both), -max_ux, max_ux);
+                let uy = lanes::clamp((uy_old - vy * h) * (den_x * inv_both), -max_uy, max_uy);
+                let grounded = load > 0.0;
+                n.tread_x_m[w] = if grounded { ux } else { 0.0 };
+                n.tread_y_m[w] = if grounded { uy } else { 0.0 };
+                kappa[w] = (ux + tau_h * (ux - ux_old)) * inv_sig_x;
+                tan_alpha[w] = (uy + tau_h * (uy - uy_old)) * inv_sig_y;
+            }
         }
         let alpha = lanes::atan_lanes(&tan_alpha);
 
-        // Pass 3: the motors' commands and their torque from the table.
+        // Pass 2: the motors' commands and their torque from the table.
         let mut motor_speed: Lanes = [0.0; WHEELS];
         let mut command_a: Lanes = [0.0; WHEELS];
         // Currents as commanded; the torque commands' currents only if there are any (the
@@ -619,13 +679,13 @@ impl Vehicle {
         p.motor_table
             .torque_lanes(&command_a, &motor_speed, &mut motor_torque);
 
-        // Pass 2: tire forces.
+        // Pass 3: tire forces.
         let mut tire: [Lanes; 3] = [[0.0; WHEELS]; 3];
         match &p.tire {
-            TireModel::MagicFormula(m) => m.forces_lanes(&kappa, &alpha, &fz, mu, &mut tire),
+            TireModel::MagicFormula(m) => m.forces_lanes(&kappa, &alpha, &fz, &mu_w, &mut tire),
             TireModel::Table(_) => {
                 for w in 0..WHEELS {
-                    let f = p.tire.forces(kappa[w], alpha[w], fz[w], mu);
+                    let f = p.tire.forces(kappa[w], alpha[w], fz[w], mu_w[w]);
                     (tire[0][w], tire[1][w], tire[2][w]) = (f.fx_n, f.fy_n, f.mz_nm);
                 }
             }
@@ -653,6 +713,18 @@ impl Vehicle {
             out.slip_angle_rad[w] = alpha[w];
             out.wheel_torque_nm[w] = wheel_torque;
             n.spin_radps[w] = s.spin_radps[w] + spin_acc * h;
+        }
+        // The tires' forces' world-vertical parts, which hold up the wheels: the load alone on
+        // the flat plane; on a ground, the load along the normal and the tangential forces
+        // along their tangents, and their horizontal parts in place of the flat plane's.
+        let mut f_up: Lanes = fz;
+        if ground.is_some() {
+            for w in 0..WHEELS {
+                let (l, a, b) = (fz[w], fx[w], fy[w]);
+                force_h[0][w] = l * normal[0][w] + a * along[0][w] + b * across[0][w];
+                force_h[1][w] = l * normal[1][w] + a * along[1][w] + b * across[1][w];
+                f_up[w] = l * normal[2][w] + a * along[2][w] + b * across[2][w];
+            }
         }
         // The horizontal acceleration every mass shares (the wheels move horizontally with the
         // body): the tires' horizontal forces over the whole mass, in the heading frame, where
@@ -688,7 +760,7 @@ impl Vehicle {
             susp_arm[0][w] = up_force * xw;
             susp_arm[1][w] = up_force * yw;
 
-            let wheel_acc = (fz[w] - up_force) * inv.unsprung[w] - g;
+            let wheel_acc = (f_up[w] - up_force) * inv.unsprung[w] - g;
             // Semi-implicit Euler for the wheels: velocities first, then positions from the
             // new velocities (the body's forces above used the old ones).
             n.wheel_vz_mps[w] = s.wheel_vz_mps[w] + wheel_acc * h;
@@ -696,7 +768,7 @@ impl Vehicle {
         }
         let lift_sum = lanes::sum(&lift);
         let (lift_x, lift_y) = (lanes::sum(&susp_arm[0]), lanes::sum(&susp_arm[1]));
-        let support = lanes::sum(&fz);
+        let support = lanes::sum(&f_up);
         let mz_sum = lanes::sum(&mz);
         let sum2 = |a: &[Lanes; 2]| (lanes::sum(&a[0]), lanes::sum(&a[1]));
         let horizontal = hx * fh_x + hy * fh_y;
@@ -734,7 +806,6 @@ impl Vehicle {
         n.velocity_mps = s.velocity_mps + lin_acc * h;
         n.rate_radps = s.rate_radps + ang_acc * h;
         // Body to world: the heading frame turned by the yaw (which is not bounded).
-        let (sy, cy) = lanes::sin_cos_unbounded(yaw);
         let vel = n.velocity_mps;
         let (heading, lateral) = (hx.dot(&vel), hy.dot(&vel));
         let world_vel = Vector3::new(
@@ -770,15 +841,6 @@ fn is_finite(s: &State) -> bool {
     }
     let body = (s.position_m + s.attitude_rad + s.velocity_mps + s.rate_radps).sum();
     (lanes::sum(&acc) + body).is_finite()
-}
-
-/// The sanitised inputs of a step, one lane per wheel.
-#[derive(Debug, Clone, Copy)]
-pub(super) struct Commands {
-    pub(super) steer_rad: Lanes,
-    /// Current (A) or wheel torque (N·m), as `by_torque` says.
-    pub(super) drive: Lanes,
-    pub(super) by_torque: [bool; WHEELS],
 }
 
 #[cfg(test)]

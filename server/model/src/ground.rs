@@ -1,0 +1,424 @@
+//! The ground under the wheels: a height field over the world's (x, y) and the friction
+//! coefficient at each point, as data the step queries without allocating.
+//!
+//! The height is the sum of a tilted plane (grade along x, cross slope along y), analytic
+//! features placed on the course (bumps, steps, ramps, potholes, across the width or on one
+//! side), a sampled height map (bilinear between samples) and a random road profile (two
+//! tracks, left and right). The friction coefficient is the road's, or the last patch's that
+//! contains the point. A ground with none of these is the flat plane, and the step takes its
+//! flat path (the same bits as a model without ground).
+//!
+//! Each query returns the height, its gradient and the friction: the step makes the tire's
+//! normal the surface's normal there (a point contact: a wheel meets an edge shorter than its
+//! contact patch all at once; see [`Feature::Step`]).
+
+use crate::WHEELS;
+
+/// What the ground is at one point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Contact {
+    /// Height above the world's datum, m.
+    pub height_m: f64,
+    /// dh/dx and dh/dy in world axes.
+    pub gradient: [f64; 2],
+    /// Friction coefficient.
+    pub mu: f64,
+}
+
+/// Where across the course a feature lies.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Span {
+    /// Its least world y, m.
+    pub y_min_m: f64,
+    /// Its greatest world y, m.
+    pub y_max_m: f64,
+}
+
+impl Span {
+    /// Across the whole width.
+    pub const ALL: Span = Span {
+        y_min_m: f64::NEG_INFINITY,
+        y_max_m: f64::INFINITY,
+    };
+
+    fn holds(&self, y: f64) -> bool {
+        y >= self.y_min_m && y <= self.y_max_m
+    }
+}
+
+/// An analytic feature of the course, each a function of x alone within its span of y.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Feature {
+    /// A cosine bump from `x_m` over `length_m`, `height_m` at its middle (negative: a dip).
+    Bump {
+        /// Start, m.
+        x_m: f64,
+        /// Length, m.
+        length_m: f64,
+        /// Height at the middle, m.
+        height_m: f64,
+        /// Where across.
+        span: Span,
+    },
+    /// A step of `height_m` (negative: down) at `x_m`, its edge rounded over `rounding_m`
+    /// (a half-cosine from `x_m − rounding_m/2` to `x_m + rounding_m/2`): a point contact
+    /// climbs a sharp edge only through the tire's deflection, so an edge is never sharper
+    /// than this.
+    Step {
+        /// Where the edge is, m.
+        x_m: f64,
+        /// Rise (negative: drop), m.
+        height_m: f64,
+        /// Length over which the edge is rounded, m.
+        rounding_m: f64,
+        /// Where across.
+        span: Span,
+    },
+    /// A straight ramp rising `height_m` from `x_m` over `length_m`, then level at its top.
+    Ramp {
+        /// Foot, m.
+        x_m: f64,
+        /// Length, m.
+        length_m: f64,
+        /// Rise, m.
+        height_m: f64,
+        /// Where across.
+        span: Span,
+    },
+}
+
+impl Feature {
+    /// Height and dh/dx at `x`, or nothing outside its span.
+    fn at(&self, x: f64, y: f64) -> (f64, f64) {
+        use std::f64::consts::PI;
+        match *self {
+            Feature::Bump {
+                x_m,
+                length_m,
+                height_m,
+                span,
+            } => {
+                let t = (x - x_m) / length_m;
+                if !span.holds(y) || !(0.0..=1.0).contains(&t) {
+                    return (0.0, 0.0);
+                }
+                let (s, c) = (2.0 * PI * t).sin_cos();
+                (0.5 * height_m * (1.0 - c), PI * height_m * s / length_m)
+            }
+            Feature::Step {
+                x_m,
+                height_m,
+                rounding_m,
+                span,
+            } => {
+                if !span.holds(y) {
+                    return (0.0, 0.0);
+                }
+                let t = (x - (x_m - 0.5 * rounding_m)) / rounding_m;
+                if t <= 0.0 {
+                    (0.0, 0.0)
+                } else if t >= 1.0 {
+                    (height_m, 0.0)
+                } else {
+                    let (s, c) = (PI * t).sin_cos();
+                    (
+                        0.5 * height_m * (1.0 - c),
+                        0.5 * PI * height_m * s / rounding_m,
+                    )
+                }
+            }
+            Feature::Ramp {
+                x_m,
+                length_m,
+                height_m,
+                span,
+            } => {
+                if !span.holds(y) || x <= x_m {
+                    (0.0, 0.0)
+                } else if x >= x_m + length_m {
+                    (height_m, 0.0)
+                } else {
+                    (height_m * (x - x_m) / length_m, height_m / length_m)
+                }
+            }
+        }
+    }
+}
+
+/// Heights sampled on a regular grid, bilinear between samples and clamped to the edge samples
+/// outside the grid. Bilinear, not bicubic: it never overshoots the samples (a step in the map
+/// stays a step, without the ringing a cubic adds beside it), its height is continuous, and it
+/// costs four reads; its gradient jumps at cell edges, which the tire's own compliance smooths.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HeightMap {
+    /// World (x, y) of sample (0, 0), m.
+    pub origin_m: [f64; 2],
+    /// Distance between samples along x and y, m.
+    pub cell_m: f64,
+    /// Samples along x.
+    pub nx: usize,
+    /// Samples along y.
+    pub ny: usize,
+    /// Heights, m, row by row: `heights[j * nx + i]` is at `origin + (i, j)·cell`.
+    pub heights_m: Vec<f64>,
+}
+
+impl HeightMap {
+    fn at(&self, x: f64, y: f64) -> (f64, [f64; 2]) {
+        let fx = ((x - self.origin_m[0]) / self.cell_m).clamp(0.0, (self.nx - 1) as f64);
+        let fy = ((y - self.origin_m[1]) / self.cell_m).clamp(0.0, (self.ny - 1) as f64);
+        let i = (fx.floor() as usize).min(self.nx.saturating_sub(2));
+        let j = (fy.floor() as usize).min(self.ny.saturating_sub(2));
+        let (tx, ty) = (fx - i as f64, fy - j as f64);
+        let at =
+            |i: usize, j: usize| self.heights_m[j.min(self.ny - 1) * self.nx + i.min(self.nx - 1)];
+        let (h00, h10, h01, h11) = (at(i, j), at(i + 1, j), at(i, j + 1), at(i + 1, j + 1));
+        let h0 = h00 + (h10 - h00) * tx;
+        let h1 = h01 + (h11 - h01) * tx;
+        let h = h0 + (h1 - h0) * ty;
+        // Outside the grid the clamped height is level.
+        let inside_x = x > self.origin_m[0] && fx < (self.nx - 1) as f64;
+        let inside_y = y > self.origin_m[1] && fy < (self.ny - 1) as f64;
+        let dx = if inside_x {
+            ((h10 - h00) * (1.0 - ty) + (h11 - h01) * ty) / self.cell_m
+        } else {
+            0.0
+        };
+        let dy = if inside_y {
+            (h1 - h0) / self.cell_m
+        } else {
+            0.0
+        };
+        (h, [dx, dy])
+    }
+}
+
+/// A random road's two tracks, sampled along x: the left track's profile applies at y ≥ 0 of
+/// the course's centre line and the right's below, blended linearly across `blend_m` about it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Tracks {
+    /// World x of the first sample, m.
+    pub x0_m: f64,
+    /// Distance between samples, m.
+    pub dx_m: f64,
+    /// Heights of the left track, m.
+    pub left_m: Vec<f64>,
+    /// Heights of the right track, m.
+    pub right_m: Vec<f64>,
+    /// Width over which the two tracks blend, m, about y = 0.
+    pub blend_m: f64,
+}
+
+impl Tracks {
+    fn profile(v: &[f64], x0: f64, dx: f64, x: f64) -> (f64, f64) {
+        let n = v.len();
+        if n < 2 {
+            return (v.first().copied().unwrap_or(0.0), 0.0);
+        }
+        let f = (x - x0) / dx;
+        if f <= 0.0 || f >= (n - 1) as f64 {
+            return (if f <= 0.0 { v[0] } else { v[n - 1] }, 0.0);
+        }
+        let i = f.floor() as usize;
+        let t = f - i as f64;
+        (v[i] + (v[i + 1] - v[i]) * t, (v[i + 1] - v[i]) / dx)
+    }
+
+    fn at(&self, x: f64, y: f64) -> (f64, [f64; 2]) {
+        let (hl, gl) = Self::profile(&self.left_m, self.x0_m, self.dx_m, x);
+        let (hr, gr) = Self::profile(&self.right_m, self.x0_m, self.dx_m, x);
+        let w = (0.5 + y / self.blend_m.max(1e-9)).clamp(0.0, 1.0);
+        let inside = y.abs() < 0.5 * self.blend_m;
+        let dw = if inside { 1.0 / self.blend_m } else { 0.0 };
+        (hr + (hl - hr) * w, [gr + (gl - gr) * w, (hl - hr) * dw])
+    }
+}
+
+/// A box of friction, m, world axes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Patch {
+    /// x from, m.
+    pub x_min_m: f64,
+    /// x to, m.
+    pub x_max_m: f64,
+    /// y from, m.
+    pub y_min_m: f64,
+    /// y to, m.
+    pub y_max_m: f64,
+    /// Its friction coefficient.
+    pub mu: f64,
+}
+
+/// The whole ground.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Ground {
+    /// dh/dx and dh/dy of the base plane (a grade of 30 % is 0.3).
+    pub slope: [f64; 2],
+    /// Features, summed.
+    pub features: Vec<Feature>,
+    /// A height map, added.
+    pub heightmap: Option<HeightMap>,
+    /// A random road profile, added.
+    pub tracks: Option<Tracks>,
+    /// Friction patches; the last that holds a point gives its friction.
+    pub patches: Vec<Patch>,
+}
+
+impl Ground {
+    /// The flat plane.
+    pub fn flat() -> Self {
+        Ground::default()
+    }
+
+    /// Whether it is the flat plane of the road's friction everywhere (the step's flat path).
+    pub fn is_flat(&self) -> bool {
+        self.slope == [0.0, 0.0]
+            && self.features.is_empty()
+            && self.heightmap.is_none()
+            && self.tracks.is_none()
+            && self.patches.is_empty()
+    }
+
+    /// The ground at world (x, y), with `mu` where no patch holds it.
+    pub fn at(&self, x: f64, y: f64, mu: f64) -> Contact {
+        let mut h = self.slope[0] * x + self.slope[1] * y;
+        let mut g = self.slope;
+        for f in &self.features {
+            let (fh, fg) = f.at(x, y);
+            h += fh;
+            g[0] += fg;
+        }
+        if let Some(m) = &self.heightmap {
+            let (mh, mg) = m.at(x, y);
+            h += mh;
+            g = [g[0] + mg[0], g[1] + mg[1]];
+        }
+        if let Some(t) = &self.tracks {
+            let (th, tg) = t.at(x, y);
+            h += th;
+            g = [g[0] + tg[0], g[1] + tg[1]];
+        }
+        let mut m = mu;
+        for p in &self.patches {
+            if x >= p.x_min_m && x <= p.x_max_m && y >= p.y_min_m && y <= p.y_max_m {
+                m = p.mu;
+            }
+        }
+        Contact {
+            height_m: h,
+            gradient: g,
+            mu: m,
+        }
+    }
+
+    /// The ground under each of eight points.
+    pub fn at_lanes(&self, x: &[f64; WHEELS], y: &[f64; WHEELS], mu: f64) -> [Contact; WHEELS] {
+        std::array::from_fn(|w| self.at(x[w], y[w], mu))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every piece's gradient is the derivative of its height (central differences).
+    #[test]
+    fn gradients_are_the_heights_derivatives() {
+        let g = Ground {
+            slope: [0.3, -0.2],
+            features: vec![
+                Feature::Bump {
+                    x_m: 1.0,
+                    length_m: 0.4,
+                    height_m: 0.03,
+                    span: Span::ALL,
+                },
+                Feature::Step {
+                    x_m: 3.0,
+                    height_m: -0.05,
+                    rounding_m: 0.02,
+                    span: Span {
+                        y_min_m: 0.0,
+                        y_max_m: 1.0,
+                    },
+                },
+                Feature::Ramp {
+                    x_m: 5.0,
+                    length_m: 1.0,
+                    height_m: 0.1,
+                    span: Span::ALL,
+                },
+            ],
+            heightmap: Some(HeightMap {
+                origin_m: [0.0, -1.0],
+                cell_m: 0.5,
+                nx: 4,
+                ny: 3,
+                heights_m: vec![
+                    0.0, 0.01, 0.03, 0.0, 0.02, 0.0, 0.01, 0.04, 0.0, 0.0, 0.02, 0.01,
+                ],
+            }),
+            tracks: Some(Tracks {
+                x0_m: 0.0,
+                dx_m: 0.01,
+                left_m: (0..1000).map(|i| 0.001 * (i as f64 * 0.05).sin()).collect(),
+                right_m: (0..1000).map(|i| 0.001 * (i as f64 * 0.07).cos()).collect(),
+                blend_m: 0.2,
+            }),
+            patches: Vec::new(),
+        };
+        let e = 1e-6;
+        for &(x, y) in &[
+            // Off the samples' knots (a piecewise-linear profile has no derivative there).
+            (0.3037, 0.05),
+            (1.1037, 0.3),
+            (1.2737, -0.6),
+            (2.9953, 0.5),
+            (5.5037, -0.05),
+            (0.7737, 0.02),
+        ] {
+            let c = g.at(x, y, 0.8);
+            let dx = (g.at(x + e, y, 0.8).height_m - g.at(x - e, y, 0.8).height_m) / (2.0 * e);
+            let dy = (g.at(x, y + e, 0.8).height_m - g.at(x, y - e, 0.8).height_m) / (2.0 * e);
+            assert!(
+                (c.gradient[0] - dx).abs() < 1e-5,
+                "dh/dx at ({x}, {y}): {} vs {dx}",
+                c.gradient[0]
+            );
+            assert!(
+                (c.gradient[1] - dy).abs() < 1e-5,
+                "dh/dy at ({x}, {y}): {} vs {dy}",
+                c.gradient[1]
+            );
+        }
+    }
+
+    /// The last patch that holds a point gives its friction; outside every patch, the road's.
+    #[test]
+    fn later_patches_win() {
+        let g = Ground {
+            patches: vec![
+                Patch {
+                    x_min_m: 0.0,
+                    x_max_m: 10.0,
+                    y_min_m: 0.0,
+                    y_max_m: 5.0,
+                    mu: 0.2,
+                },
+                Patch {
+                    x_min_m: 4.0,
+                    x_max_m: 6.0,
+                    y_min_m: -5.0,
+                    y_max_m: 5.0,
+                    mu: 0.5,
+                },
+            ],
+            ..Ground::flat()
+        };
+        assert!(!g.is_flat() && Ground::flat().is_flat());
+        assert_eq!(g.at(1.0, 1.0, 0.8).mu, 0.2);
+        assert_eq!(g.at(5.0, 1.0, 0.8).mu, 0.5);
+        assert_eq!(g.at(5.0, -1.0, 0.8).mu, 0.5);
+        assert_eq!(g.at(1.0, -1.0, 0.8).mu, 0.8);
+    }
+}
