@@ -28,6 +28,9 @@ pub struct ScenarioFile {
     /// How the steering-wheel angle is turned into wheel angles.
     #[serde(default)]
     pub steering: SteeringModeSection,
+    /// The ground (default: the flat plane of `road.mu`).
+    #[serde(default)]
+    pub ground: GroundSection,
     /// What the seed reports for this scenario, to validate against.
     pub seed: Option<SeedReference>,
     /// The scenario file itself.
@@ -53,6 +56,241 @@ pub struct SeedReference {
     pub exp_peak_yaw_rate_deg_s: Option<f64>,
     /// Measured peak wheel angle of axle 1 left, deg.
     pub exp_peak_wheel_angle_1l_deg: Option<f64>,
+}
+
+/// `[ground]`: what the wheels drive on besides the flat plane. Every key is optional; with
+/// none the ground is the flat plane of `road.mu`.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GroundSection {
+    /// Grade, %: the ground rises along +x by this many metres per 100 m.
+    #[serde(default)]
+    pub grade_pct: f64,
+    /// Cross slope, %: the ground rises toward +y.
+    #[serde(default)]
+    pub cross_slope_pct: f64,
+    /// Features on the course, summed.
+    #[serde(default)]
+    pub feature: Vec<FeatureSection>,
+    /// A random road profile.
+    pub roughness: Option<RoughnessSection>,
+    /// Friction patches; a later patch wins where two overlap.
+    #[serde(default)]
+    pub patch: Vec<PatchSection>,
+}
+
+/// Most features and patches a ground may have (a scenario file is small; this keeps a broken
+/// one from growing the per-wheel query without bound).
+pub const MAX_GROUND_ITEMS: usize = 256;
+
+/// `[[ground.feature]]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FeatureSection {
+    /// `bump`, `pothole`, `step` or `ramp`.
+    pub kind: FeatureKind,
+    /// Where it starts (a step: where its edge is), m along x.
+    pub x_m: f64,
+    /// Its length along x, m (bump, pothole, ramp).
+    #[serde(default)]
+    pub length_m: f64,
+    /// Height (bump: at its middle; step: the rise, negative a drop; ramp: the rise), m.
+    #[serde(default)]
+    pub height_m: f64,
+    /// Depth of a pothole, m.
+    #[serde(default)]
+    pub depth_m: f64,
+    /// Length over which a step's edge is rounded, m (default 0.01: a 1 cm half-cosine).
+    #[serde(default = "default_rounding")]
+    pub rounding_m: f64,
+    /// `left` (y ≥ 0) or `right` (y ≤ 0); across the whole width when absent.
+    pub side: Option<Side>,
+    /// Least y it covers, m (with `y_max_m`, instead of `side`).
+    pub y_min_m: Option<f64>,
+    /// Greatest y it covers, m.
+    pub y_max_m: Option<f64>,
+}
+
+fn default_rounding() -> f64 {
+    0.01
+}
+
+/// What a feature is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FeatureKind {
+    /// A cosine bump.
+    Bump,
+    /// A cosine dip.
+    Pothole,
+    /// A rounded step up or down.
+    Step,
+    /// A straight ramp, level at its top.
+    Ramp,
+}
+
+/// A side of the course.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Side {
+    /// y ≥ 0.
+    Left,
+    /// y ≤ 0.
+    Right,
+}
+
+/// `[ground.roughness]`: an ISO 8608 road profile.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RoughnessSection {
+    /// ISO 8608 class, `A` to `H`.
+    pub class: char,
+    /// Seed of the profile's random phases.
+    #[serde(default)]
+    pub seed: u64,
+    /// The road is the full-size one scaled down by this factor, as the vehicle is (lengths and
+    /// heights divided by it): 6 for the SECV's 1:6. 1 gives the standard's road itself.
+    #[serde(default = "default_road_scale")]
+    pub scale: f64,
+    /// Length of the profile from x = 0, m (beyond it the road is level).
+    #[serde(default = "default_rough_length")]
+    pub length_m: f64,
+    /// The band of spatial frequencies at full size, cycles/m (default ISO 8608's 0.011-2.83).
+    #[serde(default = "default_band")]
+    pub band_cycles_per_m: [f64; 2],
+}
+
+fn default_road_scale() -> f64 {
+    6.0
+}
+fn default_rough_length() -> f64 {
+    100.0
+}
+fn default_band() -> [f64; 2] {
+    [0.011, 2.83]
+}
+
+/// `[[ground.patch]]`: a box of friction.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PatchSection {
+    /// Its friction coefficient.
+    pub mu: f64,
+    /// Box, m, world axes (absent: unbounded on that side).
+    pub x_min_m: Option<f64>,
+    /// See `x_min_m`.
+    pub x_max_m: Option<f64>,
+    /// See `x_min_m`.
+    pub y_min_m: Option<f64>,
+    /// See `x_min_m`.
+    pub y_max_m: Option<f64>,
+}
+
+impl GroundSection {
+    /// Whether it is the flat plane.
+    pub fn is_flat(&self) -> bool {
+        self.grade_pct == 0.0
+            && self.cross_slope_pct == 0.0
+            && self.feature.is_empty()
+            && self.roughness.is_none()
+            && self.patch.is_empty()
+    }
+
+    fn check(&self, c: &mut Checker) {
+        c.within("ground.grade_pct", self.grade_pct, -100.0, 100.0);
+        c.within(
+            "ground.cross_slope_pct",
+            self.cross_slope_pct,
+            -100.0,
+            100.0,
+        );
+        if self.feature.len() > MAX_GROUND_ITEMS {
+            c.fail(
+                "ground.feature",
+                format!(
+                    "{} features: at most {MAX_GROUND_ITEMS}",
+                    self.feature.len()
+                ),
+            );
+        }
+        if self.patch.len() > MAX_GROUND_ITEMS {
+            c.fail(
+                "ground.patch",
+                format!("{} patches: at most {MAX_GROUND_ITEMS}", self.patch.len()),
+            );
+        }
+        for (i, f) in self.feature.iter().enumerate() {
+            let key = |k: &str| format!("ground.feature[{i}].{k}");
+            c.within(&key("x_m"), f.x_m, -1e6, 1e6);
+            match f.kind {
+                FeatureKind::Bump | FeatureKind::Ramp => {
+                    c.within(&key("length_m"), f.length_m, 1e-3, 1e4);
+                    c.within(&key("height_m"), f.height_m, -10.0, 10.0);
+                }
+                FeatureKind::Pothole => {
+                    c.within(&key("length_m"), f.length_m, 1e-3, 1e4);
+                    c.within(&key("depth_m"), f.depth_m, 0.0, 10.0);
+                }
+                FeatureKind::Step => {
+                    c.within(&key("height_m"), f.height_m, -10.0, 10.0);
+                    c.within(&key("rounding_m"), f.rounding_m, 1e-3, 10.0);
+                }
+            }
+            match (f.side, f.y_min_m, f.y_max_m) {
+                (Some(_), Some(_), _) | (Some(_), _, Some(_)) => c.fail(
+                    &key("side"),
+                    "give side or y_min_m/y_max_m, not both".into(),
+                ),
+                (None, lo, hi) => {
+                    if let Some(lo) = lo {
+                        c.within(&key("y_min_m"), lo, -1e6, 1e6);
+                    }
+                    if let Some(hi) = hi {
+                        c.within(&key("y_max_m"), hi, -1e6, 1e6);
+                    }
+                    if let (Some(lo), Some(hi)) = (lo, hi)
+                        && lo > hi
+                    {
+                        c.fail(&key("y_min_m"), format!("{lo} is above y_max_m {hi}"));
+                    }
+                }
+                _ => {}
+            }
+        }
+        if let Some(r) = &self.roughness {
+            if !('A'..='H').contains(&r.class) {
+                c.fail(
+                    "ground.roughness.class",
+                    format!("{:?}: ISO 8608 classes are A to H", r.class),
+                );
+            }
+            c.within("ground.roughness.scale", r.scale, 1.0, 100.0);
+            c.within("ground.roughness.length_m", r.length_m, 1.0, 10_000.0);
+            let [lo, hi] = r.band_cycles_per_m;
+            c.within("ground.roughness.band_cycles_per_m", lo, 1e-3, 100.0);
+            c.within("ground.roughness.band_cycles_per_m", hi, 1e-3, 100.0);
+            if lo >= hi {
+                c.fail(
+                    "ground.roughness.band_cycles_per_m",
+                    format!("[{lo}, {hi}]: the first must be below the second"),
+                );
+            }
+        }
+        for (i, p) in self.patch.iter().enumerate() {
+            let key = |k: &str| format!("ground.patch[{i}].{k}");
+            c.within(&key("mu"), p.mu, 0.0, 2.0);
+            for (k, v) in [
+                ("x_min_m", p.x_min_m),
+                ("x_max_m", p.x_max_m),
+                ("y_min_m", p.y_min_m),
+                ("y_max_m", p.y_max_m),
+            ] {
+                if let Some(v) = v {
+                    c.within(&key(k), v, -1e6, 1e6);
+                }
+            }
+        }
+    }
 }
 
 /// The road: flat, with one friction coefficient.
@@ -384,6 +622,7 @@ impl ScenarioFile {
         let mut c = Checker::new(&self.path);
         c.within("duration_s", self.duration_s, 0.001, 86_400.0);
         c.within("road.mu", self.road.mu, 0.05, 2.0);
+        self.ground.check(&mut c);
         match &self.maneuver {
             Maneuver::Straight { length_m } => c.positive("maneuver.length_m", *length_m),
             Maneuver::ConstantRadius { radius_m, .. } => {

@@ -250,9 +250,16 @@ pub struct Patch {
 }
 
 /// The whole ground.
+///
+/// Its base plane is the frame the vehicle moves in: the model's x and y run along the plane
+/// (x up the grade) and its z along the plane's normal, and the plane's tilt enters as gravity's
+/// ([`Ground::gravity_unit`]), which is exact for a plane of any slope. The features, the map
+/// and the road profile are heights above that plane, met by each wheel along the local
+/// normal: exact for the tire's forces, while the body's load transfer on a feature's own
+/// slope is that of the plane it sits on (a point of the reports' limits).
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Ground {
-    /// dh/dx and dh/dy of the base plane (a grade of 30 % is 0.3).
+    /// dh/dx and dh/dy of the base plane in the world (a grade of 30 % is 0.3).
     pub slope: [f64; 2],
     /// Features, summed.
     pub features: Vec<Feature>,
@@ -279,10 +286,20 @@ impl Ground {
             && self.patches.is_empty()
     }
 
-    /// The ground at world (x, y), with `mu` where no patch holds it.
+    /// Gravity's direction in the plane's frame (x along the plane's grade, z its normal): a
+    /// unit vector, (0, 0, −1) on a level plane.
+    pub fn gravity_unit(&self) -> [f64; 3] {
+        let [a, b] = self.slope;
+        let lx = (1.0 + a * a).sqrt();
+        let ln = (1.0 + a * a + b * b).sqrt();
+        [-a / lx, -b / (ln * lx), -1.0 / ln]
+    }
+
+    /// The ground at (x, y) of the plane's frame, its height above the plane, with `mu` where
+    /// no patch holds it.
     pub fn at(&self, x: f64, y: f64, mu: f64) -> Contact {
-        let mut h = self.slope[0] * x + self.slope[1] * y;
-        let mut g = self.slope;
+        let mut h = 0.0;
+        let mut g = [0.0, 0.0];
         for f in &self.features {
             let (fh, fg) = f.at(x, y);
             h += fh;

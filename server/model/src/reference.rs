@@ -27,6 +27,7 @@ use super::step::{Commands, Outputs, ROLLING_FADE_RADPS, STOP_STIFFNESS_RATIO, S
 use super::tire::{MAX_SLIP_RATIO, MAX_TAN_SLIP_ANGLE};
 
 /// One sub-step of `step.h` from `s` into `n`.
+#[allow(clippy::too_many_arguments)]
 pub(super) fn substep(
     p: &Params,
     mu: f64,
@@ -39,6 +40,7 @@ pub(super) fn substep(
 ) {
     let h = step.h;
     let g = GRAVITY_MPS2;
+    let down_z = ground.map_or(-1.0, |gr| gr.gravity_unit()[2]);
     let (sr, cr) = s.attitude_rad.x.sin_cos();
     let (sp, cp) = s.attitude_rad.y.sin_cos();
     let (sy, cy) = s.attitude_rad.z.sin_cos();
@@ -198,7 +200,7 @@ pub(super) fn substep(
                 * p.inv_patch_y_m[w];
         // Spring and link push the body up and the wheel down.
         let lift = f_susp[w] + link_lift;
-        let wheel_acc = (f_up[w] - lift) / m_u - g;
+        let wheel_acc = (f_up[w] - lift) / m_u + down_z * g;
         n.wheel_vz_mps[w] = s.wheel_vz_mps[w] + wheel_acc * h;
         n.wheel_z_m[w] = s.wheel_z_m[w] + n.wheel_vz_mps[w] * h;
 
@@ -218,7 +220,12 @@ pub(super) fn substep(
         force_xy.y / p.total_kg,
         (horizontal_sum.z + up.z * lift_sum) / p.sprung_kg,
     );
-    let lin_acc = specific - up * g - om.cross(&v);
+    // Gravity, tilted on a ground by its plane's slope (the plane is the frame; see ground.rs).
+    let down = ground.map_or([0.0, 0.0, -1.0], |gr| gr.gravity_unit());
+    let gravity =
+        (hx * (cy * down[0] + sy * down[1]) + hy * (cy * down[1] - sy * down[0]) + up * down[2])
+            * g;
+    let lin_acc = specific + gravity - om.cross(&v);
     let inertia = Vector3::from(p.inertia_kgm2);
     let ang_acc = (moment - om.cross(&inertia.component_mul(&om))).component_div(&inertia);
     out.accel_mps2 = [specific.x, specific.y, specific.z];

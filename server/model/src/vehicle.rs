@@ -284,6 +284,7 @@ impl Vehicle {
         let (px, py) = (s.position_m.x, s.position_m.y);
         let centre = ground.at(px, py, self.mu);
         let [gx, gy] = centre.gradient;
+        // (The plane's own slope is the frame: only the features under it tilt the body.)
         for w in 0..WHEELS {
             let c = ground.at(px + p.wheel_x_m[w], py + p.wheel_y_m[w], self.mu);
             s.wheel_z_m[w] += c.height_m;
@@ -291,20 +292,25 @@ impl Vehicle {
         s.position_m.z += centre.height_m;
         s.attitude_rad.y = -gx.atan();
         s.attitude_rad.x = gy.atan();
-        self.ground = Some(ground);
+        self.ground = Some(ground.clone());
         let n = (settle_s / dt_s).round() as u64;
         for _ in 0..n {
             self.step(&Inputs::ZERO, dt_s);
-            let s = &mut self.states[self.current];
-            s.spin_radps = [0.0; WHEELS];
-            s.velocity_mps.x *= 0.0;
-            s.velocity_mps.y *= 0.0;
-            s.position_m.x = px;
-            s.position_m.y = py;
+            self.states[self.current].spin_radps = [0.0; WHEELS];
         }
+        // Back to where it was put, along the ground (it creeps while its held tires' treads
+        // take up the slope's pull, and as it first sits down): the whole vehicle moved by the
+        // difference of the ground's height between there and here.
+        let mu = self.mu;
         let s = &mut self.states[self.current];
-        s.velocity_mps = nalgebra::Vector3::zeros();
-        s.rate_radps = nalgebra::Vector3::zeros();
+        let rise =
+            ground.at(px, py, mu).height_m - ground.at(s.position_m.x, s.position_m.y, mu).height_m;
+        s.position_m.x = px;
+        s.position_m.y = py;
+        s.position_m.z += rise;
+        for z in &mut s.wheel_z_m {
+            *z += rise;
+        }
     }
 
     /// Body-frame speed along x, m/s.
@@ -470,6 +476,11 @@ impl Vehicle {
     ) {
         let (h, act) = (step.h, &step.actuators);
         let g = GRAVITY_MPS2;
+        // Gravity's part along the plane's normal, which the wheels' vertical motion feels.
+        let g_normal = match ground {
+            None => g,
+            Some(gr) => -gr.gravity_unit()[2] * g,
+        };
 
         // The body's attitude. Each wheel's velocities and forces are resolved in the heading
         // frame (world axes turned by the yaw), in which the wheel's own frame is turned by its
@@ -760,7 +771,7 @@ impl Vehicle {
             susp_arm[0][w] = up_force * xw;
             susp_arm[1][w] = up_force * yw;
 
-            let wheel_acc = (f_up[w] - up_force) * inv.unsprung[w] - g;
+            let wheel_acc = (f_up[w] - up_force) * inv.unsprung[w] - g_normal;
             // Semi-implicit Euler for the wheels: velocities first, then positions from the
             // new velocities (the body's forces above used the old ones).
             n.wheel_vz_mps[w] = s.wheel_vz_mps[w] + wheel_acc * h;
@@ -789,7 +800,16 @@ impl Vehicle {
         // Newton-Euler for the body: the whole mass in x and y, under the tires' forces and
         // their support against the whole weight; the sprung mass alone in z, carried by the
         // springs and links.
-        let gravity_b = up * -g;
+        // Gravity: straight down the body's vertical on the flat plane; on a ground, tilted by
+        // its plane's slope (in the heading frame).
+        let (gravity_b, _) = match ground {
+            None => (up * -g, ()),
+            Some(gr) => {
+                let [ux, uy, uz] = gr.gravity_unit();
+                let (ghx, ghy) = (cy * ux + sy * uy, cy * uy - sy * ux);
+                ((hx * ghx + hy * ghy + up * uz) * g, ())
+            }
+        };
         let xy = horizontal + up * support;
         let specific = Vector3::new(
             xy.x * inv.total_mass,

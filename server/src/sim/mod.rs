@@ -5,6 +5,7 @@
 pub mod arbiter;
 pub mod course;
 pub mod driver;
+pub mod ground;
 pub mod line;
 pub mod params;
 pub mod path;
@@ -105,13 +106,18 @@ impl Sim {
     /// Builds the simulation of a scenario with its vehicle, settled at the origin.
     pub fn new(scenario: &ScenarioFile, params: Params, config: StepConfig) -> Self {
         let dt = config.dt_s();
-        let vehicle = Vehicle::settled(
+        let mut vehicle = Vehicle::settled(
             params,
             scenario.road.mu,
             config.substeps,
             dt,
             config.settle_s,
         );
+        if !scenario.ground.is_flat() {
+            let track_m = 2.0 * vehicle.params().wheel_y_m[0].abs();
+            let g = ground::ground_of(&scenario.ground, track_m);
+            vehicle.put_on_ground(std::sync::Arc::new(g), dt, config.settle_s);
+        }
         let mode = scenario.steering.mode;
         let width_m = vehicle.params().body_size_m[1];
         let line = course::DriverLine::new(scenario.driver.lane_use, mode, vehicle.params());
