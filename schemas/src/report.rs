@@ -34,6 +34,51 @@ pub struct ValidationMetrics {
     /// The limit lateral acceleration under each drive architecture (a scenario with `[seed]`).
     #[serde(default)]
     pub drive_limits: Vec<DriveLimit>,
+    /// What the ground asked of the vehicle (a scenario with a `[ground]`).
+    #[serde(default)]
+    pub ground: Option<GroundMetrics>,
+}
+
+/// The mobility figures of a run on a ground.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GroundMetrics {
+    /// How far the vehicle got along x from its start, m (negative: it slid back).
+    pub net_travel_m: f64,
+    /// The tires' summed longitudinal force over the run's second half, N.
+    pub sum_fx_n: f64,
+    /// The weight's component down the grade, m·g·sin θ, N.
+    pub weight_along_grade_n: f64,
+    /// The tires' summed load over the second half, N.
+    pub sum_fz_n: f64,
+    /// The weight's component along the plane's normal, N.
+    pub weight_normal_n: f64,
+    /// The steepest grade the motors can hold, %: eight wheels at the motors' torque at their
+    /// largest current and no speed, against m·g·sin θ at the tire's radius.
+    pub motor_limit_grade_pct: f64,
+    /// The steepest grade friction can hold, % (mu · 100).
+    pub friction_limit_grade_pct: f64,
+    /// The steepest grade climbed at the scenario's speed, %, in steps of 5 (a grade scenario).
+    pub steepest_climbed_grade_pct: Option<f64>,
+    /// The loads of the downhill (right) and uphill (left) wheels over the second half, N.
+    pub downhill_load_n: f64,
+    /// See `downhill_load_n`.
+    pub uphill_load_n: f64,
+    /// The rigid vehicle's static rollover angle, atan((t/2)/h), deg.
+    pub static_rollover_deg: f64,
+    /// The highest step climbed at the scenario's speed, m, in steps of 5 mm (a step scenario).
+    pub highest_step_climbed_m: Option<f64>,
+    /// Body vertical acceleration RMS over the run's second half, m/s².
+    pub body_vertical_accel_rms_mps2: f64,
+    /// Dynamic load coefficient: the wheels' mean of σ(Fz)/mean(Fz) over the second half.
+    pub dynamic_load_coefficient: f64,
+    /// The largest suspension travel from static, m, and the bump stop's.
+    pub max_travel_m: f64,
+    /// See `max_travel_m`.
+    pub bump_travel_m: f64,
+    /// Heading at the end less heading at the start, deg.
+    pub heading_change_deg: f64,
+    /// Largest |yaw rate|, deg/s.
+    pub peak_yaw_rate_deg_s: f64,
 }
 
 /// The limit lateral acceleration of one drive architecture at one speed: ISO 4138's

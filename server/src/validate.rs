@@ -9,8 +9,8 @@ use anyhow::Context;
 use secv_schemas::SCHEMA_VERSION;
 use secv_schemas::measured::MeasuredLog;
 use secv_schemas::report::{
-    DriveLimit, KinematicMetrics, KinematicSeed, MeasuredComparison, ModeMetrics, RunMetrics,
-    SeedComparison, Sensitivity, SensitivityRow, SignalComparison, ValidationMetrics,
+    DriveLimit, GroundMetrics, KinematicMetrics, KinematicSeed, MeasuredComparison, ModeMetrics,
+    RunMetrics, SeedComparison, Sensitivity, SensitivityRow, SignalComparison, ValidationMetrics,
 };
 use secv_schemas::scenario::{
     Maneuver, OffsetReading, PowertrainKind, ScenarioFile, SeedReference, SteeringMode,
@@ -45,6 +45,14 @@ pub struct Trace {
     pub steer_rad: [Vec<f64>; WHEELS],
     /// Whether the driver had finished its course and was stopping.
     pub stopping: Vec<bool>,
+    /// Tire loads, N.
+    pub fz_n: [Vec<f64>; WHEELS],
+    /// The tires' summed longitudinal force, N.
+    pub sum_fx_n: Vec<f64>,
+    /// Largest |suspension travel| of the eight, m.
+    pub max_travel_m: Vec<f64>,
+    /// Body vertical acceleration (specific force less its static value), m/s².
+    pub az_mps2: Vec<f64>,
 }
 
 impl Trace {
@@ -62,6 +70,14 @@ impl Trace {
             self.steer_rad[w].push(s.steer_rad[w]);
         }
         self.stopping.push(sim.driver().finished());
+        let o = sim.vehicle().outputs();
+        for w in 0..WHEELS {
+            self.fz_n[w].push(o.fz_n[w]);
+        }
+        self.sum_fx_n.push(o.fx_n.iter().sum());
+        self.max_travel_m
+            .push(o.travel_m.iter().fold(0.0, |m, t| m.max(t.abs())));
+        self.az_mps2.push(o.accel_mps2[2]);
     }
 }
 
@@ -985,6 +1001,231 @@ fn drive_section(r: &mut String, limits: &[DriveLimit], mu: f64, lock_deg: f64) 
     );
 }
 
+/// Mean and standard deviation of a signal's second half.
+fn second_half(v: &[f64]) -> (f64, f64) {
+    let s = &v[v.len() / 2..];
+    if s.is_empty() {
+        return (0.0, 0.0);
+    }
+    let n = s.len() as f64;
+    let mean = s.iter().sum::<f64>() / n;
+    let var = s.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / n;
+    (mean, var.sqrt())
+}
+
+/// How far a scenario's vehicle gets along x (a search run: no trace kept).
+fn travel_of(s: &ScenarioFile, params: &Params) -> f64 {
+    let mut sim = Sim::new(s, params.clone(), StepConfig::SECV_1KHZ);
+    let x0 = sim.vehicle().state().position_m.x;
+    for _ in 0..sim.duration_ticks() {
+        sim.step();
+    }
+    sim.vehicle().state().position_m.x - x0
+}
+
+/// The mobility figures of a run on a ground (see [`GroundMetrics`]); with a grade or a step,
+/// the steepest grade and the highest step this vehicle climbs at the scenario's speed, found by
+/// running it again on each (a climb is travel past the course's length less 1 m).
+pub fn ground_metrics(
+    scenario: &ScenarioFile,
+    params: &Params,
+    trace: &Trace,
+) -> Option<GroundMetrics> {
+    let g = &scenario.ground;
+    if g.is_flat() {
+        return None;
+    }
+    const G: f64 = crate::model::params::GRAVITY_MPS2;
+    let m = params.total_kg;
+    let theta = (0.01 * g.grade_pct).atan();
+    let plane_cos =
+        1.0 / (1.0 + (0.01 * g.grade_pct).powi(2) + (0.01 * g.cross_slope_pct).powi(2)).sqrt();
+    let (sum_fx, _) = second_half(&trace.sum_fx_n);
+    let total_fz: Vec<f64> = (0..trace.t_s.len())
+        .map(|i| (0..WHEELS).map(|w| trace.fz_n[w][i]).sum())
+        .collect();
+    let (sum_fz, _) = second_half(&total_fz);
+    let side = |first: usize| -> f64 {
+        (first..WHEELS)
+            .step_by(2)
+            .map(|w| second_half(&trace.fz_n[w]).0)
+            .sum()
+    };
+    // The ground rises toward +y: the right wheels (odd) are downhill.
+    let (downhill, uphill) = if g.cross_slope_pct >= 0.0 {
+        (side(1), side(0))
+    } else {
+        (side(0), side(1))
+    };
+    let dlc = (0..WHEELS)
+        .map(|w| {
+            let (mean, sd) = second_half(&trace.fz_n[w]);
+            if mean > 0.0 { sd / mean } else { 0.0 }
+        })
+        .sum::<f64>()
+        / WHEELS as f64;
+    let (_, az_rms) = second_half(&trace.az_mps2);
+    let travel =
+        trace.x_m.last().copied().unwrap_or(0.0) - trace.x_m.first().copied().unwrap_or(0.0);
+    let wheel_torque =
+        params.motor_table.torque_nm(params.max_current_a(), 0.0) * params.gear_ratio;
+    let sin_limit = (WHEELS as f64 * wheel_torque / (m * G * params.tire_radius_m)).min(1.0);
+    let motor_limit = 100.0 * sin_limit.asin().tan();
+    let unsprung: f64 = params.unsprung_kg.iter().sum();
+    let h = (params.sprung_kg * params.cg_height_m + unsprung * params.tire_radius_m) / m;
+    let track = 2.0 * params.wheel_y_m[0].abs();
+    let course = match &scenario.maneuver {
+        Maneuver::Straight { length_m } => Some(*length_m),
+        _ => None,
+    };
+    let climbed = |s: &ScenarioFile| course.is_some_and(|len| travel_of(s, params) > len - 1.0);
+    let steepest = (g.grade_pct != 0.0 && course.is_some()).then(|| {
+        let mut best = 0.0;
+        for k in 1..=20 {
+            let mut s = scenario.clone();
+            s.ground.grade_pct = 5.0 * f64::from(k);
+            if !climbed(&s) {
+                break;
+            }
+            best = s.ground.grade_pct;
+        }
+        best
+    });
+    let step = g
+        .feature
+        .iter()
+        .position(|f| f.kind == secv_schemas::scenario::FeatureKind::Step && f.height_m > 0.0);
+    let highest = step.filter(|_| course.is_some()).map(|i| {
+        let mut best = 0.0;
+        for k in 1..=20 {
+            let mut s = scenario.clone();
+            s.ground.feature[i].height_m = 0.005 * f64::from(k);
+            if !climbed(&s) {
+                break;
+            }
+            best = s.ground.feature[i].height_m;
+        }
+        best
+    });
+    let yaw0 = trace.yaw_rad.first().copied().unwrap_or(0.0);
+    Some(GroundMetrics {
+        net_travel_m: travel,
+        sum_fx_n: sum_fx,
+        weight_along_grade_n: m * G * theta.sin(),
+        sum_fz_n: sum_fz,
+        weight_normal_n: m * G * plane_cos,
+        motor_limit_grade_pct: motor_limit,
+        friction_limit_grade_pct: 100.0 * scenario.road.mu,
+        steepest_climbed_grade_pct: steepest,
+        downhill_load_n: downhill,
+        uphill_load_n: uphill,
+        static_rollover_deg: (0.5 * track / h).atan().to_degrees(),
+        highest_step_climbed_m: highest,
+        body_vertical_accel_rms_mps2: az_rms,
+        dynamic_load_coefficient: dlc,
+        max_travel_m: trace.max_travel_m.iter().fold(0.0, |a, b| a.max(*b)),
+        bump_travel_m: params.bump_travel_m,
+        heading_change_deg: (trace.yaw_rad.last().copied().unwrap_or(0.0) - yaw0).to_degrees(),
+        peak_yaw_rate_deg_s: trace
+            .yaw_rate_radps
+            .iter()
+            .fold(0.0, |a: f64, b| a.max(b.abs()))
+            .to_degrees(),
+    })
+}
+
+/// The report's section on the ground.
+fn ground_section(r: &mut String, g: &GroundMetrics, scenario: &ScenarioFile) {
+    let s = &scenario.ground;
+    let _ = writeln!(
+        r,
+        "## The ground
+"
+    );
+    let _ = writeln!(
+        r,
+        "Grade {} %, cross slope {} %, {} feature(s), {} friction patch(es){}.\n",
+        s.grade_pct,
+        s.cross_slope_pct,
+        s.feature.len(),
+        s.patch.len(),
+        s.roughness.as_ref().map_or(String::new(), |r| format!(
+            ", an ISO 8608 class {} road (seed {}, 1:{})",
+            r.class, r.seed, r.scale
+        ))
+    );
+    let _ = writeln!(r, "| figure | value |\n| --- | --- |");
+    let rows: Vec<(String, String)> = vec![
+        ("travel along x".into(), format!("{:.3} m", g.net_travel_m)),
+        (
+            "tires' Σ Fx (second half) against m·g·sin θ".into(),
+            format!(
+                "{:.3} N against {:.3} N",
+                g.sum_fx_n, g.weight_along_grade_n
+            ),
+        ),
+        (
+            "tires' Σ Fz (second half) against the weight's normal part".into(),
+            format!("{:.3} N against {:.3} N", g.sum_fz_n, g.weight_normal_n),
+        ),
+        (
+            "steepest grade the motors hold (stall torque) / friction holds".into(),
+            format!(
+                "{:.0} % / {:.0} %",
+                g.motor_limit_grade_pct, g.friction_limit_grade_pct
+            ),
+        ),
+        (
+            "steepest grade climbed at this speed".into(),
+            g.steepest_climbed_grade_pct
+                .map_or("—".into(), |v| format!("{v:.0} %")),
+        ),
+        (
+            "downhill / uphill wheels' loads".into(),
+            format!("{:.2} / {:.2} N", g.downhill_load_n, g.uphill_load_n),
+        ),
+        (
+            "static rollover angle of the rigid vehicle, atan((t/2)/h)".into(),
+            format!("{:.1}°", g.static_rollover_deg),
+        ),
+        (
+            "highest step climbed at this speed".into(),
+            g.highest_step_climbed_m
+                .map_or("—".into(), |v| format!("{:.0} mm", v * 1e3)),
+        ),
+        (
+            "body vertical acceleration RMS".into(),
+            format!("{:.4} m/s²", g.body_vertical_accel_rms_mps2),
+        ),
+        (
+            "dynamic load coefficient".into(),
+            format!("{:.4}", g.dynamic_load_coefficient),
+        ),
+        (
+            "largest suspension travel / bump stop".into(),
+            format!(
+                "{:.1} / {:.1} mm",
+                g.max_travel_m * 1e3,
+                g.bump_travel_m * 1e3
+            ),
+        ),
+        (
+            "heading change / peak yaw rate".into(),
+            format!(
+                "{:.2}° / {:.2} deg/s",
+                g.heading_change_deg, g.peak_yaw_rate_deg_s
+            ),
+        ),
+    ];
+    for (k, v) in rows {
+        let _ = writeln!(r, "| {k} | {v} |");
+    }
+    let _ = writeln!(
+        r,
+        "\nThe limits of the contact: a wheel meets the ground at one point along the local normal, except at a step, whose profile is the circle a rigid wheel of the tire's radius rolls over the edge with (so a step is climbed by the angle at which the wheel meets the corner, acos(1 − h/r), not by its vertical face); a bump or a rough road shorter than the contact patch is not filtered by the patch's length. The plane's slope is exact (it tilts gravity); a feature's own slope tilts the tire's forces but not the body's load transfer.\n"
+    );
+}
+
 /// Runs the whole validation and writes the report into `out`; with `sensitivity`, the vehicle
 /// file the run's parameters came from, every figure's sensitivity too.
 pub fn validate(
@@ -1025,6 +1266,7 @@ pub fn validate(
         )?),
         None => None,
     };
+    let ground = ground_metrics(scenario, &params, &trace);
     let drive = if scenario.seed.is_some() {
         drive_limits(scenario, &params)
     } else {
@@ -1042,6 +1284,7 @@ pub fn validate(
         kinematic,
         sensitivity: sens,
         drive_limits: drive,
+        ground,
     };
     plots(
         out,
@@ -1378,6 +1621,9 @@ fn report(scenario: &ScenarioFile, m: &ValidationMetrics, sim: &Sim) -> String {
     }
     if let Some(s) = &m.sensitivity {
         sensitivity_section(&mut r, s);
+    }
+    if let Some(g) = &m.ground {
+        ground_section(&mut r, g, scenario);
     }
     if !m.drive_limits.is_empty() {
         drive_section(

@@ -61,16 +61,23 @@ pub enum Feature {
         span: Span,
     },
     /// A step of `height_m` (negative: down) at `x_m`, its edge rounded over `rounding_m`
-    /// (a half-cosine from `x_m − rounding_m/2` to `x_m + rounding_m/2`): a point contact
-    /// climbs a sharp edge only through the tire's deflection, so an edge is never sharper
-    /// than this.
+    /// (a half-cosine from `x_m − rounding_m/2` to `x_m + rounding_m/2`).
+    ///
+    /// With a `wheel_radius_m` above zero the step is the one a rigid wheel of that radius
+    /// meets: the path of its lowest point as it rolls over the edge, which is the circle
+    /// about the edge's corner (the enveloping profile of a rigid ring). A point contact would
+    /// meet the step's face itself and see a wall; the wheel meets the corner at the angle
+    /// `acos(1 − h/r)` (32° for a step of 15 % of the radius). The tire's own compliance is
+    /// then the point's, on that profile.
     Step {
         /// Where the edge is, m.
         x_m: f64,
         /// Rise (negative: drop), m.
         height_m: f64,
-        /// Length over which the edge is rounded, m.
+        /// Length over which the edge is rounded, m (without a wheel radius).
         rounding_m: f64,
+        /// The wheel's radius the profile envelops, m (0: the rounded step itself).
+        wheel_radius_m: f64,
         /// Where across.
         span: Span,
     },
@@ -109,10 +116,37 @@ impl Feature {
                 x_m,
                 height_m,
                 rounding_m,
+                wheel_radius_m: r,
                 span,
             } => {
                 if !span.holds(y) {
                     return (0.0, 0.0);
+                }
+                if r > 0.0 {
+                    // The lowest point of a wheel whose circle touches the corner: before an
+                    // edge up (u = x_m − x), after an edge down (u = x − x_m).
+                    let (u, up) = if height_m >= 0.0 {
+                        (x_m - x, true)
+                    } else {
+                        (x - x_m, false)
+                    };
+                    let top = if up { height_m } else { 0.0 };
+                    let bottom = if up { 0.0 } else { height_m };
+                    if u <= 0.0 {
+                        // On the upper level.
+                        return (top, 0.0);
+                    }
+                    if u >= r {
+                        return (bottom, 0.0);
+                    }
+                    let root = (r * r - u * u).sqrt();
+                    let h = top - (r - root);
+                    if h <= bottom {
+                        return (bottom, 0.0);
+                    }
+                    // dh/du = −u/root; du/dx = −1 up, +1 down.
+                    let slope = u / root;
+                    return (h, if up { slope } else { -slope });
                 }
                 let t = (x - (x_m - 0.5 * rounding_m)) / rounding_m;
                 if t <= 0.0 {
@@ -354,10 +388,25 @@ mod tests {
                     x_m: 3.0,
                     height_m: -0.05,
                     rounding_m: 0.02,
+                    wheel_radius_m: 0.0,
                     span: Span {
                         y_min_m: 0.0,
                         y_max_m: 1.0,
                     },
+                },
+                Feature::Step {
+                    x_m: 7.0,
+                    height_m: 0.03,
+                    rounding_m: 0.01,
+                    wheel_radius_m: 0.1,
+                    span: Span::ALL,
+                },
+                Feature::Step {
+                    x_m: 9.0,
+                    height_m: -0.03,
+                    rounding_m: 0.01,
+                    wheel_radius_m: 0.1,
+                    span: Span::ALL,
                 },
                 Feature::Ramp {
                     x_m: 5.0,
@@ -393,6 +442,8 @@ mod tests {
             (2.9953, 0.5),
             (5.5037, -0.05),
             (0.7737, 0.02),
+            (6.9537, -0.3),
+            (9.0437, -0.3),
         ] {
             let c = g.at(x, y, 0.8);
             let dx = (g.at(x + e, y, 0.8).height_m - g.at(x - e, y, 0.8).height_m) / (2.0 * e);

@@ -802,12 +802,12 @@ impl Vehicle {
         // springs and links.
         // Gravity: straight down the body's vertical on the flat plane; on a ground, tilted by
         // its plane's slope (in the heading frame).
-        let (gravity_b, _) = match ground {
-            None => (up * -g, ()),
+        let gravity_b = match ground {
+            None => up * -g,
             Some(gr) => {
                 let [ux, uy, uz] = gr.gravity_unit();
                 let (ghx, ghy) = (cy * ux + sy * uy, cy * uy - sy * ux);
-                ((hx * ghx + hy * ghy + up * uz) * g, ())
+                (hx * ghx + hy * ghy + up * uz) * g
             }
         };
         let xy = horizontal + up * support;

@@ -60,8 +60,6 @@ pub struct Powertrain {
     gains: SpeedGains,
     integral_m: f64,
     last_error_mps: Option<f64>,
-    /// The speed at the last call, m/s (a stop restarts the integral when it reaches rest).
-    last_speed_mps: f64,
     /// The per-wheel loops' state (`per-wheel-speed`).
     wheel_loops: [SpeedLoop; WHEELS],
     /// The steering geometry's last answer and what it was asked (the same question, bit for
@@ -73,7 +71,6 @@ pub struct Powertrain {
 #[derive(Debug, Clone, Copy, Default)]
 struct SpeedLoop {
     integral_m: f64,
-    last_speed_mps: f64,
 }
 
 impl SpeedLoop {
@@ -86,18 +83,14 @@ impl SpeedLoop {
             self.integral_m += e * dt_s;
         }
         let out = unclamped.clamp(-max_a, max_a);
-        let crossed = self.last_speed_mps > 0.0 && speed <= 0.0;
-        self.last_speed_mps = speed;
         if target != 0.0 {
-            return out;
-        }
-        if speed > 0.0 {
+            out
+        } else if speed > 0.0 {
             out.min(0.0)
+        } else if speed < 0.0 {
+            out.max(0.0)
         } else {
-            if crossed {
-                self.integral_m = 0.0;
-            }
-            if speed < 0.0 { out.max(0.0) } else { 0.0 }
+            0.0
         }
     }
 }
@@ -110,7 +103,6 @@ impl Powertrain {
             gains,
             integral_m: 0.0,
             last_error_mps: None,
-            last_speed_mps: 0.0,
             wheel_loops: [SpeedLoop::default(); WHEELS],
             last_steer: None,
         }
@@ -160,20 +152,18 @@ impl Powertrain {
                     self.integral_m += e * dt_s;
                 }
                 let out = unclamped.clamp(-max_a, max_a);
-                let crossed = self.last_speed_mps > 0.0 && speed_mps <= 0.0;
-                self.last_speed_mps = speed_mps;
                 if target == 0.0 {
                     // A stop: the loop brakes the motion there is and never drives the vehicle
-                    // past rest (what it braked with would otherwise carry it backward); its
-                    // integral starts again when the vehicle comes to rest, and from there
-                    // holds it (against a grade's pull too).
+                    // past rest: what it braked with would otherwise carry it backward. Its
+                    // integral is kept: on a grade it holds the current the climb needed, so
+                    // the vehicle stands where it stopped instead of rolling back until a new
+                    // integral (a position spring of ki A/m) has built up.
                     if speed_mps > 0.0 {
                         out.min(0.0)
+                    } else if speed_mps < 0.0 {
+                        out.max(0.0)
                     } else {
-                        if crossed {
-                            self.integral_m = 0.0;
-                        }
-                        if speed_mps < 0.0 { out.max(0.0) } else { 0.0 }
+                        0.0
                     }
                 } else {
                     out

@@ -94,8 +94,9 @@ pub fn road_profile(r: &RoughnessSection, track_m: f64) -> Tracks {
     }
 }
 
-/// The model's ground for a scenario's section, for a vehicle of track width `track_m`.
-pub fn ground_of(g: &GroundSection, track_m: f64) -> Ground {
+/// The model's ground for a scenario's section, for a vehicle of track width `track_m` whose
+/// wheels are `wheel_radius_m` (a step is the profile such a wheel's circle envelops).
+pub fn ground_of(g: &GroundSection, track_m: f64, wheel_radius_m: f64) -> Ground {
     let span = |side: Option<Side>, lo: Option<f64>, hi: Option<f64>| match side {
         Some(Side::Left) => Span {
             y_min_m: 0.0,
@@ -132,6 +133,7 @@ pub fn ground_of(g: &GroundSection, track_m: f64) -> Ground {
                     x_m: f.x_m,
                     height_m: f.height_m,
                     rounding_m: f.rounding_m,
+                    wheel_radius_m,
                     span,
                 },
                 FeatureKind::Ramp => Feature::Ramp {

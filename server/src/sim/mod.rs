@@ -115,7 +115,7 @@ impl Sim {
         );
         if !scenario.ground.is_flat() {
             let track_m = 2.0 * vehicle.params().wheel_y_m[0].abs();
-            let g = ground::ground_of(&scenario.ground, track_m);
+            let g = ground::ground_of(&scenario.ground, track_m, vehicle.params().tire_radius_m);
             vehicle.put_on_ground(std::sync::Arc::new(g), dt, config.settle_s);
         }
         let mode = scenario.steering.mode;

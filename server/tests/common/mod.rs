@@ -53,6 +53,10 @@ pub struct Sample {
     pub steer_rad: [f64; WHEELS],
     pub fz_n: [f64; WHEELS],
     pub steering_wheel_rad: f64,
+    /// Whether the driver had finished its course and was stopping.
+    pub stopping: bool,
+    /// The eight wheels' mean rolling speed, spin × unloaded radius, m/s.
+    pub wheel_speed_mps: f64,
 }
 
 /// Runs a scenario for its duration and samples every tick.
@@ -81,6 +85,9 @@ fn sample(sim: &Sim) -> Sample {
         steer_rad: st.steer_rad,
         fz_n: o.fz_n,
         steering_wheel_rad: sim.last_command().steering_wheel_rad,
+        stopping: sim.driver().finished(),
+        wheel_speed_mps: st.spin_radps.iter().sum::<f64>() / WHEELS as f64
+            * sim.vehicle().params().tire_radius_m,
     }
 }
 
