@@ -191,3 +191,46 @@ powertrain = "per-wheel-speed"
     );
     assert!(sim.vehicle().speed_mps() > 0.5, "the loops did not drive");
 }
+
+/// A tick on a ground (grade, bump, ISO 8608 road, friction patch) allocates nothing either:
+/// the ground is data the step reads.
+#[test]
+fn a_tick_on_a_ground_does_not_allocate() {
+    let s = common::scenario(
+        r#"
+vehicle = "vehicles/secv-corrected.toml"
+duration_s = 10.0
+[ground]
+grade_pct = 10.0
+[[ground.feature]]
+kind = "bump"
+x_m = 0.5
+length_m = 0.2
+height_m = 0.01
+[ground.roughness]
+class = "C"
+length_m = 20.0
+[[ground.patch]]
+mu = 0.4
+y_min_m = 0.0
+[maneuver]
+kind = "straight"
+length_m = 100.0
+[driver]
+speed_kmh = 2.0
+"#,
+    );
+    let p = secv_server::sim::params_of(&s.load_vehicle().unwrap()).unwrap();
+    let mut sim = Sim::new(&s, p, StepConfig::SECV_1KHZ);
+    sim.step();
+    let (_, n) = counted(|| {
+        for _ in 0..3000 {
+            sim.step();
+        }
+    });
+    assert_eq!(n, 0, "3000 ticks on a ground allocated or freed {n} times");
+    assert!(
+        sim.vehicle().state().position_m.x > 0.5,
+        "the vehicle did not cross the bump"
+    );
+}

@@ -14,6 +14,20 @@
 
 use crate::WHEELS;
 
+/// One value per wheel.
+type Lanes = [f64; WHEELS];
+
+/// The ground under eight points (see [`Ground::at_lanes`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct GroundLanes {
+    /// Heights above the plane, m.
+    pub height_m: Lanes,
+    /// dh/dx and dh/dy of the plane's frame.
+    pub gradient: [Lanes; 2],
+    /// Friction coefficients.
+    pub mu: Lanes,
+}
+
 /// What the ground is at one point.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Contact {
@@ -198,28 +212,38 @@ pub struct HeightMap {
 }
 
 impl HeightMap {
+    /// Height and gradient at (x, y). A map of fewer than 2 × 2 samples is level at its one
+    /// sample (or 0 with none).
+    #[inline]
     fn at(&self, x: f64, y: f64) -> (f64, [f64; 2]) {
-        let fx = ((x - self.origin_m[0]) / self.cell_m).clamp(0.0, (self.nx - 1) as f64);
-        let fy = ((y - self.origin_m[1]) / self.cell_m).clamp(0.0, (self.ny - 1) as f64);
-        let i = (fx.floor() as usize).min(self.nx.saturating_sub(2));
-        let j = (fy.floor() as usize).min(self.ny.saturating_sub(2));
-        let (tx, ty) = (fx - i as f64, fy - j as f64);
-        let at =
-            |i: usize, j: usize| self.heights_m[j.min(self.ny - 1) * self.nx + i.min(self.nx - 1)];
-        let (h00, h10, h01, h11) = (at(i, j), at(i + 1, j), at(i, j + 1), at(i + 1, j + 1));
+        let (nx, ny) = (self.nx, self.ny);
+        if nx < 2 || ny < 2 || self.heights_m.len() < nx * ny {
+            return (self.heights_m.first().copied().unwrap_or(0.0), [0.0, 0.0]);
+        }
+        let inv = 1.0 / self.cell_m;
+        let (max_x, max_y) = ((nx - 1) as f64, (ny - 1) as f64);
+        let fx = (x - self.origin_m[0]) * inv;
+        let fy = (y - self.origin_m[1]) * inv;
+        let (cx, cy) = (fx.clamp(0.0, max_x), fy.clamp(0.0, max_y));
+        // Truncation is the floor of a number at or above 0.
+        let i = (cx as usize).min(nx - 2);
+        let j = (cy as usize).min(ny - 2);
+        let (tx, ty) = (cx - i as f64, cy - j as f64);
+        let k = j * nx + i;
+        let row0 = &self.heights_m[k..k + 2];
+        let row1 = &self.heights_m[k + nx..k + nx + 2];
+        let (h00, h10, h01, h11) = (row0[0], row0[1], row1[0], row1[1]);
         let h0 = h00 + (h10 - h00) * tx;
         let h1 = h01 + (h11 - h01) * tx;
         let h = h0 + (h1 - h0) * ty;
         // Outside the grid the clamped height is level.
-        let inside_x = x > self.origin_m[0] && fx < (self.nx - 1) as f64;
-        let inside_y = y > self.origin_m[1] && fy < (self.ny - 1) as f64;
-        let dx = if inside_x {
-            ((h10 - h00) * (1.0 - ty) + (h11 - h01) * ty) / self.cell_m
+        let dx = if fx > 0.0 && fx < max_x {
+            ((h10 - h00) * (1.0 - ty) + (h11 - h01) * ty) * inv
         } else {
             0.0
         };
-        let dy = if inside_y {
-            (h1 - h0) / self.cell_m
+        let dy = if fy > 0.0 && fy < max_y {
+            (h1 - h0) * inv
         } else {
             0.0
         };
@@ -320,6 +344,12 @@ impl Ground {
             && self.patches.is_empty()
     }
 
+    /// Whether it has heights above its plane (features, a map or a road profile): without,
+    /// every wheel meets the plane itself and the step keeps its flat path for the contact.
+    pub fn has_heights(&self) -> bool {
+        !self.features.is_empty() || self.heightmap.is_some() || self.tracks.is_some()
+    }
+
     /// Gravity's direction in the plane's frame (x along the plane's grade, z its normal): a
     /// unit vector, (0, 0, −1) on a level plane.
     pub fn gravity_unit(&self) -> [f64; 3] {
@@ -332,39 +362,55 @@ impl Ground {
     /// The ground at (x, y) of the plane's frame, its height above the plane, with `mu` where
     /// no patch holds it.
     pub fn at(&self, x: f64, y: f64, mu: f64) -> Contact {
-        let mut h = 0.0;
-        let mut g = [0.0, 0.0];
-        for f in &self.features {
-            let (fh, fg) = f.at(x, y);
-            h += fh;
-            g[0] += fg;
-        }
-        if let Some(m) = &self.heightmap {
-            let (mh, mg) = m.at(x, y);
-            h += mh;
-            g = [g[0] + mg[0], g[1] + mg[1]];
-        }
-        if let Some(t) = &self.tracks {
-            let (th, tg) = t.at(x, y);
-            h += th;
-            g = [g[0] + tg[0], g[1] + tg[1]];
-        }
-        let mut m = mu;
-        for p in &self.patches {
-            if x >= p.x_min_m && x <= p.x_max_m && y >= p.y_min_m && y <= p.y_max_m {
-                m = p.mu;
-            }
-        }
+        let mut out = GroundLanes::default();
+        self.at_lanes(&[x; WHEELS], &[y; WHEELS], mu, &mut out);
         Contact {
-            height_m: h,
-            gradient: g,
-            mu: m,
+            height_m: out.height_m[0],
+            gradient: [out.gradient[0][0], out.gradient[1][0]],
+            mu: out.mu[0],
         }
     }
 
-    /// The ground under each of eight points.
-    pub fn at_lanes(&self, x: &[f64; WHEELS], y: &[f64; WHEELS], mu: f64) -> [Contact; WHEELS] {
-        std::array::from_fn(|w| self.at(x[w], y[w], mu))
+    /// The ground under eight points at once, as [`Ground::at`] gives it point by point (the
+    /// same arithmetic in the same order, so the same bits), laid out for the fast step: each
+    /// piece of the ground is one pass over the eight points, and the patches' tests are
+    /// selections rather than branches, which the compiler vectorises.
+    pub fn at_lanes(&self, x: &Lanes, y: &Lanes, mu: f64, out: &mut GroundLanes) {
+        out.height_m = [0.0; WHEELS];
+        out.gradient = [[0.0; WHEELS]; 2];
+        out.mu = [mu; WHEELS];
+        for f in &self.features {
+            for w in 0..WHEELS {
+                let (fh, fg) = f.at(x[w], y[w]);
+                out.height_m[w] += fh;
+                out.gradient[0][w] += fg;
+            }
+        }
+        if let Some(m) = &self.heightmap {
+            for w in 0..WHEELS {
+                let (mh, mg) = m.at(x[w], y[w]);
+                out.height_m[w] += mh;
+                out.gradient[0][w] += mg[0];
+                out.gradient[1][w] += mg[1];
+            }
+        }
+        if let Some(t) = &self.tracks {
+            for w in 0..WHEELS {
+                let (th, tg) = t.at(x[w], y[w]);
+                out.height_m[w] += th;
+                out.gradient[0][w] += tg[0];
+                out.gradient[1][w] += tg[1];
+            }
+        }
+        for p in &self.patches {
+            for w in 0..WHEELS {
+                let inside = (x[w] >= p.x_min_m)
+                    & (x[w] <= p.x_max_m)
+                    & (y[w] >= p.y_min_m)
+                    & (y[w] <= p.y_max_m);
+                out.mu[w] = if inside { p.mu } else { out.mu[w] };
+            }
+        }
     }
 }
 

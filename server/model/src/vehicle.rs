@@ -37,7 +37,7 @@ use nalgebra::Vector3;
 
 use std::sync::Arc;
 
-use super::ground::Ground;
+use super::ground::{Ground, GroundLanes};
 use super::lanes::{self, Lanes};
 use super::params::{GRAVITY_MPS2, Params};
 use super::step::{Commands, ROLLING_FADE_RADPS, STOP_STIFFNESS_RATIO, StepCache};
@@ -476,11 +476,16 @@ impl Vehicle {
     ) {
         let (h, act) = (step.h, &step.actuators);
         let g = GRAVITY_MPS2;
-        // Gravity's part along the plane's normal, which the wheels' vertical motion feels.
-        let g_normal = match ground {
+        // Gravity's direction in the plane's frame, and its part along the plane's normal, which
+        // the wheels' vertical motion feels.
+        let down = ground.map(Ground::gravity_unit);
+        let g_normal = match down {
             None => g,
-            Some(gr) => -gr.gravity_unit()[2] * g,
+            Some(d) => -d[2] * g,
         };
+        // A ground with heights above its plane takes the general contact; one without (a grade,
+        // a cross slope, friction patches) meets the plane, which is the frame: the flat path's.
+        let heights = ground.filter(|gr| gr.has_heights());
 
         // The body's attitude. Each wheel's velocities and forces are resolved in the heading
         // frame (world axes turned by the yaw), in which the wheel's own frame is turned by its
@@ -538,21 +543,40 @@ impl Vehicle {
         let mut normal: [Lanes; 3] = [[0.0; WHEELS], [0.0; WHEELS], [1.0; WHEELS]];
         let mut along: [Lanes; 3] = [[0.0; WHEELS]; 3];
         let mut across: [Lanes; 3] = [[0.0; WHEELS]; 3];
-        if let Some(ground) = ground {
-            // Pass 0: the ground under each contact patch (a query per wheel, not vectorised).
-            let mut height: Lanes = [0.0; WHEELS];
+        if let Some(ground) = ground.filter(|gr| !gr.has_heights() && !gr.patches.is_empty()) {
+            // The plane's friction patches alone: each wheel's friction where it stands.
+            let (mut wx, mut wy): (Lanes, Lanes) = ([0.0; WHEELS], [0.0; WHEELS]);
+            for w in 0..WHEELS {
+                let (xw, yw) = (p.wheel_x_m[w], p.wheel_y_m[w]);
+                let a = hx.x * xw + hx.y * yw - hx.z * pz;
+                let b = hy.x * xw + hy.y * yw - hy.z * pz;
+                wx[w] = s.position_m.x + cy * a - sy * b;
+                wy[w] = s.position_m.y + sy * a + cy * b;
+            }
+            let mut under = GroundLanes::default();
+            ground.at_lanes(&wx, &wy, mu, &mut under);
+            mu_w = under.mu;
+        }
+        if let Some(ground) = heights {
+            // Pass 0: the ground under each contact patch.
+            let (mut wx, mut wy): (Lanes, Lanes) = ([0.0; WHEELS], [0.0; WHEELS]);
+            for w in 0..WHEELS {
+                let (xw, yw) = (p.wheel_x_m[w], p.wheel_y_m[w]);
+                let a = hx.x * xw + hx.y * yw - hx.z * pz;
+                let b = hy.x * xw + hy.y * yw - hy.z * pz;
+                wx[w] = s.position_m.x + cy * a - sy * b;
+                wy[w] = s.position_m.y + sy * a + cy * b;
+            }
+            let mut under = GroundLanes::default();
+            ground.at_lanes(&wx, &wy, mu, &mut under);
+            let height = under.height_m;
+            mu_w = under.mu;
+            // The gradient in the heading frame.
             let mut grad: [Lanes; 2] = [[0.0; WHEELS]; 2];
             for w in 0..WHEELS {
-                let r = Vector3::new(p.wheel_x_m[w], p.wheel_y_m[w], -pz);
-                let (a, b) = (hx.dot(&r), hy.dot(&r));
-                let x = s.position_m.x + cy * a - sy * b;
-                let y = s.position_m.y + sy * a + cy * b;
-                let c = ground.at(x, y, mu);
-                height[w] = c.height_m;
-                mu_w[w] = c.mu;
-                // The gradient in the heading frame.
-                grad[0][w] = cy * c.gradient[0] + sy * c.gradient[1];
-                grad[1][w] = cy * c.gradient[1] - sy * c.gradient[0];
+                let (gx, gy) = (under.gradient[0][w], under.gradient[1][w]);
+                grad[0][w] = cy * gx + sy * gy;
+                grad[1][w] = cy * gy - sy * gx;
             }
             for w in 0..WHEELS {
                 let (sd, cd) = (sin_steer[w], cos_steer[w]);
@@ -729,7 +753,7 @@ impl Vehicle {
         // the flat plane; on a ground, the load along the normal and the tangential forces
         // along their tangents, and their horizontal parts in place of the flat plane's.
         let mut f_up: Lanes = fz;
-        if ground.is_some() {
+        if heights.is_some() {
             for w in 0..WHEELS {
                 let (l, a, b) = (fz[w], fx[w], fy[w]);
                 force_h[0][w] = l * normal[0][w] + a * along[0][w] + b * across[0][w];
@@ -802,10 +826,9 @@ impl Vehicle {
         // springs and links.
         // Gravity: straight down the body's vertical on the flat plane; on a ground, tilted by
         // its plane's slope (in the heading frame).
-        let gravity_b = match ground {
+        let gravity_b = match down {
             None => up * -g,
-            Some(gr) => {
-                let [ux, uy, uz] = gr.gravity_unit();
+            Some([ux, uy, uz]) => {
                 let (ghx, ghy) = (cy * ux + sy * uy, cy * uy - sy * ux);
                 (hx * ghx + hy * ghy + up * uz) * g
             }
