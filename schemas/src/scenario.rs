@@ -77,6 +77,160 @@ pub struct GroundSection {
     /// Friction patches; a later patch wins where two overlap.
     #[serde(default)]
     pub patch: Vec<PatchSection>,
+    /// A height field from a file.
+    pub heightmap: Option<HeightmapSection>,
+}
+
+/// `[ground.heightmap]`: heights sampled on a grid, from a CSV file (metres, one row of the grid
+/// per line, x along a row) or a 16-bit grayscale PNG (0 to 65535 over `height_scale_m`; the
+/// image's first row is the grid's first, y = origin). Bilinear between samples, level outside.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HeightmapSection {
+    /// The file, relative to the scenario's folder (`.csv` or `.png`).
+    pub file: PathBuf,
+    /// Distance between samples, m.
+    pub cell_m: f64,
+    /// Where the first sample lies, m (x, y).
+    #[serde(default)]
+    pub origin_m: [f64; 2],
+    /// The height of a PNG's 65535, m (a CSV's values are metres).
+    #[serde(default = "default_height_scale")]
+    pub height_scale_m: f64,
+    /// The decoded grid (filled when the scenario is loaded; not a key).
+    #[serde(skip)]
+    pub grid: Option<std::sync::Arc<HeightGrid>>,
+}
+
+fn default_height_scale() -> f64 {
+    1.0
+}
+
+/// Most samples a height map may have (2048 × 2048, 32 MiB of heights), refused before the
+/// grid is allocated.
+pub const MAX_HEIGHTMAP_SAMPLES: usize = 2048 * 2048;
+/// Most bytes a height-map file may have.
+pub const MAX_HEIGHTMAP_BYTES: u64 = 64 << 20;
+
+/// A decoded height map.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HeightGrid {
+    /// Samples along x.
+    pub nx: usize,
+    /// Samples along y.
+    pub ny: usize,
+    /// Heights, m, row by row (`heights_m[j * nx + i]`).
+    pub heights_m: Vec<f64>,
+}
+
+impl HeightmapSection {
+    /// Decodes a height-map file's bytes (`file` says CSV or PNG); errors name `path` and the key.
+    pub fn decode(&self, path: &Path, bytes: &[u8]) -> Result<HeightGrid, LoadError> {
+        let bad = |reason: String| LoadError::invalid(path, "ground.heightmap.file", reason);
+        if bytes.len() as u64 > MAX_HEIGHTMAP_BYTES {
+            return Err(bad(format!(
+                "{} bytes: at most {MAX_HEIGHTMAP_BYTES}",
+                bytes.len()
+            )));
+        }
+        let ext = self
+            .file
+            .extension()
+            .map(|e| e.to_string_lossy().to_ascii_lowercase());
+        let grid = match ext.as_deref() {
+            Some("csv") => {
+                let text =
+                    std::str::from_utf8(bytes).map_err(|e| bad(format!("not UTF-8: {e}")))?;
+                let mut heights = Vec::new();
+                let (mut nx, mut ny) = (0usize, 0usize);
+                for (line_no, line) in text.lines().enumerate() {
+                    let line = line.trim();
+                    if line.is_empty() || line.starts_with('#') {
+                        continue;
+                    }
+                    let before = heights.len();
+                    for cell in line.split(',') {
+                        let v: f64 = cell.trim().parse().map_err(|_| {
+                            bad(format!(
+                                "line {}: {:?} is not a number",
+                                line_no + 1,
+                                cell.trim()
+                            ))
+                        })?;
+                        if !v.is_finite() {
+                            return Err(bad(format!("line {}: {v} is not finite", line_no + 1)));
+                        }
+                        heights.push(v);
+                        if heights.len() > MAX_HEIGHTMAP_SAMPLES {
+                            return Err(bad(format!("more than {MAX_HEIGHTMAP_SAMPLES} samples")));
+                        }
+                    }
+                    let row = heights.len() - before;
+                    if ny == 0 {
+                        nx = row;
+                    } else if row != nx {
+                        return Err(bad(format!(
+                            "line {}: {row} values, the first row had {nx}",
+                            line_no + 1
+                        )));
+                    }
+                    ny += 1;
+                }
+                HeightGrid {
+                    nx,
+                    ny,
+                    heights_m: heights,
+                }
+            }
+            Some("png") => {
+                let decoder = png::Decoder::new_with_limits(
+                    std::io::Cursor::new(bytes),
+                    png::Limits {
+                        bytes: 4 * MAX_HEIGHTMAP_SAMPLES,
+                    },
+                );
+                let mut reader = decoder
+                    .read_info()
+                    .map_err(|e| bad(format!("not a PNG it can read: {e}")))?;
+                let info = reader.info();
+                let (w, h) = (info.width as usize, info.height as usize);
+                if info.color_type != png::ColorType::Grayscale
+                    || info.bit_depth != png::BitDepth::Sixteen
+                {
+                    return Err(bad(format!(
+                        "a {:?} PNG of {:?} bits: a height map is 16-bit grayscale",
+                        info.color_type, info.bit_depth
+                    )));
+                }
+                if w.saturating_mul(h) > MAX_HEIGHTMAP_SAMPLES {
+                    return Err(bad(format!(
+                        "{w} × {h} samples: at most {MAX_HEIGHTMAP_SAMPLES}"
+                    )));
+                }
+                let mut buf = vec![0u8; 2 * w * h];
+                reader
+                    .next_frame(&mut buf)
+                    .map_err(|e| bad(format!("cannot decode: {e}")))?;
+                let scale = self.height_scale_m / 65535.0;
+                HeightGrid {
+                    nx: w,
+                    ny: h,
+                    heights_m: buf
+                        .chunks_exact(2)
+                        .map(|b| f64::from(u16::from_be_bytes([b[0], b[1]])) * scale)
+                        .collect(),
+                }
+            }
+            _ => return Err(bad("the file must end in .csv or .png".into())),
+        };
+        if grid.nx < 2 || grid.ny < 2 {
+            return Err(bad(format!(
+                "{} × {} samples: at least 2 × 2",
+                grid.nx, grid.ny
+            )));
+        }
+        Ok(grid)
+    }
 }
 
 /// Most features and patches a ground may have (a scenario file is small; this keeps a broken
@@ -194,6 +348,7 @@ impl GroundSection {
             && self.feature.is_empty()
             && self.roughness.is_none()
             && self.patch.is_empty()
+            && self.heightmap.is_none()
     }
 
     fn check(&self, c: &mut Checker) {
@@ -275,6 +430,27 @@ impl GroundSection {
                     format!("[{lo}, {hi}]: the first must be below the second"),
                 );
             }
+        }
+        if let Some(h) = &self.heightmap {
+            let ext = h
+                .file
+                .extension()
+                .map(|e| e.to_string_lossy().to_ascii_lowercase());
+            if !matches!(ext.as_deref(), Some("csv" | "png")) {
+                c.fail(
+                    "ground.heightmap.file",
+                    format!("{}: the file must end in .csv or .png", h.file.display()),
+                );
+            }
+            c.within("ground.heightmap.cell_m", h.cell_m, 1e-4, 1e3);
+            c.within("ground.heightmap.origin_m", h.origin_m[0], -1e6, 1e6);
+            c.within("ground.heightmap.origin_m", h.origin_m[1], -1e6, 1e6);
+            c.within(
+                "ground.heightmap.height_scale_m",
+                h.height_scale_m,
+                1e-6,
+                1e3,
+            );
         }
         for (i, p) in self.patch.iter().enumerate() {
             let key = |k: &str| format!("ground.patch[{i}].{k}");
@@ -588,7 +764,48 @@ impl ScenarioFile {
         let mut s: ScenarioFile = read_toml(path)?;
         s.path = path.to_path_buf();
         s.check()?;
+        if let Some(file) = s.heightmap_path() {
+            let too_big = |n: u64| {
+                LoadError::invalid(
+                    &file,
+                    "ground.heightmap.file",
+                    format!("{n} bytes: at most {MAX_HEIGHTMAP_BYTES}"),
+                )
+            };
+            let len = std::fs::metadata(&file)
+                .map_err(|e| {
+                    LoadError::invalid(&file, "ground.heightmap.file", format!("cannot read: {e}"))
+                })?
+                .len();
+            if len > MAX_HEIGHTMAP_BYTES {
+                return Err(too_big(len));
+            }
+            let bytes = std::fs::read(&file).map_err(|e| {
+                LoadError::invalid(&file, "ground.heightmap.file", format!("cannot read: {e}"))
+            })?;
+            s.attach_heightmap(&bytes)?;
+        }
         Ok(s)
+    }
+
+    /// The height-map file the ground names, resolved against the scenario's folder.
+    pub fn heightmap_path(&self) -> Option<PathBuf> {
+        let h = self.ground.heightmap.as_ref()?;
+        Some(
+            self.path
+                .parent()
+                .map_or_else(|| h.file.clone(), |d| d.join(&h.file)),
+        )
+    }
+
+    /// Decodes the named height map from its file's bytes (read by whoever read the scenario:
+    /// [`ScenarioFile::load`] from disk, a tape's world from the tape).
+    pub fn attach_heightmap(&mut self, bytes: &[u8]) -> Result<(), LoadError> {
+        let path = self.heightmap_path().unwrap_or_else(|| self.path.clone());
+        if let Some(h) = self.ground.heightmap.as_mut() {
+            h.grid = Some(std::sync::Arc::new(h.decode(&path, bytes)?));
+        }
+        Ok(())
     }
 
     /// Parses and checks scenario text as if it had been read from `path` (relative vehicle

@@ -44,6 +44,9 @@ pub struct TapeWorld {
     pub vehicle_toml: String,
     /// Tire tables the vehicle names, as (the vehicle's relative path, contents).
     pub tables: Vec<(String, String)>,
+    /// The bytes of the height map the scenario's ground names, if it names one.
+    #[serde(default)]
+    pub heightmap: Option<Vec<u8>>,
 }
 
 /// The tape's header.
@@ -284,6 +287,7 @@ impl<R: Read> TapeReader<R> {
                     scenario_toml: String::new(),
                     vehicle_toml: String::new(),
                     tables: Vec::new(),
+                    heightmap: None,
                 },
             },
             end: None,
@@ -381,6 +385,7 @@ mod tests {
                 scenario_toml: "duration_s = 1.0\n".into(),
                 vehicle_toml: "name = \"v\"\n".into(),
                 tables: vec![],
+                heightmap: None,
             },
         }
     }

@@ -32,6 +32,22 @@ pub fn world_of(scenario: &Path) -> anyhow::Result<TapeWorld> {
 pub fn world_of_text(scenario: &Path, scenario_toml: String) -> anyhow::Result<TapeWorld> {
     let parsed = ScenarioFile::parse(scenario, &scenario_toml)?;
     let (vehicle_toml, tables) = vehicle_files(&parsed.vehicle_path())?;
+    let heightmap = match parsed.heightmap_path() {
+        Some(file) => {
+            let len = std::fs::metadata(&file)
+                .with_context(|| format!("{}: cannot read", file.display()))?
+                .len();
+            if len > secv_schemas::scenario::MAX_HEIGHTMAP_BYTES {
+                anyhow::bail!(
+                    "{}: {len} bytes, a height map has at most {}",
+                    file.display(),
+                    secv_schemas::scenario::MAX_HEIGHTMAP_BYTES
+                );
+            }
+            Some(std::fs::read(&file).with_context(|| format!("{}: cannot read", file.display()))?)
+        }
+        None => None,
+    };
     Ok(TapeWorld {
         scenario_name: scenario
             .file_name()
@@ -40,6 +56,7 @@ pub fn world_of_text(scenario: &Path, scenario_toml: String) -> anyhow::Result<T
         scenario_toml,
         vehicle_toml,
         tables,
+        heightmap,
     })
 }
 
@@ -55,6 +72,7 @@ pub fn default_world() -> TapeWorld {
         scenario_toml: include_str!("../../../scenarios/dlc-1kmh.toml").to_string(),
         vehicle_toml: include_str!("../../../scenarios/vehicles/secv-corrected.toml").to_string(),
         tables: Vec::new(),
+        heightmap: None,
     }
 }
 
@@ -95,7 +113,15 @@ fn table_paths(v: &VehicleFile) -> Vec<PathBuf> {
 pub fn parse_world(
     world: &TapeWorld,
 ) -> anyhow::Result<(ScenarioFile, VehicleFile, Option<TireTables>)> {
-    let scenario = ScenarioFile::parse(Path::new(&world.scenario_name), &world.scenario_toml)?;
+    let mut scenario = ScenarioFile::parse(Path::new(&world.scenario_name), &world.scenario_toml)?;
+    match (&scenario.ground.heightmap, &world.heightmap) {
+        (Some(_), Some(bytes)) => scenario.attach_heightmap(bytes)?,
+        (Some(h), None) => anyhow::bail!(
+            "the world has no height map {} for its ground",
+            h.file.display()
+        ),
+        _ => {}
+    }
     let vpath = scenario.vehicle_path();
     let vehicle = VehicleFile::parse(&vpath, &world.vehicle_toml)?;
     let table = |rel: &Path, slip: &str| -> anyhow::Result<TireTable> {

@@ -87,6 +87,16 @@ fn open_at(dir: &OwnedFd, name: &std::ffi::OsStr, flags: libc::c_int) -> std::io
 /// An absolute path, a `..`, a link on the way, a file that is not regular, too long or not
 /// UTF-8.
 pub fn read_under(root: &Path, rel: &Path) -> Result<String, Refusal> {
+    let bytes = read_bytes_under(root, rel, MAX_FILE_BYTES)?;
+    String::from_utf8(bytes).map_err(|e| Refusal(format!("{}: {e}", rel.display())))
+}
+
+/// The bytes of `rel` under `root`, at most `limit` of them, opened as [`read_under`] opens a
+/// file (no absolute path, no `..`, no link on the way, a regular file).
+///
+/// # Errors
+/// As [`read_under`], and a file longer than `limit`.
+pub fn read_bytes_under(root: &Path, rel: &Path, limit: u64) -> Result<Vec<u8>, Refusal> {
     let why = |e: &dyn std::fmt::Display| Refusal(format!("{}: {e}", rel.display()));
     let parts: Vec<&std::ffi::OsStr> = rel
         .components()
@@ -129,20 +139,20 @@ pub fn read_under(root: &Path, rel: &Path) -> Result<String, Refusal> {
     if !meta.is_file() {
         return Err(why(&"not a regular file"));
     }
-    if meta.len() > MAX_FILE_BYTES {
+    if meta.len() > limit {
         return Err(why(&format_args!(
-            "{} bytes, more than {MAX_FILE_BYTES}",
+            "{} bytes, more than {limit}",
             meta.len()
         )));
     }
-    let mut text = String::new();
-    f.take(MAX_FILE_BYTES + 1)
-        .read_to_string(&mut text)
+    let mut bytes = Vec::new();
+    f.take(limit + 1)
+        .read_to_end(&mut bytes)
         .map_err(|e| why(&e))?;
-    if text.len() as u64 > MAX_FILE_BYTES {
-        return Err(why(&format_args!("grew past {MAX_FILE_BYTES} bytes")));
+    if bytes.len() as u64 > limit {
+        return Err(why(&format_args!("grew past {limit} bytes")));
     }
-    Ok(text)
+    Ok(bytes)
 }
 
 /// The world of the scenario a peer names: the scenario, its vehicle and the vehicle's tire
@@ -179,11 +189,27 @@ pub fn world_under(root: &Path, name: &str) -> Result<TapeWorld, Refusal> {
             tables.push((csv.display().to_string(), text));
         }
     }
+    // A height map is read like the rest, under the root, by bytes, within its limit.
+    let heightmap = match &scenario.ground.heightmap {
+        Some(h) => {
+            let rel = Path::new(&file)
+                .parent()
+                .map_or_else(|| h.file.clone(), |d| d.join(&h.file));
+            let bytes = read_bytes_under(root, &rel, secv_schemas::scenario::MAX_HEIGHTMAP_BYTES)?;
+            let mut check = scenario.clone();
+            check
+                .attach_heightmap(&bytes)
+                .map_err(|e| Refusal(format!("{e}")))?;
+            Some(bytes)
+        }
+        None => None,
+    };
     Ok(TapeWorld {
         scenario_name: file,
         scenario_toml,
         vehicle_toml,
         tables,
+        heightmap,
     })
 }
 
@@ -222,6 +248,40 @@ mod tests {
         let by_path = crate::record::tape::world_of(&shipped().join("dlc-1kmh.toml")).unwrap();
         assert_eq!(by_name, by_path);
         assert_eq!(world_under(&shipped(), "dlc-1kmh.toml").unwrap(), by_path);
+    }
+
+    /// A scenario's height map is read under the root too: the same bytes as `world_of` reads by
+    /// path; a map that is a link, or whose path leaves the root, is refused.
+    #[test]
+    fn a_height_map_is_read_under_the_root_or_refused() {
+        let dir = std::env::temp_dir().join(format!("secv-confine-map-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(dir.join("vehicles")).unwrap();
+        std::fs::create_dir_all(dir.join("maps")).unwrap();
+        std::fs::copy(
+            shipped().join("vehicles/secv-corrected.toml"),
+            dir.join("vehicles/secv-corrected.toml"),
+        )
+        .unwrap();
+        std::fs::write(dir.join("maps/m.csv"), "0,0.01\n0.02,0\n").unwrap();
+        std::os::unix::fs::symlink(dir.join("maps/m.csv"), dir.join("maps/link.csv")).unwrap();
+        let text = |map: &str| {
+            format!(
+                "vehicle = \"vehicles/secv-corrected.toml\"\nduration_s = 1.0\n[ground.heightmap]\nfile = \"{map}\"\ncell_m = 0.5\n[maneuver]\nkind = \"straight\"\nlength_m = 1.0\n[driver]\nspeed_kmh = 1.0\n"
+            )
+        };
+        std::fs::write(dir.join("good.toml"), text("maps/m.csv")).unwrap();
+        std::fs::write(dir.join("linked.toml"), text("maps/link.csv")).unwrap();
+        std::fs::write(dir.join("outside.toml"), text("../m.csv")).unwrap();
+        let world = world_under(&dir, "good").unwrap();
+        assert_eq!(world.heightmap.as_deref(), Some(&b"0,0.01\n0.02,0\n"[..]));
+        assert_eq!(
+            world,
+            crate::record::tape::world_of(&dir.join("good.toml")).unwrap()
+        );
+        assert!(world_under(&dir, "linked").is_err());
+        assert!(world_under(&dir, "outside").is_err());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     /// Paths that leave the root, or pass a link, are refused before anything is read.

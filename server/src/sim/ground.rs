@@ -20,7 +20,7 @@
 
 use std::f64::consts::PI;
 
-use secv_model::ground::{Feature, Ground, Patch, Span, Tracks};
+use secv_model::ground::{Feature, Ground, HeightMap, Patch, Span, Tracks};
 use secv_schemas::scenario::{FeatureKind, GroundSection, RoughnessSection, Side};
 
 /// Cosines summed for a road profile.
@@ -156,10 +156,19 @@ pub fn ground_of(g: &GroundSection, track_m: f64, wheel_radius_m: f64) -> Ground
             mu: p.mu,
         })
         .collect();
+    let heightmap = g.heightmap.as_ref().and_then(|h| {
+        h.grid.as_ref().map(|grid| HeightMap {
+            origin_m: h.origin_m,
+            cell_m: h.cell_m,
+            nx: grid.nx,
+            ny: grid.ny,
+            heights_m: grid.heights_m.clone(),
+        })
+    });
     Ground {
         slope: [0.01 * g.grade_pct, 0.01 * g.cross_slope_pct],
         features,
-        heightmap: None,
+        heightmap,
         tracks: g.roughness.as_ref().map(|r| road_profile(r, track_m)),
         patches,
     }
