@@ -357,3 +357,53 @@ fn unreachable_viewer_and_bad_address_are_clear_errors() {
         );
     }
 }
+
+/// A run on a ground draws it: `world/ground`, a mesh over the course, beside the road's
+/// outline; a flat run has none. Rerun's own verifier reads the file.
+#[test]
+fn a_ground_is_drawn_as_a_mesh() {
+    let dir = out_dir("ground");
+    let scenario = dir.join("bump.toml");
+    std::fs::create_dir_all(dir.join("vehicles")).unwrap();
+    std::fs::copy(
+        common::scenarios_dir().join("vehicles/secv-corrected.toml"),
+        dir.join("vehicles/secv-corrected.toml"),
+    )
+    .unwrap();
+    std::fs::write(
+        &scenario,
+        "vehicle = \"vehicles/secv-corrected.toml\"\nduration_s = 1.0\n[[ground.feature]]\nkind = \"bump\"\nx_m = 1.0\nlength_m = 0.3\nheight_m = 0.01\n[[ground.patch]]\nmu = 0.3\ny_min_m = 0.0\n[maneuver]\nkind = \"straight\"\nlength_m = 3.0\n[driver]\nspeed_kmh = 1.0\n",
+    )
+    .unwrap();
+    let rrd = dir.join("ground.rrd");
+    let out = bin()
+        .arg("run")
+        .arg(&scenario)
+        .arg("--record")
+        .arg(&rrd)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let ents = read_rrd(&rrd).unwrap();
+    assert!(
+        ents.contains_key("world/ground"),
+        "{:?}",
+        ents.keys().collect::<Vec<_>>()
+    );
+    assert!(ents.contains_key("world/road"));
+    rerun_verify(&rrd, true);
+    let flat = dir.join("flat.rrd");
+    let out = bin()
+        .arg("run")
+        .arg(short_dlc(&dir, 1.0))
+        .arg("--record")
+        .arg(&flat)
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    assert!(!read_rrd(&flat).unwrap().contains_key("world/ground"));
+}

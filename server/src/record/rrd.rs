@@ -5,7 +5,7 @@
 //! | entity | what | rate |
 //! | --- | --- | --- |
 //! | `world` | view coordinates (right-handed, z up) | static |
-//! | `world/road`, `world/course/cones`, `world/course/lanes`, `world/course/reference_path` | the road, the manoeuvre's cones, the lane edges and the path the driver follows | at the start, and again when a scenario is loaded |
+//! | `world/road`, `world/ground`, `world/course/cones`, `world/course/lanes`, `world/course/reference_path` | the road (its outline on a ground), the ground as a mesh coloured by friction, the manoeuvre's cones, the lane edges and the path the driver follows | at the start, and again when a scenario is loaded |
 //! | `world/vehicle` | the body's pose (position, roll-pitch-yaw as a quaternion) | 100 Hz |
 //! | `world/vehicle/body` | a box of the vehicle's length, width and height | with the world |
 //! | `world/vehicle/wheel_<w>` | each wheel's pose on the body: travel, steer and spin | 100 Hz |
@@ -113,6 +113,82 @@ pub struct World {
     pub tire_radius_m: f64,
     /// See `tire_radius_m`.
     pub tire_width_m: f64,
+    /// The ground as a mesh over the course, when it is not the flat plane.
+    pub ground: Option<GroundMesh>,
+}
+
+/// The ground sampled on a grid over the course: heights above its plane, and each vertex's
+/// friction as its colour (the road's grey at mu 0.8 and above, bluer as it falls).
+#[derive(Debug, Clone, PartialEq)]
+pub struct GroundMesh {
+    /// Vertices, m.
+    pub positions: Vec<[f32; 3]>,
+    /// Triangles, two per cell.
+    pub triangles: Vec<[u32; 3]>,
+    /// Colours, one per vertex.
+    pub colors: Vec<[u8; 3]>,
+}
+
+/// Most cells of the ground's mesh along each axis (its spacing grows on a long course).
+const GROUND_CELLS: usize = 240;
+
+impl GroundMesh {
+    /// The mesh of `ground` over x in `lo[0]..hi[0]` and y in `lo[1]..hi[1]`.
+    fn of(ground: &crate::model::Ground, mu: f64, lo: [f64; 2], hi: [f64; 2]) -> Self {
+        let span = [hi[0] - lo[0], hi[1] - lo[1]];
+        // 2 cm cells where the course is short enough, fewer over a long one.
+        let step = (span[0].max(span[1]) / GROUND_CELLS as f64).max(0.02);
+        let n = [
+            ((span[0] / step).ceil() as usize).clamp(1, GROUND_CELLS),
+            ((span[1] / step).ceil() as usize).clamp(1, GROUND_CELLS),
+        ];
+        let mut positions = Vec::with_capacity((n[0] + 1) * (n[1] + 1));
+        let mut colors = Vec::with_capacity(positions.capacity());
+        for j in 0..=n[1] {
+            for i in 0..=n[0] {
+                let x = lo[0] + span[0] * i as f64 / n[0] as f64;
+                let y = lo[1] + span[1] * j as f64 / n[1] as f64;
+                let c = ground.at(x, y, mu);
+                positions.push([x as f32, y as f32, c.height_m as f32 - 0.002]);
+                let k = (c.mu / 0.8).clamp(0.0, 1.0);
+                colors.push([
+                    (40.0 + 30.0 * k) as u8,
+                    (70.0 + 0.0 * k) as u8,
+                    (150.0 - 74.0 * k) as u8,
+                ]);
+            }
+        }
+        let row = n[0] as u32 + 1;
+        let mut triangles = Vec::with_capacity(2 * n[0] * n[1]);
+        for j in 0..n[1] as u32 {
+            for i in 0..n[0] as u32 {
+                let a = j * row + i;
+                triangles.push([a, a + 1, a + row]);
+                triangles.push([a + 1, a + row + 1, a + row]);
+            }
+        }
+        GroundMesh {
+            positions,
+            triangles,
+            colors,
+        }
+    }
+}
+
+/// The course's extent with a margin, m.
+fn extent(path: &[[f64; 2]], cones: &[[f64; 2]]) -> ([f64; 2], [f64; 2]) {
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for p in path.iter().chain(cones) {
+        for i in 0..2 {
+            lo[i] = lo[i].min(p[i]);
+            hi[i] = hi[i].max(p[i]);
+        }
+    }
+    if !lo[0].is_finite() {
+        (lo, hi) = ([-5.0, -5.0], [5.0, 5.0]);
+    }
+    let m = 1.0;
+    ([lo[0] - m, lo[1] - m], [hi[0] + m, hi[1] + m])
 }
 
 impl World {
@@ -136,9 +212,14 @@ impl World {
             .iter()
             .copied()
             .fold(f64::INFINITY, f64::min);
+        let ground = sim.vehicle().ground().map(|g| {
+            let (lo, hi) = extent(&path, &cones);
+            GroundMesh::of(g, sim.vehicle().mu(), lo, hi)
+        });
         World {
             scenario: scenario.to_string(),
             dt_s: sim.config().dt_s(),
+            ground,
             cones,
             lanes,
             path,
@@ -348,30 +429,29 @@ impl RrdLog {
         self.set_time(tick);
         let r = &self.rec;
         let w = &self.world;
-        // The road: the course's extent with a margin.
-        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
-        for p in w.path.iter().chain(&w.cones) {
-            for i in 0..2 {
-                lo[i] = lo[i].min(p[i]);
-                hi[i] = hi[i].max(p[i]);
-            }
+        // The road: the course's extent with a margin; on a ground, its mesh.
+        let (lo, hi) = extent(&w.path, &w.cones);
+        if let Some(g) = &w.ground {
+            r.log(
+                "world/ground",
+                &rerun::Mesh3D::new(g.positions.iter().copied())
+                    .with_triangle_indices(g.triangles.iter().copied())
+                    .with_vertex_colors(g.colors.iter().map(|c| Color::from_rgb(c[0], c[1], c[2]))),
+            )
+            .map_err(rerr)?;
         }
-        if !lo[0].is_finite() {
-            (lo, hi) = ([-5.0, -5.0], [5.0, 5.0]);
-        }
-        let m = 1.0;
         r.log(
             "world/road",
             &Boxes3D::from_mins_and_sizes(
-                [[(lo[0] - m) as f32, (lo[1] - m) as f32, -0.002]],
-                [[
-                    (hi[0] - lo[0] + 2.0 * m) as f32,
-                    (hi[1] - lo[1] + 2.0 * m) as f32,
-                    0.001,
-                ]],
+                [[lo[0] as f32, lo[1] as f32, -0.002]],
+                [[(hi[0] - lo[0]) as f32, (hi[1] - lo[1]) as f32, 0.001]],
             )
             .with_colors([Color::from_rgb(70, 70, 76)])
-            .with_fill_mode(FillMode::Solid),
+            .with_fill_mode(if w.ground.is_some() {
+                FillMode::MajorWireframe
+            } else {
+                FillMode::Solid
+            }),
         )
         .map_err(rerr)?;
         r.log(
