@@ -67,6 +67,10 @@ pub struct GroundMetrics {
     pub static_rollover_deg: f64,
     /// The highest step climbed at the scenario's speed, m, in steps of 5 mm (a step scenario).
     pub highest_step_climbed_m: Option<f64>,
+    /// The widest trench crossed at the scenario's speed, m, in steps of 25 mm (a trench
+    /// scenario, at its depth).
+    #[serde(default)]
+    pub widest_trench_crossed_m: Option<f64>,
     /// Body vertical acceleration RMS over the run's second half, m/s².
     pub body_vertical_accel_rms_mps2: f64,
     /// Dynamic load coefficient: the wheels' mean of σ(Fz)/mean(Fz) over the second half.

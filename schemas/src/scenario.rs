@@ -241,7 +241,7 @@ pub const MAX_GROUND_ITEMS: usize = 256;
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FeatureSection {
-    /// `bump`, `pothole`, `step` or `ramp`.
+    /// `bump`, `pothole`, `step`, `ramp` or `trench`.
     pub kind: FeatureKind,
     /// Where it starts (a step: where its edge is), m along x.
     pub x_m: f64,
@@ -281,6 +281,8 @@ pub enum FeatureKind {
     Step,
     /// A straight ramp, level at its top.
     Ramp,
+    /// A trench: `length_m` wide, `depth_m` deep, bridged by the wheel where it is narrow.
+    Trench,
 }
 
 /// A side of the course.
@@ -382,7 +384,7 @@ impl GroundSection {
                     c.within(&key("length_m"), f.length_m, 1e-3, 1e4);
                     c.within(&key("height_m"), f.height_m, -10.0, 10.0);
                 }
-                FeatureKind::Pothole => {
+                FeatureKind::Pothole | FeatureKind::Trench => {
                     c.within(&key("length_m"), f.length_m, 1e-3, 1e4);
                     c.within(&key("depth_m"), f.depth_m, 0.0, 10.0);
                 }

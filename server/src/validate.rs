@@ -1107,8 +1107,25 @@ pub fn ground_metrics(
         }
         best
     });
+    let trench = g
+        .feature
+        .iter()
+        .position(|f| f.kind == secv_schemas::scenario::FeatureKind::Trench);
+    let widest = trench.filter(|_| course.is_some()).map(|i| {
+        let mut best = 0.0;
+        for k in 1..=40 {
+            let mut s = scenario.clone();
+            s.ground.feature[i].length_m = 0.025 * f64::from(k);
+            if !climbed(&s) {
+                break;
+            }
+            best = 0.025 * f64::from(k);
+        }
+        best
+    });
     let yaw0 = trace.yaw_rad.first().copied().unwrap_or(0.0);
     Some(GroundMetrics {
+        widest_trench_crossed_m: widest,
         net_travel_m: travel,
         sum_fx_n: sum_fx,
         weight_along_grade_n: m * G * theta.sin(),
@@ -1191,6 +1208,11 @@ fn ground_section(r: &mut String, g: &GroundMetrics, scenario: &ScenarioFile) {
         (
             "highest step climbed at this speed".into(),
             g.highest_step_climbed_m
+                .map_or("—".into(), |v| format!("{:.0} mm", v * 1e3)),
+        ),
+        (
+            "widest trench crossed at this speed".into(),
+            g.widest_trench_crossed_m
                 .map_or("—".into(), |v| format!("{:.0} mm", v * 1e3)),
         ),
         (

@@ -187,6 +187,57 @@ speed_kmh = 2.0
     }
 }
 
+/// Body vertical acceleration RMS over an ISO 8608 road, m/s², at a speed.
+fn ride_rms(class: char, kmh: f64) -> f64 {
+    let mut sim = sim_of(&format!(
+        r#"
+vehicle = "vehicles/secv-corrected.toml"
+duration_s = 40.0
+[ground.roughness]
+class = "{class}"
+seed = 3
+length_m = 60.0
+[maneuver]
+kind = "straight"
+length_m = 100.0
+[driver]
+speed_kmh = {kmh}
+"#
+    ));
+    let (mut sum, mut sq, mut n) = (0.0, 0.0, 0.0);
+    for _ in 0..sim.duration_ticks() {
+        sim.step();
+        let x = sim.vehicle().state().position_m.x;
+        if x > 2.0 && x < 10.0 {
+            let a = sim.vehicle().outputs().accel_mps2[2];
+            sum += a;
+            sq += a * a;
+            n += 1.0;
+        }
+    }
+    let mean = sum / n;
+    (sq / n - mean * mean).max(0.0).sqrt()
+}
+
+/// ISO 8608 classes B, C and D at 1 and 2 km/h: each class doubles the profile's amplitude, and
+/// the ride (body vertical acceleration RMS) worsens with the class at each speed and with the
+/// speed in each class; in the linear range each class about doubles it.
+#[test]
+fn the_ride_worsens_with_the_roads_class() {
+    for kmh in [1.0, 2.0] {
+        let r: Vec<f64> = ['B', 'C', 'D'].iter().map(|&c| ride_rms(c, kmh)).collect();
+        eprintln!("{kmh} km/h: classes B, C, D give {r:.4?} m/s² RMS");
+        assert!(r[0] < r[1] && r[1] < r[2], "{r:?}");
+        for k in 0..2 {
+            let ratio = r[k + 1] / r[k];
+            assert!(
+                ratio > 1.5 && ratio < 2.5,
+                "class ratio {ratio:.3} at {kmh} km/h"
+            );
+        }
+    }
+}
+
 /// Body vertical acceleration RMS over an ISO 8608 class C road rises with speed.
 #[test]
 fn over_a_rough_road_the_ride_worsens_with_speed() {

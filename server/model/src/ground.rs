@@ -95,6 +95,23 @@ pub enum Feature {
         /// Where across.
         span: Span,
     },
+    /// A trench from `x_m`, `width_m` wide and `depth_m` deep, met by a rigid wheel of
+    /// `wheel_radius_m`: the wheel's lowest point is held up by whichever of the near edge's
+    /// corner, the far edge's corner and the trench's floor holds it highest, so a trench
+    /// narrower than the wheel is bridged part way down (a wheel of radius r over a gap w sinks
+    /// r − sqrt(r² − w²/4) at most), and a wide one is two steps.
+    Trench {
+        /// Near edge, m.
+        x_m: f64,
+        /// Width, m.
+        width_m: f64,
+        /// Depth, m (positive).
+        depth_m: f64,
+        /// The wheel's radius, m (0: the trench's own walls).
+        wheel_radius_m: f64,
+        /// Where across.
+        span: Span,
+    },
     /// A straight ramp rising `height_m` from `x_m` over `length_m`, then level at its top.
     Ramp {
         /// Foot, m.
@@ -174,6 +191,39 @@ impl Feature {
                         0.5 * PI * height_m * s / rounding_m,
                     )
                 }
+            }
+            Feature::Trench {
+                x_m,
+                width_m,
+                depth_m,
+                wheel_radius_m: r,
+                span,
+            } => {
+                let far = x_m + width_m;
+                if !span.holds(y) || x <= x_m || x >= far {
+                    return (0.0, 0.0);
+                }
+                // Support by a corner at horizontal distance u: the circle's bottom lies
+                // r − sqrt(r² − u²) below the corner, beyond r the corner cannot hold it.
+                let corner = |u: f64| {
+                    if u < r {
+                        let root = (r * r - u * u).sqrt();
+                        (-(r - root), u / root)
+                    } else {
+                        (f64::NEG_INFINITY, 0.0)
+                    }
+                };
+                let (near, near_slope) = corner(x - x_m);
+                let (far_h, far_slope) = corner(far - x);
+                let mut best = (-depth_m, 0.0);
+                if near > best.0 {
+                    // Falling away from the near corner: dh/dx = −u/root.
+                    best = (near, -near_slope);
+                }
+                if far_h > best.0 {
+                    best = (far_h, far_slope);
+                }
+                best
             }
             Feature::Ramp {
                 x_m,
@@ -454,6 +504,13 @@ mod tests {
                     wheel_radius_m: 0.1,
                     span: Span::ALL,
                 },
+                Feature::Trench {
+                    x_m: 11.0,
+                    width_m: 0.15,
+                    depth_m: 0.04,
+                    wheel_radius_m: 0.1,
+                    span: Span::ALL,
+                },
                 Feature::Ramp {
                     x_m: 5.0,
                     length_m: 1.0,
@@ -490,6 +547,9 @@ mod tests {
             (0.7737, 0.02),
             (6.9537, -0.3),
             (9.0437, -0.3),
+            (11.0237, -0.3),
+            (11.0837, -0.3),
+            (11.1337, -0.3),
         ] {
             let c = g.at(x, y, 0.8);
             let dx = (g.at(x + e, y, 0.8).height_m - g.at(x - e, y, 0.8).height_m) / (2.0 * e);

@@ -136,6 +136,13 @@ pub fn ground_of(g: &GroundSection, track_m: f64, wheel_radius_m: f64) -> Ground
                     wheel_radius_m,
                     span,
                 },
+                FeatureKind::Trench => Feature::Trench {
+                    x_m: f.x_m,
+                    width_m: f.length_m,
+                    depth_m: f.depth_m,
+                    wheel_radius_m,
+                    span,
+                },
                 FeatureKind::Ramp => Feature::Ramp {
                     x_m: f.x_m,
                     length_m: f.length_m,
