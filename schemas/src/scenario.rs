@@ -353,6 +353,36 @@ impl GroundSection {
             && self.heightmap.is_none()
     }
 
+    /// The ground in a line: `flat`, or its parts (`grade 30 %, 2 features, ISO 8608 class C,
+    /// height map maps/x.csv, 1 friction patch`).
+    pub fn describe(&self) -> String {
+        if self.is_flat() {
+            return "flat".into();
+        }
+        let mut parts = Vec::new();
+        if self.grade_pct != 0.0 {
+            parts.push(format!("grade {} %", self.grade_pct));
+        }
+        if self.cross_slope_pct != 0.0 {
+            parts.push(format!("cross slope {} %", self.cross_slope_pct));
+        }
+        let n =
+            |k: usize, one: &str, many: &str| format!("{k} {}", if k == 1 { one } else { many });
+        if !self.feature.is_empty() {
+            parts.push(n(self.feature.len(), "feature", "features"));
+        }
+        if let Some(r) = &self.roughness {
+            parts.push(format!("ISO 8608 class {}", r.class));
+        }
+        if let Some(h) = &self.heightmap {
+            parts.push(format!("height map {}", h.file.display()));
+        }
+        if !self.patch.is_empty() {
+            parts.push(n(self.patch.len(), "friction patch", "friction patches"));
+        }
+        parts.join(", ")
+    }
+
     fn check(&self, c: &mut Checker) {
         c.within("ground.grade_pct", self.grade_pct, -100.0, 100.0);
         c.within(

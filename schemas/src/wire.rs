@@ -453,6 +453,9 @@ pub struct InfoReply {
     pub clock: ClockMode,
     /// Scenario in force.
     pub scenario: String,
+    /// Its ground, in a line ([`crate::scenario::GroundSection::describe`]): `flat` for the
+    /// flat plane.
+    pub ground: String,
     /// Current tick.
     pub tick: u64,
 }

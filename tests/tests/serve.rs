@@ -477,6 +477,7 @@ fn the_services_answer_and_bad_requests_are_refused() {
     assert_eq!(info.rate_hz, 1000.0);
     assert_eq!(info.clock, ClockMode::Lockstep);
     assert!(info.scenario.ends_with("straight-2kmh.toml"));
+    assert_eq!(info.ground, "flat");
     let params = v.params().unwrap();
     assert!(
         params.vehicle_toml.contains("[steering]"),
@@ -503,6 +504,11 @@ fn the_services_answer_and_bad_requests_are_refused() {
     );
     assert!(v.info().unwrap().scenario.ends_with("circle-3m-1kmh.toml"));
     assert_eq!(v.step(10).unwrap(), 10);
+    // A scenario on a ground says which (its height map, too, read under the root).
+    assert_eq!(v.load_scenario("grade-30pct").unwrap(), 0);
+    assert_eq!(v.info().unwrap().ground, "grade 30 %");
+    assert_eq!(v.load_scenario("washboard-1kmh").unwrap(), 0);
+    assert_eq!(v.info().unwrap().ground, "height map maps/washboard.csv");
     d.stop().unwrap();
 }
 

@@ -45,6 +45,7 @@ use super::confine;
 use super::tick::{Inbound, Queues, Shared, SlotName, TickEvent};
 use crate::record::Extra;
 use crate::sim::arbiter::MAX_CONTROLLERS;
+use secv_schemas::scenario::ScenarioFile;
 use secv_schemas::tape::TapeWorld;
 
 /// Queries waiting for the service thread; more are dropped (and counted in `diag`) until it
@@ -647,20 +648,28 @@ pub fn service_loop(
             .map(|p| p.to_bytes().into_owned())
             .unwrap_or_default();
         let reply = match service {
-            Service::Info => wire::encode(&InfoReply {
-                schema: SCHEMA_VERSION,
-                vehicle_id: services.id.to_string(),
-                rate_hz: services.rate_hz,
-                clock: services.clock,
-                // The scenario's name: where the daemon's files live is not a peer's business.
-                scenario: services
-                    .world
-                    .lock()
-                    .unwrap_or_else(|p| p.into_inner())
-                    .scenario_name
-                    .clone(),
-                tick: front.shared.tick.load(Ordering::Relaxed),
-            }),
+            Service::Info => {
+                let (scenario, ground) = {
+                    let w = services.world.lock().unwrap_or_else(|p| p.into_inner());
+                    // The scenario's name: where the daemon's files live is not a peer's
+                    // business. Its ground, from the text the world holds.
+                    let ground = ScenarioFile::parse(
+                        std::path::Path::new(&w.scenario_name),
+                        &w.scenario_toml,
+                    )
+                    .map_or_else(|_| "unknown".to_string(), |s| s.ground.describe());
+                    (w.scenario_name.clone(), ground)
+                };
+                wire::encode(&InfoReply {
+                    schema: SCHEMA_VERSION,
+                    vehicle_id: services.id.to_string(),
+                    rate_hz: services.rate_hz,
+                    clock: services.clock,
+                    scenario,
+                    ground,
+                    tick: front.shared.tick.load(Ordering::Relaxed),
+                })
+            }
             Service::Params => {
                 wire::encode(&*services.params.lock().unwrap_or_else(|p| p.into_inner()))
             }
