@@ -262,15 +262,32 @@ pub struct HeightMap {
 }
 
 impl HeightMap {
-    /// Height and gradient at (x, y). A map of fewer than 2 × 2 samples is level at its one
-    /// sample (or 0 with none).
+    /// Adds the map's height and gradient at eight points to `out` (the checks and the cell's
+    /// inverse once for all eight).
     #[inline]
-    fn at(&self, x: f64, y: f64) -> (f64, [f64; 2]) {
+    fn add_lanes(&self, x: &Lanes, y: &Lanes, out: &mut GroundLanes) {
         let (nx, ny) = (self.nx, self.ny);
         if nx < 2 || ny < 2 || self.heights_m.len() < nx * ny {
-            return (self.heights_m.first().copied().unwrap_or(0.0), [0.0, 0.0]);
+            let h = self.heights_m.first().copied().unwrap_or(0.0);
+            for v in &mut out.height_m {
+                *v += h;
+            }
+            return;
         }
         let inv = 1.0 / self.cell_m;
+        for w in 0..WHEELS {
+            let (h, g) = self.at_checked(x[w], y[w], inv);
+            out.height_m[w] += h;
+            out.gradient[0][w] += g[0];
+            out.gradient[1][w] += g[1];
+        }
+    }
+
+    /// Height and gradient at (x, y) of a map of at least 2 × 2 samples, `inv` the cell's
+    /// inverse.
+    #[inline(always)]
+    fn at_checked(&self, x: f64, y: f64, inv: f64) -> (f64, [f64; 2]) {
+        let (nx, ny) = (self.nx, self.ny);
         let (max_x, max_y) = ((nx - 1) as f64, (ny - 1) as f64);
         let fx = (x - self.origin_m[0]) * inv;
         let fy = (y - self.origin_m[1]) * inv;
@@ -437,12 +454,7 @@ impl Ground {
             }
         }
         if let Some(m) = &self.heightmap {
-            for w in 0..WHEELS {
-                let (mh, mg) = m.at(x[w], y[w]);
-                out.height_m[w] += mh;
-                out.gradient[0][w] += mg[0];
-                out.gradient[1][w] += mg[1];
-            }
+            m.add_lanes(x, y, out);
         }
         if let Some(t) = &self.tracks {
             for w in 0..WHEELS {
