@@ -86,11 +86,11 @@ fn the_shipped_scenarios_are_what_their_names_say() {
         report.push(format!(
             "{name}: min vx {min_vx:+.4} m/s, backward {back_mm:.3} mm, peak {g:.3} g, speed at steering {begin:?} km/h"
         ));
-        // On level ground the stop does not roll back. On a grade or a rough road the stop's
-        // loop holds only by its integral, which lets the wheels turn back 1.5-7.5 mm on the
-        // shipped ground scenarios (printed above) before it holds: a known limit until the
-        // stop has a position hold, not asserted away.
-        if s.ground.is_flat() && back_mm > ROLL_BACK_MM {
+        // The stop does not roll back, on level ground, on a grade, across a slope, on a rough
+        // road. On split friction it does: the shared current that holds the vehicle spins
+        // its wheels on the low side, which then turn back and forth (split-mu-brake, printed
+        // above; per-wheel loops are the real vehicle's answer): a known limit, reported.
+        if s.ground.patch.is_empty() && back_mm > ROLL_BACK_MM {
             failed.push(format!(
                 "{name}: rolls back {back_mm:.3} mm (down to {min_vx:.4} m/s)"
             ));

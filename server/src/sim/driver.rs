@@ -60,12 +60,20 @@ pub struct Powertrain {
     gains: SpeedGains,
     integral_m: f64,
     last_error_mps: Option<f64>,
+    /// How far the vehicle has moved since a stop brought it to rest, m (`None` before).
+    rest_m: Option<f64>,
     /// The per-wheel loops' state (`per-wheel-speed`).
     wheel_loops: [SpeedLoop; WHEELS],
     /// The steering geometry's last answer and what it was asked (the same question, bit for
     /// bit, gets it again without the trigonometry).
     last_steer: Option<(SteeringMode, u64, [f64; WHEELS])>,
 }
+
+/// Stiffness of a stop's hold on the place it came to rest at, A of mean current per m: with
+/// about 25 N of drive per ampere, 12.5 kN/m on the 36.9 kg SECV (a 2.9 Hz hold, damped by the
+/// speed gain's 40 A per m/s at a ratio of about 0.75). A fourfold stiffer hold was tried and
+/// turned the wheels back further on split friction.
+const HOLD_A_PER_M: f64 = 500.0;
 
 /// One wheel's speed loop: a PI on its ground speed as its encoder reads it.
 #[derive(Debug, Clone, Copy, Default)]
@@ -103,6 +111,7 @@ impl Powertrain {
             gains,
             integral_m: 0.0,
             last_error_mps: None,
+            rest_m: None,
             wheel_loops: [SpeedLoop::default(); WHEELS],
             last_steer: None,
         }
@@ -151,22 +160,24 @@ impl Powertrain {
                 if !saturated {
                     self.integral_m += e * dt_s;
                 }
-                let out = unclamped.clamp(-max_a, max_a);
-                if target == 0.0 {
-                    // A stop: the loop brakes the motion there is and never drives the vehicle
-                    // past rest: what it braked with would otherwise carry it backward. Its
-                    // integral is kept: on a grade it holds the current the climb needed, so
-                    // the vehicle stands where it stopped instead of rolling back until a new
-                    // integral (a position spring of ki A/m) has built up.
-                    if speed_mps > 0.0 {
-                        out.min(0.0)
-                    } else if speed_mps < 0.0 {
-                        out.max(0.0)
-                    } else {
-                        0.0
+                if target != 0.0 {
+                    self.rest_m = None;
+                    return unclamped.clamp(-max_a, max_a);
+                }
+                // A stop: until the vehicle comes to rest the loop brakes the motion there is
+                // and never drives it past rest (what it braked with would otherwise carry it
+                // backward); its integral is kept (on a grade it holds the climb's current).
+                // From rest on it holds the place it came to rest at (HOLD_A_PER_M), as the
+                // real vehicle's wheel loops hold their encoders' counts.
+                if self.rest_m.is_none() && speed_mps <= 0.0 {
+                    self.rest_m = Some(0.0);
+                }
+                match self.rest_m.as_mut() {
+                    Some(x) => {
+                        *x += speed_mps * dt_s;
+                        (unclamped - HOLD_A_PER_M * *x).clamp(-max_a, max_a)
                     }
-                } else {
-                    out
+                    None => unclamped.clamp(-max_a, max_a).min(0.0),
                 }
             }
         }
