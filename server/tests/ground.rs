@@ -243,34 +243,7 @@ fn the_ride_worsens_with_the_roads_class() {
 fn over_a_rough_road_the_ride_worsens_with_speed() {
     let mut rms = Vec::new();
     for kmh in [1.0, 2.0, 4.0] {
-        let mut sim = sim_of(&format!(
-            r#"
-vehicle = "vehicles/secv-corrected.toml"
-duration_s = 40.0
-[ground.roughness]
-class = "C"
-seed = 3
-length_m = 60.0
-[maneuver]
-kind = "straight"
-length_m = 100.0
-[driver]
-speed_kmh = {kmh}
-"#
-        ));
-        let (mut sum, mut sq, mut n) = (0.0, 0.0, 0.0);
-        for _ in 0..sim.duration_ticks() {
-            sim.step();
-            let x = sim.vehicle().state().position_m.x;
-            if x > 2.0 && x < 10.0 {
-                let a = sim.vehicle().outputs().accel_mps2[2];
-                sum += a;
-                sq += a * a;
-                n += 1.0;
-            }
-        }
-        let mean = sum / n;
-        let r = (sq / n - mean * mean).max(0.0).sqrt();
+        let r = ride_rms('C', kmh);
         eprintln!("class C at {kmh} km/h: body vertical acceleration RMS {r:.4} m/s²");
         rms.push(r);
     }

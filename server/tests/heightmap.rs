@@ -207,36 +207,23 @@ fn a_run_on_a_map_replays_from_its_tape() {
     let file = d.join("run.toml");
     std::fs::write(&file, scenario_text("ramp.csv", "")).unwrap();
     let (csv, tape, again) = (d.join("run.csv"), d.join("run.tape"), d.join("again.csv"));
-    let out = common::bin()
-        .args([
-            "run",
-            file.to_str().unwrap(),
-            "--csv",
-            csv.to_str().unwrap(),
-            "--tape",
-            tape.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let program = |args: &[&Path]| {
+        let out = common::bin().args(args).output().unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    program(&[
+        Path::new("run"),
+        &file,
+        Path::new("--csv"),
+        &csv,
+        Path::new("--tape"),
+        &tape,
+    ]);
     std::fs::remove_file(d.join("ramp.csv")).unwrap();
-    let out = common::bin()
-        .args([
-            "replay",
-            tape.to_str().unwrap(),
-            "--csv",
-            again.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    program(&[Path::new("replay"), &tape, Path::new("--csv"), &again]);
     assert_eq!(std::fs::read(&csv).unwrap(), std::fs::read(&again).unwrap());
 }

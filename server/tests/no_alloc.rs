@@ -161,6 +161,20 @@ fn the_counting_allocator_counts() {
     assert!(n >= 1 && v.len() == 64);
 }
 
+/// A scenario's simulation after one warm-up tick and 3000 counted ones, and what those
+/// allocated or freed.
+fn ticks_counted(s: &secv_schemas::scenario::ScenarioFile) -> (Sim, u64) {
+    let p = secv_server::sim::params_of(&s.load_vehicle().unwrap()).unwrap();
+    let mut sim = Sim::new(s, p, StepConfig::SECV_1KHZ);
+    sim.step();
+    let (_, n) = counted(|| {
+        for _ in 0..3000 {
+            sim.step();
+        }
+    });
+    (sim, n)
+}
+
 /// The real vehicle's drive architecture, eight speed loops, on the tick: no allocation either.
 #[test]
 fn the_per_wheel_speed_loops_do_not_allocate() {
@@ -177,14 +191,7 @@ speed_kmh = 5.0
 powertrain = "per-wheel-speed"
 "#,
     );
-    let p = secv_server::sim::params_of(&s.load_vehicle().unwrap()).unwrap();
-    let mut sim = Sim::new(&s, p, StepConfig::SECV_1KHZ);
-    sim.step();
-    let (_, n) = counted(|| {
-        for _ in 0..3000 {
-            sim.step();
-        }
-    });
+    let (sim, n) = ticks_counted(&s);
     assert_eq!(
         n, 0,
         "3000 per-wheel-speed ticks allocated or freed {n} times"
@@ -220,14 +227,7 @@ length_m = 100.0
 speed_kmh = 2.0
 "#,
     );
-    let p = secv_server::sim::params_of(&s.load_vehicle().unwrap()).unwrap();
-    let mut sim = Sim::new(&s, p, StepConfig::SECV_1KHZ);
-    sim.step();
-    let (_, n) = counted(|| {
-        for _ in 0..3000 {
-            sim.step();
-        }
-    });
+    let (sim, n) = ticks_counted(&s);
     assert_eq!(n, 0, "3000 ticks on a ground allocated or freed {n} times");
     assert!(
         sim.vehicle().state().position_m.x > 0.5,

@@ -534,6 +534,32 @@ impl Vehicle {
             n.steer_rad[w] = act.advance(s.steer_rad[w], commands.steer_rad[w]);
         }
         lanes::sin_cos_lanes(&n.steer_rad, &mut sin_steer, &mut cos_steer);
+        // The suspension: spring, damper and stops along the vertical between the body at each
+        // wheel's station and the wheel.
+        for w in 0..WHEELS {
+            let (xw, yw) = (p.wheel_x_m[w], p.wheel_y_m[w]);
+            let length = pz + (up.x * xw + up.y * yw) - s.wheel_z_m[w];
+            let length_rate = (up_v + up_om.x * xw + up_om.y * yw) - s.wheel_vz_mps[w];
+            let travel = p.static_length_m[w] - length;
+            let bump = lanes::max(travel - p.bump_travel_m, 0.0);
+            let rebound = lanes::max(-travel - p.rebound_travel_m, 0.0);
+            f_susp[w] = p.spring_n_per_m[w] * (p.free_length_m[w] - length)
+                - p.damper_n_s_per_m[w] * length_rate
+                + inv.stop_n_per_m[w] * (bump - rebound);
+            out.travel_m[w] = travel;
+        }
+        // Where each contact patch is in the plane's frame (a ground's query points).
+        let patch_positions = || {
+            let (mut wx, mut wy): (Lanes, Lanes) = ([0.0; WHEELS], [0.0; WHEELS]);
+            for w in 0..WHEELS {
+                let (xw, yw) = (p.wheel_x_m[w], p.wheel_y_m[w]);
+                let a = hx.x * xw + hx.y * yw - hx.z * pz;
+                let b = hy.x * xw + hy.y * yw - hy.z * pz;
+                wx[w] = s.position_m.x + cy * a - sy * b;
+                wy[w] = s.position_m.y + sy * a + cy * b;
+            }
+            (wx, wy)
+        };
         // On a ground that is not flat (see `ground.rs`), each wheel meets it where it stands:
         // the ground's height, gradient and friction under its contact patch; the tire's load
         // along the surface's normal there and its slips and forces in the tangent plane.
@@ -545,28 +571,14 @@ impl Vehicle {
         let mut across: [Lanes; 3] = [[0.0; WHEELS]; 3];
         if let Some(ground) = ground.filter(|gr| !gr.has_heights() && !gr.patches.is_empty()) {
             // The plane's friction patches alone: each wheel's friction where it stands.
-            let (mut wx, mut wy): (Lanes, Lanes) = ([0.0; WHEELS], [0.0; WHEELS]);
-            for w in 0..WHEELS {
-                let (xw, yw) = (p.wheel_x_m[w], p.wheel_y_m[w]);
-                let a = hx.x * xw + hx.y * yw - hx.z * pz;
-                let b = hy.x * xw + hy.y * yw - hy.z * pz;
-                wx[w] = s.position_m.x + cy * a - sy * b;
-                wy[w] = s.position_m.y + sy * a + cy * b;
-            }
+            let (wx, wy) = patch_positions();
             let mut under = GroundLanes::default();
             ground.at_lanes(&wx, &wy, mu, &mut under);
             mu_w = under.mu;
         }
         if let Some(ground) = heights {
-            // Pass 0: the ground under each contact patch.
-            let (mut wx, mut wy): (Lanes, Lanes) = ([0.0; WHEELS], [0.0; WHEELS]);
-            for w in 0..WHEELS {
-                let (xw, yw) = (p.wheel_x_m[w], p.wheel_y_m[w]);
-                let a = hx.x * xw + hx.y * yw - hx.z * pz;
-                let b = hy.x * xw + hy.y * yw - hy.z * pz;
-                wx[w] = s.position_m.x + cy * a - sy * b;
-                wy[w] = s.position_m.y + sy * a + cy * b;
-            }
+            // The ground under each contact patch.
+            let (wx, wy) = patch_positions();
             let mut under = GroundLanes::default();
             ground.at_lanes(&wx, &wy, mu, &mut under);
             let height = under.height_m;
@@ -581,16 +593,6 @@ impl Vehicle {
             for w in 0..WHEELS {
                 let (sd, cd) = (sin_steer[w], cos_steer[w]);
                 let (xw, yw) = (p.wheel_x_m[w], p.wheel_y_m[w]);
-                let length = pz + (up.x * xw + up.y * yw) - s.wheel_z_m[w];
-                let length_rate = (up_v + up_om.x * xw + up_om.y * yw) - s.wheel_vz_mps[w];
-                let travel = p.static_length_m[w] - length;
-                let bump = lanes::max(travel - p.bump_travel_m, 0.0);
-                let rebound = lanes::max(-travel - p.rebound_travel_m, 0.0);
-                f_susp[w] = p.spring_n_per_m[w] * (p.free_length_m[w] - length)
-                    - p.damper_n_s_per_m[w] * length_rate
-                    + inv.stop_n_per_m[w] * (bump - rebound);
-                out.travel_m[w] = travel;
-
                 // The surface's normal and the wheel's tangents.
                 let (gx, gy) = (grad[0][w], grad[1][w]);
                 let inv_n = 1.0 / (1.0 + gx * gx + gy * gy).sqrt();
@@ -639,17 +641,6 @@ impl Vehicle {
             for w in 0..WHEELS {
                 let (sd, cd) = (sin_steer[w], cos_steer[w]);
                 let (xw, yw) = (p.wheel_x_m[w], p.wheel_y_m[w]);
-
-                // Suspension: vertical distance from the body at the wheel's station to the wheel.
-                let length = pz + (up.x * xw + up.y * yw) - s.wheel_z_m[w];
-                let length_rate = (up_v + up_om.x * xw + up_om.y * yw) - s.wheel_vz_mps[w];
-                let travel = p.static_length_m[w] - length;
-                let bump = lanes::max(travel - p.bump_travel_m, 0.0);
-                let rebound = lanes::max(-travel - p.rebound_travel_m, 0.0);
-                f_susp[w] = p.spring_n_per_m[w] * (p.free_length_m[w] - length)
-                    - p.damper_n_s_per_m[w] * length_rate
-                    + inv.stop_n_per_m[w] * (bump - rebound);
-                out.travel_m[w] = travel;
 
                 // Tire vertical load: a spring-damper that can only push.
                 let deflection = radius - s.wheel_z_m[w];
