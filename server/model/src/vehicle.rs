@@ -530,6 +530,8 @@ impl Vehicle {
         let mut cos_steer: Lanes = [0.0; WHEELS];
         let mut kappa: Lanes = [0.0; WHEELS];
         let mut tan_alpha: Lanes = [0.0; WHEELS];
+        // Each contact patch's velocity along and across its wheel, m/s.
+        let mut slip_v: [Lanes; 2] = [[0.0; WHEELS]; 2];
         for w in 0..WHEELS {
             n.steer_rad[w] = act.advance(s.steer_rad[w], commands.steer_rad[w]);
         }
@@ -622,20 +624,8 @@ impl Vehicle {
                 r_eff[w] = radius - lanes::clamp(deflection, 0.0, 0.5 * radius) * (1.0 / 3.0);
 
                 // Slip velocities in the tangent plane.
-                let vx = tx * vhx + ty * vhy + tz * vz;
-                let vy = bx * vhx + by * vhy + bz * vz;
-                let slide_x = s.spin_radps[w] * r_eff[w] - vx;
-                let ux_old = s.tread_x_m[w];
-                let uy_old = s.tread_y_m[w];
-                let (den_x, den_y) = (1.0 + vx.abs() * h_sig_x, 1.0 + vx.abs() * h_sig_y);
-                let inv_both = 1.0 / (den_x * den_y);
-                let ux = lanes::clamp((ux_old + slide_x * h) * (den_y * inv_both), -max_ux, max_ux);
-                let uy = lanes::clamp((uy_old - vy * h) * (den_x * inv_both), -max_uy, max_uy);
-                let grounded = load > 0.0;
-                n.tread_x_m[w] = if grounded { ux } else { 0.0 };
-                n.tread_y_m[w] = if grounded { uy } else { 0.0 };
-                kappa[w] = (ux + tau_h * (ux - ux_old)) * inv_sig_x;
-                tan_alpha[w] = (uy + tau_h * (uy - uy_old)) * inv_sig_y;
+                slip_v[0][w] = tx * vhx + ty * vhy + tz * vz;
+                slip_v[1][w] = bx * vhx + by * vhy + bz * vz;
             }
         } else {
             for w in 0..WHEELS {
@@ -654,24 +644,26 @@ impl Vehicle {
                 // Contact-patch velocity in the heading frame, then in the wheel's.
                 let vhx = hx_v + hx_om.x * xw + hx_om.y * yw;
                 let vhy = hy_v + hy_om.x * xw + hy_om.y * yw;
-                let vx = cd * vhx + sd * vhy;
-                let vy = cd * vhy - sd * vhx;
-
-                // Transient slip: tread deflections relax toward the sliding velocity (see tire.rs).
-                let slide_x = s.spin_radps[w] * r_eff[w] - vx;
-                let ux_old = s.tread_x_m[w];
-                let uy_old = s.tread_y_m[w];
-                // The two implicit relaxation steps divide by 1 + |vx|·h/σ: one division for both.
-                let (den_x, den_y) = (1.0 + vx.abs() * h_sig_x, 1.0 + vx.abs() * h_sig_y);
-                let inv_both = 1.0 / (den_x * den_y);
-                let ux = lanes::clamp((ux_old + slide_x * h) * (den_y * inv_both), -max_ux, max_ux);
-                let uy = lanes::clamp((uy_old - vy * h) * (den_x * inv_both), -max_uy, max_uy);
-                let grounded = load > 0.0;
-                n.tread_x_m[w] = if grounded { ux } else { 0.0 };
-                n.tread_y_m[w] = if grounded { uy } else { 0.0 };
-                kappa[w] = (ux + tau_h * (ux - ux_old)) * inv_sig_x;
-                tan_alpha[w] = (uy + tau_h * (uy - uy_old)) * inv_sig_y;
+                slip_v[0][w] = cd * vhx + sd * vhy;
+                slip_v[1][w] = cd * vhy - sd * vhx;
             }
+        }
+        // Transient slip: tread deflections relax toward the sliding velocity (see tire.rs).
+        for w in 0..WHEELS {
+            let (vx, vy) = (slip_v[0][w], slip_v[1][w]);
+            let slide_x = s.spin_radps[w] * r_eff[w] - vx;
+            let ux_old = s.tread_x_m[w];
+            let uy_old = s.tread_y_m[w];
+            // The two implicit relaxation steps divide by 1 + |vx|·h/σ: one division for both.
+            let (den_x, den_y) = (1.0 + vx.abs() * h_sig_x, 1.0 + vx.abs() * h_sig_y);
+            let inv_both = 1.0 / (den_x * den_y);
+            let ux = lanes::clamp((ux_old + slide_x * h) * (den_y * inv_both), -max_ux, max_ux);
+            let uy = lanes::clamp((uy_old - vy * h) * (den_x * inv_both), -max_uy, max_uy);
+            let grounded = fz[w] > 0.0;
+            n.tread_x_m[w] = if grounded { ux } else { 0.0 };
+            n.tread_y_m[w] = if grounded { uy } else { 0.0 };
+            kappa[w] = (ux + tau_h * (ux - ux_old)) * inv_sig_x;
+            tan_alpha[w] = (uy + tau_h * (uy - uy_old)) * inv_sig_y;
         }
         let alpha = lanes::atan_lanes(&tan_alpha);
 
