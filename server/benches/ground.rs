@@ -8,6 +8,8 @@
 //!
 //! `cargo bench -p secv-server --bench ground`
 
+mod common;
+
 use std::hint::black_box;
 use std::sync::Arc;
 use std::time::Instant;
@@ -113,14 +115,7 @@ fn main() {
     let mut sorted = ratios.clone();
     sorted.sort_by(f64::total_cmp);
     let median = sorted[sorted.len() / 2];
-    let cpu = std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|c| {
-            c.lines()
-                .find(|l| l.starts_with("model name"))
-                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
-        })
-        .unwrap_or_default();
+    let cpu = common::cpu_model();
     let out = serde_json::json!({
         "machine": { "cpu": cpu },
         "flat_step_1ms_ns": best_flat,

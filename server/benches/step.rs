@@ -4,6 +4,8 @@
 //!
 //! `cargo bench -p secv-server --bench step`
 
+mod common;
+
 use std::hint::black_box;
 use std::time::Instant;
 
@@ -174,14 +176,7 @@ fn main() {
             "arbiter_check_and_compose_ns": arbiter_ns,
         })
     };
-    let cpu = std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|c| {
-            c.lines()
-                .find(|l| l.starts_with("model name"))
-                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
-        })
-        .unwrap_or_default();
+    let cpu = common::cpu_model();
     let out = serde_json::json!({
         "machine": { "cpu": cpu, "cores": std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0) },
         "substeps_per_tick": StepConfig::SECV_1KHZ.substeps,

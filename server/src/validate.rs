@@ -1078,51 +1078,36 @@ pub fn ground_metrics(
         Maneuver::Straight { length_m } => Some(*length_m),
         _ => None,
     };
-    let climbed = |s: &ScenarioFile| course.is_some_and(|len| travel_of(s, params) > len - 1.0);
-    let steepest = (g.grade_pct != 0.0 && course.is_some()).then(|| {
+    // The largest of `steps` values (1, 2, ... times `unit`) the vehicle still gets over, each
+    // set into a copy of the scenario by `set`: its course's length less 1 m travelled.
+    let largest = |steps: u32, unit: f64, set: &dyn Fn(&mut ScenarioFile, f64)| {
+        let len = course?;
         let mut best = 0.0;
-        for k in 1..=20 {
+        for k in 1..=steps {
+            let v = unit * f64::from(k);
             let mut s = scenario.clone();
-            s.ground.grade_pct = 5.0 * f64::from(k);
-            if !climbed(&s) {
+            set(&mut s, v);
+            if travel_of(&s, params) <= len - 1.0 {
                 break;
             }
-            best = s.ground.grade_pct;
+            best = v;
         }
-        best
-    });
+        Some(best)
+    };
+    let feature = |kind| g.feature.iter().position(|f| f.kind == kind);
+    use secv_schemas::scenario::FeatureKind;
+    let steepest = if g.grade_pct != 0.0 {
+        largest(20, 5.0, &|s, v| s.ground.grade_pct = v)
+    } else {
+        None
+    };
     let step = g
         .feature
         .iter()
-        .position(|f| f.kind == secv_schemas::scenario::FeatureKind::Step && f.height_m > 0.0);
-    let highest = step.filter(|_| course.is_some()).map(|i| {
-        let mut best = 0.0;
-        for k in 1..=20 {
-            let mut s = scenario.clone();
-            s.ground.feature[i].height_m = 0.005 * f64::from(k);
-            if !climbed(&s) {
-                break;
-            }
-            best = s.ground.feature[i].height_m;
-        }
-        best
-    });
-    let trench = g
-        .feature
-        .iter()
-        .position(|f| f.kind == secv_schemas::scenario::FeatureKind::Trench);
-    let widest = trench.filter(|_| course.is_some()).map(|i| {
-        let mut best = 0.0;
-        for k in 1..=40 {
-            let mut s = scenario.clone();
-            s.ground.feature[i].length_m = 0.025 * f64::from(k);
-            if !climbed(&s) {
-                break;
-            }
-            best = 0.025 * f64::from(k);
-        }
-        best
-    });
+        .position(|f| f.kind == FeatureKind::Step && f.height_m > 0.0);
+    let highest = step.and_then(|i| largest(20, 0.005, &|s, v| s.ground.feature[i].height_m = v));
+    let widest = feature(FeatureKind::Trench)
+        .and_then(|i| largest(40, 0.025, &|s, v| s.ground.feature[i].length_m = v));
     let yaw0 = trace.yaw_rad.first().copied().unwrap_or(0.0);
     Some(GroundMetrics {
         widest_trench_crossed_m: widest,
@@ -1745,36 +1730,18 @@ fn report(scenario: &ScenarioFile, m: &ValidationMetrics, sim: &Sim) -> String {
         // Crab steering's direction of travel is its wheels' angle, so it can follow a path no
         // steeper than the actuators' limit.
         if let Some(c) = sim.course() {
-            let steepest = c
-                .path
-                .points()
-                .windows(2)
-                .map(|ab| (ab[1][1] - ab[0][1]).atan2(ab[1][0] - ab[0][0]).abs())
-                .fold(0.0, f64::max);
+            let steepest = c.path.steepest_heading_rad();
             let limit = sim.vehicle().params().steering.max_wheel_angle_rad;
             let crab = crate::sim::course::DriverLine::new(
                 scenario.driver.lane_use,
                 SteeringMode::Crab,
                 sim.vehicle().params(),
             );
-            let crab_course = match &scenario.maneuver {
-                Maneuver::DoubleLaneChange {
-                    standard,
-                    length_m,
-                    offset_m,
-                    offset_is,
-                    run_up_m,
-                } => Some(crate::sim::course::double_lane_change(
-                    *standard,
-                    *length_m,
-                    *offset_m,
-                    *offset_is,
-                    *run_up_m,
-                    sim.vehicle().params().body_size_m[1],
-                    crab,
-                )),
-                _ => None,
-            };
+            let crab_course = crate::sim::course::of_double_lane_change(
+                &scenario.maneuver,
+                sim.vehicle().params().body_size_m[1],
+                crab,
+            );
             let _ = writeln!(
                 r,
                 "This scenario's line is at its steepest {:.1}° off the straight. Crab steering travels at its wheels' angle, which the actuators limit to {:.1}°, so its driver takes the line that uses the least more of the lanes' slack that keeps its heading within {:.1}° (the rest is the path follower's room to correct).",
@@ -1783,12 +1750,7 @@ fn report(scenario: &ScenarioFile, m: &ValidationMetrics, sim: &Sim) -> String {
                 crab.max_heading_rad.unwrap_or(limit).to_degrees(),
             );
             if let Some(cc) = crab_course {
-                let crab_steepest = cc
-                    .path
-                    .points()
-                    .windows(2)
-                    .map(|ab| (ab[1][1] - ab[0][1]).atan2(ab[1][0] - ab[0][0]).abs())
-                    .fold(0.0, f64::max);
+                let crab_steepest = cc.path.steepest_heading_rad();
                 let _ = writeln!(
                     r,
                     "Here it uses {:.2} of the slack (the scenario asks for {:.2}) and runs at most {:.1}° off the straight{}.\n",

@@ -266,21 +266,24 @@ impl HeightMap {
     /// inverse once for all eight).
     #[inline]
     fn add_lanes(&self, x: &Lanes, y: &Lanes, out: &mut GroundLanes) {
-        let (nx, ny) = (self.nx, self.ny);
-        if nx < 2 || ny < 2 || self.heights_m.len() < nx * ny {
-            let h = self.heights_m.first().copied().unwrap_or(0.0);
-            for v in &mut out.height_m {
-                *v += h;
-            }
-            return;
-        }
         let inv = 1.0 / self.cell_m;
         for w in 0..WHEELS {
-            let (h, g) = self.at_checked(x[w], y[w], inv);
+            let (h, g) = self.at_inv(x[w], y[w], inv);
             out.height_m[w] += h;
             out.gradient[0][w] += g[0];
             out.gradient[1][w] += g[1];
         }
+    }
+
+    /// Height and gradient at one point, `inv` the cell's inverse. A map of fewer than 2 × 2
+    /// samples is level at its one sample (or 0 with none).
+    #[inline(always)]
+    fn at_inv(&self, x: f64, y: f64, inv: f64) -> (f64, [f64; 2]) {
+        let (nx, ny) = (self.nx, self.ny);
+        if nx < 2 || ny < 2 || self.heights_m.len() < nx * ny {
+            return (self.heights_m.first().copied().unwrap_or(0.0), [0.0, 0.0]);
+        }
+        self.at_checked(x, y, inv)
     }
 
     /// Height and gradient at (x, y) of a map of at least 2 × 2 samples, `inv` the cell's
@@ -374,6 +377,15 @@ pub struct Patch {
     pub mu: f64,
 }
 
+impl Patch {
+    /// Whether (x, y) lies in the box (a selection, not a branch, so that a pass over eight
+    /// points vectorises).
+    #[inline(always)]
+    fn holds(&self, x: f64, y: f64) -> bool {
+        (x >= self.x_min_m) & (x <= self.x_max_m) & (y >= self.y_min_m) & (y <= self.y_max_m)
+    }
+}
+
 /// The whole ground.
 ///
 /// Its base plane is the frame the vehicle moves in: the model's x and y run along the plane
@@ -429,17 +441,37 @@ impl Ground {
     /// The ground at (x, y) of the plane's frame, its height above the plane, with `mu` where
     /// no patch holds it.
     pub fn at(&self, x: f64, y: f64, mu: f64) -> Contact {
-        let mut out = GroundLanes::default();
-        self.at_lanes(&[x; WHEELS], &[y; WHEELS], mu, &mut out);
+        let (mut h, mut g, mut m) = (0.0, [0.0, 0.0], mu);
+        for f in &self.features {
+            let (fh, fg) = f.at(x, y);
+            h += fh;
+            g[0] += fg;
+        }
+        let mut add = |(ph, pg): (f64, [f64; 2])| {
+            h += ph;
+            g[0] += pg[0];
+            g[1] += pg[1];
+        };
+        if let Some(map) = &self.heightmap {
+            add(map.at_inv(x, y, 1.0 / map.cell_m));
+        }
+        if let Some(t) = &self.tracks {
+            add(t.at(x, y));
+        }
+        for p in &self.patches {
+            if p.holds(x, y) {
+                m = p.mu;
+            }
+        }
         Contact {
-            height_m: out.height_m[0],
-            gradient: [out.gradient[0][0], out.gradient[1][0]],
-            mu: out.mu[0],
+            height_m: h,
+            gradient: g,
+            mu: m,
         }
     }
 
     /// The ground under eight points at once, as [`Ground::at`] gives it point by point (the
-    /// same arithmetic in the same order, so the same bits), laid out for the fast step: each
+    /// same pieces in the same order, so the same bits), laid out for the fast step: each
     /// piece of the ground is one pass over the eight points, and the patches' tests are
     /// selections rather than branches, which the compiler vectorises.
     pub fn at_lanes(&self, x: &Lanes, y: &Lanes, mu: f64, out: &mut GroundLanes) {
@@ -466,11 +498,7 @@ impl Ground {
         }
         for p in &self.patches {
             for w in 0..WHEELS {
-                let inside = (x[w] >= p.x_min_m)
-                    & (x[w] <= p.x_max_m)
-                    & (y[w] >= p.y_min_m)
-                    & (y[w] <= p.y_max_m);
-                out.mu[w] = if inside { p.mu } else { out.mu[w] };
+                out.mu[w] = if p.holds(x[w], y[w]) { p.mu } else { out.mu[w] };
             }
         }
     }
@@ -576,6 +604,18 @@ mod tests {
                 "dh/dy at ({x}, {y}): {} vs {dy}",
                 c.gradient[1]
             );
+            // The fast step's eight-point query gives the reference step's values, bit for bit.
+            let mut lanes = GroundLanes::default();
+            let (xs, ys) = ([x, x + 0.1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], [y; WHEELS]);
+            g.at_lanes(&xs, &ys, 0.8, &mut lanes);
+            assert_eq!(lanes.height_m[0].to_bits(), c.height_m.to_bits());
+            assert_eq!(lanes.gradient[0][0].to_bits(), c.gradient[0].to_bits());
+            assert_eq!(lanes.gradient[1][0].to_bits(), c.gradient[1].to_bits());
+            assert_eq!(lanes.mu[0], c.mu);
+            assert_eq!(
+                lanes.height_m[1].to_bits(),
+                g.at(x + 0.1, y, 0.8).height_m.to_bits()
+            );
         }
     }
 
@@ -606,5 +646,10 @@ mod tests {
         assert_eq!(g.at(5.0, 1.0, 0.8).mu, 0.5);
         assert_eq!(g.at(5.0, -1.0, 0.8).mu, 0.5);
         assert_eq!(g.at(1.0, -1.0, 0.8).mu, 0.8);
+        let mut lanes = GroundLanes::default();
+        let x = [1.0, 5.0, 5.0, 1.0, 0.0, 0.0, 0.0, 0.0];
+        let y = [1.0, 1.0, -1.0, -1.0, 0.0, 0.0, 0.0, 0.0];
+        g.at_lanes(&x, &y, 0.8, &mut lanes);
+        assert_eq!(&lanes.mu[..4], &[0.2, 0.5, 0.5, 0.8]);
     }
 }

@@ -40,7 +40,10 @@ pub(super) fn substep(
 ) {
     let h = step.h;
     let g = GRAVITY_MPS2;
-    let down_z = ground.map_or(-1.0, |gr| gr.gravity_unit()[2]);
+    // Gravity's direction: straight down, or tilted by a ground's plane (the plane is the
+    // frame; see ground.rs).
+    let down = ground.map_or([0.0, 0.0, -1.0], |gr| gr.gravity_unit());
+    let down_z = down[2];
     let (sr, cr) = s.attitude_rad.x.sin_cos();
     let (sp, cp) = s.attitude_rad.y.sin_cos();
     let (sy, cy) = s.attitude_rad.z.sin_cos();
@@ -220,8 +223,7 @@ pub(super) fn substep(
         force_xy.y / p.total_kg,
         (horizontal_sum.z + up.z * lift_sum) / p.sprung_kg,
     );
-    // Gravity, tilted on a ground by its plane's slope (the plane is the frame; see ground.rs).
-    let down = ground.map_or([0.0, 0.0, -1.0], |gr| gr.gravity_unit());
+    // Gravity in body axes.
     let gravity =
         (hx * (cy * down[0] + sy * down[1]) + hy * (cy * down[1] - sy * down[0]) + up * down[2])
             * g;

@@ -279,14 +279,14 @@ impl Vehicle {
             self.ground = None;
             return;
         }
-        let p = self.params.clone();
+        let (wheel_x, wheel_y) = (self.params.wheel_x_m, self.params.wheel_y_m);
         let s = &mut self.states[self.current];
         let (px, py) = (s.position_m.x, s.position_m.y);
         let centre = ground.at(px, py, self.mu);
         let [gx, gy] = centre.gradient;
         // (The plane's own slope is the frame: only the features under it tilt the body.)
         for w in 0..WHEELS {
-            let c = ground.at(px + p.wheel_x_m[w], py + p.wheel_y_m[w], self.mu);
+            let c = ground.at(px + wheel_x[w], py + wheel_y[w], self.mu);
             s.wheel_z_m[w] += c.height_m;
         }
         s.position_m.z += centre.height_m;

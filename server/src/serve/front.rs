@@ -649,17 +649,14 @@ pub fn service_loop(
             .unwrap_or_default();
         let reply = match service {
             Service::Info => {
-                let (scenario, ground) = {
+                // The scenario's name (where the daemon's files live is not a peer's business)
+                // and its text, copied out of the lock; its ground is read from the text after.
+                let (scenario, text) = {
                     let w = services.world.lock().unwrap_or_else(|p| p.into_inner());
-                    // The scenario's name: where the daemon's files live is not a peer's
-                    // business. Its ground, from the text the world holds.
-                    let ground = ScenarioFile::parse(
-                        std::path::Path::new(&w.scenario_name),
-                        &w.scenario_toml,
-                    )
-                    .map_or_else(|_| "unknown".to_string(), |s| s.ground.describe());
-                    (w.scenario_name.clone(), ground)
+                    (w.scenario_name.clone(), w.scenario_toml.clone())
                 };
+                let ground = ScenarioFile::parse(std::path::Path::new(&scenario), &text)
+                    .map_or_else(|_| "unknown".to_string(), |s| s.ground.describe());
                 wire::encode(&InfoReply {
                     schema: SCHEMA_VERSION,
                     vehicle_id: services.id.to_string(),

@@ -17,7 +17,7 @@
 use super::line;
 use super::path::Path;
 use crate::model::Params;
-use secv_schemas::scenario::{DlcStandard, OffsetReading, SteeringMode};
+use secv_schemas::scenario::{DlcStandard, Maneuver, OffsetReading, SteeringMode};
 
 /// Radius of a cone's base, m: a 0.35 m-based traffic cone at 1:6.
 pub const CONE_RADIUS_M: f64 = 0.03;
@@ -152,6 +152,23 @@ impl DriverLine {
             hold_m,
             max_heading_rad,
         }
+    }
+}
+
+/// The double lane change a scenario's manoeuvre lays out for a vehicle `width_m` wide, or
+/// `None` for another manoeuvre.
+pub fn of_double_lane_change(m: &Maneuver, width_m: f64, line: DriverLine) -> Option<Course> {
+    match m {
+        Maneuver::DoubleLaneChange {
+            standard,
+            length_m,
+            offset_m,
+            offset_is,
+            run_up_m,
+        } => Some(double_lane_change(
+            *standard, *length_m, *offset_m, *offset_is, *run_up_m, width_m, line,
+        )),
+        _ => None,
     }
 }
 

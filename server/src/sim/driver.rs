@@ -58,47 +58,67 @@ impl SpeedGains {
 pub struct Powertrain {
     kind: PowertrainKind,
     gains: SpeedGains,
-    integral_m: f64,
-    last_error_mps: Option<f64>,
-    /// How far the vehicle has moved since a stop brought it to rest, m (`None` before).
-    rest_m: Option<f64>,
-    /// The per-wheel loops' state (`per-wheel-speed`).
+    /// The seed's one loop on the vehicle's speed (`seed-mean-current`).
+    mean_loop: SpeedLoop,
+    /// The eight loops on the wheels' speeds (`per-wheel-speed`).
     wheel_loops: [SpeedLoop; WHEELS],
     /// The steering geometry's last answer and what it was asked (the same question, bit for
     /// bit, gets it again without the trigonometry).
     last_steer: Option<(SteeringMode, u64, [f64; WHEELS])>,
 }
 
-/// Stiffness of a stop's hold on the place it came to rest at, A of mean current per m: with
-/// about 25 N of drive per ampere, 12.5 kN/m on the 36.9 kg SECV (a 2.9 Hz hold, damped by the
+/// Stiffness of a stop's hold on the place it came to rest at, A per m: with about 25 N of
+/// drive per ampere of mean current, 12.5 kN/m on the 36.9 kg SECV (a 2.9 Hz hold, damped by the
 /// speed gain's 40 A per m/s at a ratio of about 0.75). A fourfold stiffer hold was tried and
 /// turned the wheels back further on split friction.
 const HOLD_A_PER_M: f64 = 500.0;
 
-/// One wheel's speed loop: a PI on its ground speed as its encoder reads it.
+/// A speed loop: a PD(+I) on a speed, the vehicle's or one wheel's as its encoder reads it,
+/// with the stop's rules. The mean-current powertrain runs one, the per-wheel one eight.
 #[derive(Debug, Clone, Copy, Default)]
 struct SpeedLoop {
     integral_m: f64,
+    last_error_mps: Option<f64>,
+    /// How far the speed has carried since a stop brought it to rest, m (`None` before).
+    rest_m: Option<f64>,
 }
 
 impl SpeedLoop {
-    /// The motor current for a target ground speed at the measured one, A, within ±`max_a`; a
-    /// target of zero brakes and never drives past rest (as [`Powertrain::mean_current_a`]).
+    /// Back to rest (an open-loop throttle has taken over).
+    fn reset(&mut self) {
+        self.integral_m = 0.0;
+        self.last_error_mps = None;
+    }
+
+    /// The current for a target speed at the measured one, A, within ±`max_a`.
     fn current_a(&mut self, g: SpeedGains, target: f64, speed: f64, max_a: f64, dt_s: f64) -> f64 {
         let e = target - speed;
-        let unclamped = g.kp_a_per_mps * e + g.ki_a_per_m * self.integral_m;
-        if !(unclamped.abs() >= max_a && unclamped.signum() == e.signum()) {
+        let de = self.last_error_mps.map_or(0.0, |l| (e - l) / dt_s);
+        self.last_error_mps = Some(e);
+        let unclamped = g.kp_a_per_mps * e + g.ki_a_per_m * self.integral_m + g.kd_a_per_mps2 * de;
+        // Anti-windup: integrate only while the output is not pushed further into its limit.
+        let saturated = unclamped.abs() >= max_a && unclamped.signum() == e.signum();
+        if !saturated {
             self.integral_m += e * dt_s;
         }
-        let out = unclamped.clamp(-max_a, max_a);
         if target != 0.0 {
-            out
-        } else if speed > 0.0 {
-            out.min(0.0)
-        } else if speed < 0.0 {
-            out.max(0.0)
-        } else {
-            0.0
+            self.rest_m = None;
+            return unclamped.clamp(-max_a, max_a);
+        }
+        // A stop: until the speed comes to rest the loop brakes the motion there is and never
+        // drives it past rest (what it braked with would otherwise carry it backward); its
+        // integral is kept (on a grade it holds the climb's current). From rest on it holds the
+        // place it came to rest at (HOLD_A_PER_M), as the real vehicle's wheel loops hold their
+        // encoders' counts.
+        if self.rest_m.is_none() && speed <= 0.0 {
+            self.rest_m = Some(0.0);
+        }
+        match self.rest_m.as_mut() {
+            Some(x) => {
+                *x += speed * dt_s;
+                (unclamped - HOLD_A_PER_M * *x).clamp(-max_a, max_a)
+            }
+            None => unclamped.clamp(-max_a, max_a).min(0.0),
         }
     }
 }
@@ -109,9 +129,7 @@ impl Powertrain {
         Powertrain {
             kind,
             gains,
-            integral_m: 0.0,
-            last_error_mps: None,
-            rest_m: None,
+            mean_loop: SpeedLoop::default(),
             wheel_loops: [SpeedLoop::default(); WHEELS],
             last_steer: None,
         }
@@ -144,42 +162,12 @@ impl Powertrain {
     ) -> f64 {
         match demand {
             SpeedDemand::Throttle(t) => {
-                self.integral_m = 0.0;
-                self.last_error_mps = None;
+                self.mean_loop.reset();
                 t.clamp(-1.0, 1.0) * max_a
             }
-            SpeedDemand::TargetMps(target) => {
-                let g = self.gains;
-                let e = target - speed_mps;
-                let de = self.last_error_mps.map_or(0.0, |l| (e - l) / dt_s);
-                self.last_error_mps = Some(e);
-                let unclamped =
-                    g.kp_a_per_mps * e + g.ki_a_per_m * self.integral_m + g.kd_a_per_mps2 * de;
-                // Anti-windup: integrate only while the output is not pushed further into its limit.
-                let saturated = unclamped.abs() >= max_a && unclamped.signum() == e.signum();
-                if !saturated {
-                    self.integral_m += e * dt_s;
-                }
-                if target != 0.0 {
-                    self.rest_m = None;
-                    return unclamped.clamp(-max_a, max_a);
-                }
-                // A stop: until the vehicle comes to rest the loop brakes the motion there is
-                // and never drives it past rest (what it braked with would otherwise carry it
-                // backward); its integral is kept (on a grade it holds the climb's current).
-                // From rest on it holds the place it came to rest at (HOLD_A_PER_M), as the
-                // real vehicle's wheel loops hold their encoders' counts.
-                if self.rest_m.is_none() && speed_mps <= 0.0 {
-                    self.rest_m = Some(0.0);
-                }
-                match self.rest_m.as_mut() {
-                    Some(x) => {
-                        *x += speed_mps * dt_s;
-                        (unclamped - HOLD_A_PER_M * *x).clamp(-max_a, max_a)
-                    }
-                    None => unclamped.clamp(-max_a, max_a).min(0.0),
-                }
-            }
+            SpeedDemand::TargetMps(target) => self
+                .mean_loop
+                .current_a(self.gains, target, speed_mps, max_a, dt_s),
         }
     }
 

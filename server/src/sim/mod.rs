@@ -184,17 +184,12 @@ impl Sim {
                 frequency_hz: *frequency_hz,
                 dwell_s: *dwell_s,
             }),
-            Maneuver::DoubleLaneChange {
-                standard,
-                length_m,
-                offset_m,
-                offset_is,
-                run_up_m,
-            } => {
-                let c = course::double_lane_change(
-                    *standard, *length_m, *offset_m, *offset_is, *run_up_m, width_m, line,
-                );
-                (Steer::Follow(c.path.clone()), Some(c.end_m), Some(c))
+            m @ Maneuver::DoubleLaneChange { .. } => {
+                match course::of_double_lane_change(m, width_m, line) {
+                    Some(c) => (Steer::Follow(c.path.clone()), Some(c.end_m), Some(c)),
+                    // (Not reached: a double lane change always lays out its course.)
+                    None => (Steer::Follow(straight()), None, None),
+                }
             }
             Maneuver::Slalom {
                 cone_spacing_m,

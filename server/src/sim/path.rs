@@ -92,6 +92,15 @@ impl Path {
         self.closed
     }
 
+    /// The steepest the path runs off the x axis, rad (0 to π/2 for a path along +x): the
+    /// heading a vehicle that travels where its wheels point (crab steering) must take.
+    pub fn steepest_heading_rad(&self) -> f64 {
+        self.points
+            .windows(2)
+            .map(|ab| (ab[1][1] - ab[0][1]).atan2(ab[1][0] - ab[0][0]).abs())
+            .fold(0.0, f64::max)
+    }
+
     /// Largest curvature along the path, 1/m: the circle through every three points about
     /// `chord_m` apart along it (geometry alone; the chord smooths the polyline's corners).
     pub fn peak_curvature_per_m(&self, chord_m: f64) -> f64 {
