@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
-use crate::error::{Checker, LoadError, parse_toml, read_toml};
+use crate::error::{Checker, LoadError, Problem, parse_toml, read_toml};
 use crate::vehicle::VehicleFile;
 
 /// A whole scenario file.
@@ -35,9 +35,53 @@ pub struct ScenarioFile {
     pub seed: Option<SeedReference>,
     /// The sensors (`[sensors]`: a preset, a seed, overrides; see `sensors.rs`); none without.
     pub sensors: Option<toml::Table>,
+    /// The vehicles of a fleet (`[[fleet]]`); none: the single vehicle `secv` of today.
+    #[serde(default)]
+    pub fleet: Vec<FleetEntry>,
     /// The scenario file itself.
     #[serde(skip)]
     pub path: PathBuf,
+}
+
+/// Most vehicles one fleet may hold.
+pub const MAX_FLEET: usize = 20_000;
+
+/// One `[[fleet]]` entry: a vehicle of a fleet, where it starts and what drives it.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FleetEntry {
+    /// Its id, the `<id>` of its keys `secv/<id>/…` (ASCII letters, digits, `-`, `_`).
+    pub id: String,
+    /// Its vehicle file, relative to the scenario's folder (default: the scenario's `vehicle`).
+    pub file: Option<PathBuf>,
+    /// Where it starts: `[x_m, y_m, yaw_deg]` in the world (default the origin, heading +x);
+    /// its manoeuvre's course is laid out from there.
+    #[serde(default)]
+    pub start: [f64; 3],
+    /// Its own built-in driver (default: the scenario's `[driver]`).
+    pub driver: Option<DriverSection>,
+    /// Its own manoeuvre (default: the scenario's `[maneuver]`).
+    pub maneuver: Option<Maneuver>,
+    /// Driven by external controllers only: the built-in driver never drives it (it stands
+    /// braked until a controller commands it).
+    #[serde(default)]
+    pub external: bool,
+}
+
+impl FleetEntry {
+    /// Its vehicle file's path, resolved against the scenario's folder (the scenario's
+    /// vehicle when it names none).
+    pub fn vehicle_path(&self, scenario: &ScenarioFile) -> PathBuf {
+        match &self.file {
+            Some(f) if f.is_absolute() => f.clone(),
+            Some(f) => scenario
+                .path
+                .parent()
+                .unwrap_or_else(|| Path::new("."))
+                .join(f),
+            None => scenario.vehicle_path(),
+        }
+    }
 }
 
 /// The seed's reported results for a scenario (see `shared/reference/TARGETS.md`).
@@ -884,6 +928,68 @@ impl ScenarioFile {
 
     /// Checks ranges and that the driver is told either a speed or a throttle.
     pub fn check(&self) -> Result<(), LoadError> {
+        self.check_one()?;
+        self.check_fleet()
+    }
+
+    /// The scenario one entry of its fleet runs: its own driver and manoeuvre in place of the
+    /// scenario's, and no fleet.
+    pub fn for_entry(&self, entry: &FleetEntry) -> ScenarioFile {
+        ScenarioFile {
+            maneuver: entry
+                .maneuver
+                .clone()
+                .unwrap_or_else(|| self.maneuver.clone()),
+            driver: entry.driver.clone().unwrap_or_else(|| self.driver.clone()),
+            fleet: Vec::new(),
+            ..self.clone()
+        }
+    }
+
+    fn check_fleet(&self) -> Result<(), LoadError> {
+        if self.fleet.len() > MAX_FLEET {
+            return Err(LoadError::invalid(
+                &self.path,
+                "fleet",
+                format!("{} vehicles: at most {MAX_FLEET}", self.fleet.len()),
+            ));
+        }
+        let mut ids = std::collections::HashSet::new();
+        for (i, e) in self.fleet.iter().enumerate() {
+            let key = |k: &str| format!("fleet[{i}].{k}");
+            if let Err(bad) = crate::keys::VehicleId::new(&e.id) {
+                return Err(LoadError::invalid(&self.path, key("id"), bad.to_string()));
+            }
+            if !ids.insert(e.id.as_str()) {
+                return Err(LoadError::invalid(
+                    &self.path,
+                    key("id"),
+                    format!("`{}` is the id of an earlier entry", e.id),
+                ));
+            }
+            let mut c = Checker::new(&self.path);
+            c.within(&key("start[0]"), e.start[0], -1e6, 1e6);
+            c.within(&key("start[1]"), e.start[1], -1e6, 1e6);
+            c.within(&key("start[2]"), e.start[2], -3600.0, 3600.0);
+            c.finish()?;
+            if e.driver.is_some() || e.maneuver.is_some() {
+                // Its own driver and manoeuvre meet the checks of the scenario's, under its key.
+                self.for_entry(e).check_one().map_err(|err| match err {
+                    LoadError::Invalid { path, problem } => LoadError::Invalid {
+                        path,
+                        problem: Problem {
+                            key: key(&problem.key),
+                            ..problem
+                        },
+                    },
+                    other => other,
+                })?;
+            }
+        }
+        Ok(())
+    }
+
+    fn check_one(&self) -> Result<(), LoadError> {
         let mut c = Checker::new(&self.path);
         c.within("duration_s", self.duration_s, 0.001, 86_400.0);
         c.within("road.mu", self.road.mu, 0.05, 2.0);

@@ -8,6 +8,7 @@
 //! Tests that listen on loopback each have their own port, unique within this program.
 
 mod common;
+mod fleet;
 mod ground;
 mod heightmap;
 mod hostile;

@@ -261,6 +261,43 @@ impl Vehicle {
         true
     }
 
+    /// Moves a vehicle (before it is put on a ground) by `dx`, `dy` (m) and turns it by `dyaw`
+    /// (rad) about its mass centre, its velocities in its own frame kept: where a fleet's
+    /// vehicle starts.
+    pub fn place(&mut self, dx: f64, dy: f64, dyaw: f64) {
+        let s = &mut self.states[self.current];
+        s.position_m.x += dx;
+        s.position_m.y += dy;
+        s.attitude_rad.z += dyaw;
+    }
+
+    /// Adds an impulse to the body: `impulse` (world x, y; N·s) applied at the world point
+    /// `at` (x, y) in the plane of the mass centre. The body's velocities change by it at
+    /// once; the next step starts from them. A fleet's contacts between bodies act so.
+    pub fn apply_impulse(&mut self, impulse: [f64; 2], at: [f64; 2]) {
+        let s = &mut self.states[self.current];
+        let (sy, cy) = s.attitude_rad.z.sin_cos();
+        // Into the body frame (the level approximation: roll and pitch are small).
+        let jx = cy * impulse[0] + sy * impulse[1];
+        let jy = -sy * impulse[0] + cy * impulse[1];
+        let (rx, ry) = (at[0] - s.position_m.x, at[1] - s.position_m.y);
+        let yaw_impulse = rx * impulse[1] - ry * impulse[0];
+        s.velocity_mps.x += jx * self.inv.total_mass;
+        s.velocity_mps.y += jy * self.inv.total_mass;
+        s.rate_radps.z += yaw_impulse * self.inv.inertia[2];
+    }
+
+    /// The body's velocity at the world point `at` (x, y) in the plane of its mass centre,
+    /// world x and y, m/s.
+    pub fn point_velocity(&self, at: [f64; 2]) -> [f64; 2] {
+        let s = self.state();
+        let (sy, cy) = s.attitude_rad.z.sin_cos();
+        let (u, v) = (s.velocity_mps.x, s.velocity_mps.y);
+        let r = s.rate_radps.z;
+        let (rx, ry) = (at[0] - s.position_m.x, at[1] - s.position_m.y);
+        [cy * u - sy * v - r * ry, sy * u + cy * v + r * rx]
+    }
+
     /// Sets the road's friction coefficient (where no friction patch holds another).
     pub fn set_mu(&mut self, mu: f64) {
         self.mu = mu;
@@ -309,10 +346,28 @@ impl Vehicle {
         let s = &mut self.states[self.current];
         let (px, py) = (s.position_m.x, s.position_m.y);
         let centre = ground.at(px, py, self.mu);
-        let [gx, gy] = centre.gradient;
+        let [mut gx, mut gy] = centre.gradient;
+        // The wheels' stations and the gradient in the body's heading (a vehicle heading +x,
+        // as every single vehicle starts, reads them as they are).
+        let yaw = s.attitude_rad.z;
+        let (sy, cy) = yaw.sin_cos();
+        let station = |w: usize| {
+            if yaw == 0.0 {
+                (px + wheel_x[w], py + wheel_y[w])
+            } else {
+                (
+                    px + cy * wheel_x[w] - sy * wheel_y[w],
+                    py + sy * wheel_x[w] + cy * wheel_y[w],
+                )
+            }
+        };
+        if yaw != 0.0 {
+            (gx, gy) = (cy * gx + sy * gy, -sy * gx + cy * gy);
+        }
         // (The plane's own slope is the frame: only the features under it tilt the body.)
         for w in 0..WHEELS {
-            let c = ground.at(px + wheel_x[w], py + wheel_y[w], self.mu);
+            let (x, y) = station(w);
+            let c = ground.at(x, y, self.mu);
             s.wheel_z_m[w] += c.height_m;
         }
         s.position_m.z += centre.height_m;

@@ -345,6 +345,44 @@ pub struct Driver {
     update_hz: f64,
     until_update: u32,
     held_steering_wheel_rad: f64,
+    /// The frame its path is laid out in, when that is not the world's (a fleet's vehicle
+    /// that starts away from the origin): the vehicle's pose is read into it.
+    frame: Option<Pose>,
+}
+
+/// A pose in the ground plane: where a frame's origin lies in the world and which way its x
+/// axis points. A fleet's vehicle starts at one, and its manoeuvre's course is laid out in it.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Pose {
+    /// Origin, world x, m.
+    pub x_m: f64,
+    /// Origin, world y, m.
+    pub y_m: f64,
+    /// Heading of its x axis from the world's, rad (counter-clockwise).
+    pub yaw_rad: f64,
+}
+
+impl Pose {
+    /// A world point and heading in this frame.
+    pub fn to_local(&self, p: [f64; 2], yaw_rad: f64) -> ([f64; 2], f64) {
+        let (s, c) = self.yaw_rad.sin_cos();
+        let (dx, dy) = (p[0] - self.x_m, p[1] - self.y_m);
+        ([c * dx + s * dy, -s * dx + c * dy], yaw_rad - self.yaw_rad)
+    }
+
+    /// A point of this frame in the world.
+    pub fn to_world(&self, p: [f64; 2]) -> [f64; 2] {
+        let (s, c) = self.yaw_rad.sin_cos();
+        [
+            self.x_m + c * p[0] - s * p[1],
+            self.y_m + s * p[0] + c * p[1],
+        ]
+    }
+
+    /// Whether it is the world's own frame.
+    pub fn is_origin(&self) -> bool {
+        self.x_m == 0.0 && self.y_m == 0.0 && self.yaw_rad == 0.0
+    }
 }
 
 /// Arc length over which crab steering reads the path's tangent, m.
@@ -376,6 +414,7 @@ impl Driver {
             update_hz: d.update_hz,
             until_update: 0,
             held_steering_wheel_rad: 0.0,
+            frame: None,
         }
     }
 
@@ -391,9 +430,23 @@ impl Driver {
         }
     }
 
+    /// Lays its path out in `frame` instead of the world's.
+    pub fn set_frame(&mut self, frame: Pose) {
+        self.frame = (!frame.is_origin()).then_some(frame);
+    }
+
+    /// The frame its path is laid out in (`None`: the world's).
+    pub fn frame(&self) -> Option<Pose> {
+        self.frame
+    }
+
     /// How far `pos` (world x, y) lies from the driver's path, m, searching near where the path
     /// follower last found the vehicle (everywhere before it has).
     pub fn distance_from_path_m(&self, pos: [f64; 2]) -> f64 {
+        let pos = match &self.frame {
+            Some(f) => f.to_local(pos, 0.0).0,
+            None => pos,
+        };
         let path = self.path();
         let (seg, s_m) = path.nearest(pos, self.nearest_hint, SEARCH_WINDOW);
         let at = path.at_from(s_m, seg);
@@ -453,7 +506,10 @@ impl Driver {
     fn follow(&mut self, vehicle: &Vehicle) -> f64 {
         let p = vehicle.params();
         let s = vehicle.state();
-        let yaw = s.attitude_rad.z;
+        let (mut at, mut yaw) = ([s.position_m.x, s.position_m.y], s.attitude_rad.z);
+        if let Some(f) = &self.frame {
+            (at, yaw) = f.to_local(at, yaw);
+        }
         let (sy, cy) = yaw.sin_cos();
         let layout = p.steering.layout(steering_mode(self.mode));
         let ref_x = if self.mode == SteeringMode::Crab {
@@ -461,7 +517,7 @@ impl Driver {
         } else {
             layout.centre_x_m
         };
-        let pos = [s.position_m.x + cy * ref_x, s.position_m.y + sy * ref_x];
+        let pos = [at[0] + cy * ref_x, at[1] + sy * ref_x];
         let path = self.path();
         let (seg, s_m) = path.nearest(pos, self.nearest_hint, SEARCH_WINDOW);
         let preview = (self.preview_time_s * vehicle.speed_mps().abs()).max(self.preview_min_m);

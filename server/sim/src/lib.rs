@@ -7,6 +7,7 @@ pub mod check;
 pub mod course;
 pub mod csv;
 pub mod driver;
+pub mod fleet;
 pub mod ground;
 pub mod line;
 pub mod params;
@@ -26,6 +27,7 @@ use secv_schemas::wire::{StateMsg, VehicleSummary, WheelState};
 use crate::model::{Inputs, Params, Vehicle};
 use arbiter::{Arbiter, External, WatchdogChange};
 use course::Course;
+pub use driver::Pose;
 use driver::{Driver, DriverCommand, Powertrain, SpeedGains, Steer, SteerProgram};
 use path::Path;
 
@@ -83,6 +85,9 @@ pub struct Sim {
     source: Option<std::sync::Arc<secv_schemas::tape::TapeWorld>>,
     /// The vehicle's sensors, when the scenario fits them (boxed: most runs have none).
     sensors: Option<Box<crate::sensors::Sensors>>,
+    /// Driven by external controllers only (a fleet's `external = true`): with no driver
+    /// command in force it stands braked instead of following its manoeuvre.
+    external_only: bool,
 }
 
 /// Cone strikes one tick can report.
@@ -114,6 +119,17 @@ pub struct ConeStrike {
 impl Sim {
     /// Builds the simulation of a scenario with its vehicle, settled at the origin.
     pub fn new(scenario: &ScenarioFile, params: Params, config: StepConfig) -> Self {
+        Sim::new_at(scenario, params, config, Pose::default())
+    }
+
+    /// [`Sim::new`] with the vehicle starting at `start` instead of the origin, its manoeuvre's
+    /// course laid out from there (a fleet's vehicle).
+    pub fn new_at(
+        scenario: &ScenarioFile,
+        params: Params,
+        config: StepConfig,
+        start: Pose,
+    ) -> Self {
         let dt = config.dt_s();
         let mut vehicle = Vehicle::settled(
             params,
@@ -122,6 +138,9 @@ impl Sim {
             dt,
             config.settle_s,
         );
+        if !start.is_origin() {
+            vehicle.place(start.x_m, start.y_m, start.yaw_rad);
+        }
         if !scenario.ground.is_flat() {
             let track_m = 2.0 * vehicle.params().wheel_y_m[0].abs();
             let g = ground::ground_of(&scenario.ground, track_m, vehicle.params().tire_radius_m);
@@ -210,7 +229,8 @@ impl Sim {
                 (Steer::Follow(c.path.clone()), Some(c.end_m), Some(c))
             }
         };
-        let driver = Driver::new(&scenario.driver, steer, mode, end_m);
+        let mut driver = Driver::new(&scenario.driver, steer, mode, end_m);
+        driver.set_frame(start);
         let powertrain = Powertrain::new(
             SpeedGains::from_scenario(&scenario.driver),
             scenario.driver.powertrain,
@@ -235,7 +255,43 @@ impl Sim {
             arbiter: Arbiter::new((DEFAULT_WATCHDOG_S * config.rate_hz).round() as u64),
             source: None,
             sensors: None,
+            external_only: false,
         }
+    }
+
+    /// Moves a simulation built at the origin to start at `start`, its course laid out from
+    /// there: what [`Sim::new_at`] builds, for a copy of one built at the origin. Only before
+    /// the first tick, and only on a ground without heights (where the wheels would land on
+    /// other heights); `Err` says why not.
+    pub fn place_at(&mut self, start: Pose) -> Result<(), String> {
+        if self.tick != 0 {
+            return Err(format!("a vehicle is placed at tick 0, not {}", self.tick));
+        }
+        if self.vehicle.ground().is_some_and(|g| g.has_heights()) {
+            return Err("a ground with heights: build it in place with Sim::new_at".into());
+        }
+        if self.driver.frame().is_some() {
+            return Err("the vehicle was placed already".into());
+        }
+        self.vehicle.place(start.x_m, start.y_m, start.yaw_rad);
+        self.driver.set_frame(start);
+        Ok(())
+    }
+
+    /// An impulse on the body (world x, y; N·s) at the world point `at`: a fleet's contact
+    /// between bodies (see [`Vehicle::apply_impulse`]).
+    pub fn push_body(&mut self, impulse: [f64; 2], at: [f64; 2]) {
+        self.vehicle.apply_impulse(impulse, at);
+    }
+
+    /// Makes it driven by external controllers only (see [`Sim::external_only`]).
+    pub fn set_external_only(&mut self, on: bool) {
+        self.external_only = on;
+    }
+
+    /// Whether only external controllers drive it: with none in force it stands braked.
+    pub fn external_only(&self) -> bool {
+        self.external_only
     }
 
     /// Fits the sensors of `config` (resolved from the scenario: see
@@ -372,7 +428,7 @@ impl Sim {
         let done = self.scenario_done();
         let cmd = if done {
             arbiter::stop_command(self.last_command.steering_wheel_rad, self.last_command.mode)
-        } else if self.arbiter.builtin_drives() {
+        } else if self.arbiter.builtin_drives() && !self.external_only {
             self.driver.command(t, &self.vehicle, dt)
         } else {
             self.arbiter.driver_command(self.last_command.mode)
@@ -401,7 +457,11 @@ impl Sim {
         let Some(course) = &self.course else { return };
         let p = self.vehicle.params();
         let s = self.vehicle.state();
-        let pose = [s.position_m.x, s.position_m.y, s.attitude_rad.z];
+        let mut pose = [s.position_m.x, s.position_m.y, s.attitude_rad.z];
+        if let Some(f) = self.driver.frame() {
+            let ([x, y], yaw) = f.to_local([pose[0], pose[1]], pose[2]);
+            pose = [x, y, yaw];
+        }
         let [len, wid, _] = p.body_size_m;
         let t = self.tick as f64 / self.config.rate_hz;
         let mut reported = 0;

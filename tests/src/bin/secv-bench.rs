@@ -16,6 +16,9 @@
 //!
 //! The client of (2) is the shipped TVC controller answering every state.
 //!
+//! `secv-bench fleet [--vehicles 1,10,100,1000,10000]` measures fleets offline instead (see
+//! `secv_tests::fleet_bench`).
+//!
 //! `secv-bench [--seconds 60] [--rt auto|on|off] [--port 17500]`,
 //! `secv-bench sensors [--seconds 20] [--rounds 2] [--rt auto|on|off] [--port 17510]`
 
@@ -38,6 +41,19 @@ fn main() -> anyhow::Result<()> {
     match args.get(1).map(String::as_str) {
         Some("client") => return client(&args),
         Some("pong") => return pong(&args),
+        Some("fleet") => {
+            let sizes: Vec<usize> = arg(&args, "--vehicles", "1,10,100,1000,10000".to_string())
+                .split(',')
+                .map(|v| v.trim().parse())
+                .collect::<Result<_, _>>()
+                .context("--vehicles: a list of counts, as 1,10,100")?;
+            let out = serde_json::json!({
+                "machine": machine(),
+                "offline": secv_tests::fleet_bench::offline(&sizes)?,
+            });
+            println!("{}", serde_json::to_string_pretty(&out)?);
+            return Ok(());
+        }
         Some("sensors") => {
             let out = serde_json::json!({
                 "machine": machine(),

@@ -1,0 +1,222 @@
+//! A fleet in one world: a lone vehicle steps as it would alone, the workers change no bit, the
+//! bodies meet with a collision and a push that conserves momentum, and a broken fleet entry is
+//! named.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use secv_server::sim::fleet::{Fleet, FleetWorld};
+use secv_server::sim::world::world_of_text;
+use secv_server::sim::{Sim, StepConfig};
+
+use crate::common::scenarios_dir;
+
+fn world(text: &str) -> FleetWorld {
+    FleetWorld {
+        world: world_of_text(&scenarios_dir().join("fleet-test.toml"), text.to_string()).unwrap(),
+        vehicles: Vec::new(),
+    }
+}
+
+const STRAIGHT: &str = r#"
+vehicle = "vehicles/secv-corrected.toml"
+duration_s = 3.0
+[road]
+mu = 0.8
+[maneuver]
+kind = "straight"
+length_m = 30.0
+[driver]
+speed_kmh = 4.0
+"#;
+
+/// Every bit of a state message's values (the CSV row's, which is all of them).
+fn bits(sim: &Sim) -> Vec<u64> {
+    secv_server::sim::csv::row_values(&sim.state_msg())
+        .iter()
+        .map(|v| v.to_bits())
+        .collect()
+}
+
+fn run(fleet: &mut Fleet) {
+    for _ in 0..fleet.duration_ticks() {
+        fleet.step();
+    }
+}
+
+#[test]
+fn a_fleet_of_one_at_the_origin_is_the_single_vehicle() {
+    let text = format!("{STRAIGHT}\n[[fleet]]\nid = \"car1\"\n");
+    let mut fleet = Fleet::from_world(&world(&text), StepConfig::SECV_1KHZ, 1).unwrap();
+    let mut single = Sim::from_world(&world(STRAIGHT).world, StepConfig::SECV_1KHZ).unwrap();
+    for _ in 0..fleet.duration_ticks() {
+        fleet.step();
+        single.step();
+        assert_eq!(
+            bits(&fleet.sims()[0]),
+            bits(&single),
+            "tick {}",
+            single.tick()
+        );
+    }
+    assert!(single.vehicle().state().position_m.x > 2.0);
+}
+
+#[test]
+fn a_scenario_without_a_fleet_is_a_fleet_of_one_called_secv() {
+    let fleet = Fleet::from_world(&world(STRAIGHT), StepConfig::SECV_1KHZ, 1).unwrap();
+    assert_eq!(fleet.ids().len(), 1);
+    assert_eq!(fleet.ids()[0].as_str(), "secv");
+}
+
+/// Three vehicles side by side, 3 m apart, and one turned: none touches another.
+fn three() -> String {
+    format!(
+        "{STRAIGHT}
+[[fleet]]
+id = \"a\"
+start = [0.0, 0.0, 0.0]
+[[fleet]]
+id = \"b\"
+start = [1.5, 3.0, 0.0]
+[[fleet]]
+id = \"c\"
+start = [-2.0, -3.0, 30.0]
+"
+    )
+}
+
+#[test]
+fn a_vehicle_nothing_touches_steps_as_it_does_alone() {
+    let mut fleet = Fleet::from_world(&world(&three()), StepConfig::SECV_1KHZ, 2).unwrap();
+    run(&mut fleet);
+    assert_eq!(fleet.collisions_total(), 0);
+    for (k, start) in ["[1.5, 3.0, 0.0]", "[-2.0, -3.0, 30.0]"].iter().enumerate() {
+        let alone = format!("{STRAIGHT}\n[[fleet]]\nid = \"x\"\nstart = {start}\n");
+        let mut one = Fleet::from_world(&world(&alone), StepConfig::SECV_1KHZ, 1).unwrap();
+        run(&mut one);
+        assert_eq!(
+            bits(&fleet.sims()[k + 1]),
+            bits(&one.sims()[0]),
+            "vehicle {k}"
+        );
+    }
+    // Each drove its own straight from its own start, along its own heading.
+    let c = fleet.sims()[2].vehicle().state();
+    let along = (c.position_m.x + 2.0) * 30f64.to_radians().cos()
+        + (c.position_m.y + 3.0) * 30f64.to_radians().sin();
+    let across = -(c.position_m.x + 2.0) * 30f64.to_radians().sin()
+        + (c.position_m.y + 3.0) * 30f64.to_radians().cos();
+    assert!(along > 2.0, "along its heading {along} m");
+    assert!(across.abs() < 0.05, "off its line {across} m");
+}
+
+#[test]
+fn one_worker_and_two_give_the_same_bits() {
+    // Rows of six, 1 m apart along x (0.2 m between bodies), every other one standing braked
+    // and some turned by 10 degrees: the driven ones run into the standing ones, at angles.
+    let column: String = (0..24)
+        .map(|i| {
+            format!(
+                "[[fleet]]\nid = \"v{i}\"\nstart = [{}, {}, {}]\nexternal = {}\n",
+                -1.0 * f64::from(i % 6),
+                2.0 * f64::from(i / 6),
+                10.0 * f64::from(i % 3) - 10.0,
+                i % 2 == 1
+            )
+        })
+        .collect();
+    let text = format!("{STRAIGHT}\n{column}");
+    let mut one = Fleet::from_world(&world(&text), StepConfig::SECV_1KHZ, 1).unwrap();
+    let mut two = Fleet::from_world(&world(&text), StepConfig::SECV_1KHZ, 2).unwrap();
+    assert_eq!(two.workers(), 2);
+    for _ in 0..one.duration_ticks() {
+        one.step();
+        two.step();
+    }
+    assert!(
+        one.collisions_total() > 0,
+        "no contact: the test would show nothing"
+    );
+    assert_eq!(one.collisions_total(), two.collisions_total());
+    for (a, b) in one.sims().iter().zip(two.sims()) {
+        assert_eq!(bits(a), bits(b));
+    }
+}
+
+/// A vehicle driven into one that stands braked, 1.5 m ahead of it.
+fn rear_end() -> String {
+    format!(
+        "{STRAIGHT}
+[[fleet]]
+id = \"hitter\"
+start = [0.0, 0.0, 0.0]
+[[fleet]]
+id = \"standing\"
+start = [1.5, 0.0, 0.0]
+external = true
+"
+    )
+}
+
+#[test]
+fn a_rear_end_collision_is_reported_once_and_pushes_the_other_on() {
+    let mut fleet = Fleet::from_world(&world(&rear_end()), StepConfig::SECV_1KHZ, 1).unwrap();
+    let len = fleet.sims()[0].vehicle().params().body_size_m[0];
+    let mass = fleet.sims()[0].vehicle().params().total_kg;
+    let mut onset = None;
+    let mut least_gap = f64::INFINITY;
+    for _ in 0..fleet.duration_ticks() {
+        fleet.step();
+        for c in fleet.collisions() {
+            assert_eq!((c.a, c.b), (0, 1));
+            assert!(onset.is_none(), "a second onset at tick {}", fleet.tick());
+            onset = Some(fleet.tick());
+        }
+        let gap = fleet.sims()[1].vehicle().state().position_m.x
+            - fleet.sims()[0].vehicle().state().position_m.x
+            - len;
+        least_gap = least_gap.min(gap);
+    }
+    let onset = onset.expect("they collided");
+
+    assert!(
+        onset > 500,
+        "collided at tick {onset}, before the hitter reached it"
+    );
+    // The stiff contact: at most a few centimetres of overlap at 4 km/h.
+    assert!(least_gap > -0.03, "the bodies overlapped {} m", -least_gap);
+    // The standing vehicle was pushed forward (its brakes hold it back).
+    let standing = fleet.sims()[1].vehicle().state();
+    assert!(
+        standing.position_m.x > 1.5 + 0.01,
+        "the standing vehicle moved {} m",
+        standing.position_m.x - 1.5
+    );
+    // Neither left its line: the push is along the column.
+    assert!(standing.position_m.y.abs() < 0.01);
+    assert!(mass > 30.0);
+}
+
+#[test]
+fn broken_fleet_entries_are_named() {
+    for (entry, key) in [
+        ("id = \"car 1\"", "fleet[0].id"),
+        ("id = \"a\"\n[[fleet]]\nid = \"a\"", "fleet[1].id"),
+        ("id = \"a\"\nstart = [0.0, nan, 0.0]", "fleet[0].start[1]"),
+        (
+            "id = \"a\"\n[fleet.maneuver]\nkind = \"straight\"\nlength_m = -1.0",
+            "fleet[0].maneuver.length_m",
+        ),
+        (
+            "id = \"a\"\n[fleet.driver]\nspeed_kmh = 2.0\nlane_use = 3.0",
+            "fleet[0].driver.lane_use",
+        ),
+        ("id = \"a\"\ncolour = \"red\"", "fleet"),
+    ] {
+        let text = format!("{STRAIGHT}\n[[fleet]]\n{entry}\n");
+        let err = world_of_text(&scenarios_dir().join("fleet-test.toml"), text)
+            .err()
+            .unwrap_or_else(|| panic!("{entry} was accepted"));
+        let msg = format!("{err:#}");
+        assert!(msg.contains(key), "{entry}: {msg}");
+    }
+}

@@ -1,0 +1,115 @@
+//! `secv-bench fleet`, offline: fleets of N SECVs driving the 2 km/h double lane change, each
+//! from its own start on a grid, stepped on 1 and on 2 workers; beside them, in the same
+//! sitting, one SECV's tick (the same scenario's `Sim::step`) and its model step alone.
+
+use std::time::Instant;
+
+use secv_server::sim::fleet::{Fleet, FleetWorld};
+use secv_server::sim::world::world_of_text;
+use secv_server::sim::{Sim, StepConfig};
+
+/// The scenario every vehicle drives.
+const SCENARIO: &str = "dlc-2kmh.toml";
+
+/// Vehicle-ticks each measurement takes, about (enough for a second of work at 50 ns).
+const WORK: u64 = 20_000_000;
+
+/// The scenario text with a fleet of `n` on a grid: columns 4 m apart across (the course
+/// shifts each 1.8 m to the left and back, all together), rows 40 m apart along (the course
+/// is 20.16 m and its run-up).
+pub fn fleet_text(n: usize) -> anyhow::Result<String> {
+    let base = std::fs::read_to_string(crate::scenarios_dir().join(SCENARIO))?;
+    let mut text = base;
+    let across = (n as f64).sqrt().ceil() as usize;
+    for i in 0..n {
+        let (row, col) = (i / across, i % across);
+        text.push_str(&format!(
+            "\n[[fleet]]\nid = \"car{i}\"\nstart = [{:.1}, {:.1}, 0.0]\n",
+            40.0 * row as f64,
+            4.0 * col as f64
+        ));
+    }
+    Ok(text)
+}
+
+/// The world of a fleet of `n`.
+pub fn fleet_world(n: usize) -> anyhow::Result<FleetWorld> {
+    Ok(FleetWorld {
+        world: world_of_text(&crate::scenarios_dir().join(SCENARIO), fleet_text(n)?)?,
+        vehicles: Vec::new(),
+    })
+}
+
+fn ticks_for(n: usize) -> u64 {
+    (WORK / n as u64).clamp(200, 20_000)
+}
+
+/// One SECV's tick and its model step, ns each.
+pub fn single() -> anyhow::Result<serde_json::Value> {
+    let world = secv_server::sim::world::world_of(&crate::scenarios_dir().join(SCENARIO))?;
+    let mut sim = Sim::from_world(&world, StepConfig::SECV_1KHZ)?;
+    let ticks = 20_000u64;
+    let t = Instant::now();
+    for _ in 0..ticks {
+        sim.step();
+    }
+    let tick_ns = t.elapsed().as_nanos() as f64 / ticks as f64;
+    let mut vehicle = sim.vehicle().clone();
+    let inputs = *sim.last_inputs();
+    let dt = StepConfig::SECV_1KHZ.dt_s();
+    let t = Instant::now();
+    for _ in 0..ticks {
+        vehicle.step(&inputs, dt);
+    }
+    let step_ns = t.elapsed().as_nanos() as f64 / ticks as f64;
+    Ok(serde_json::json!({
+        "ticks": ticks, "sim_tick_ns": tick_ns, "model_step_ns": step_ns,
+        "isa": vehicle.isa().name(),
+    }))
+}
+
+/// A fleet of `n` on `workers`: its build and its stepping.
+pub fn fleet(n: usize, workers: usize) -> anyhow::Result<serde_json::Value> {
+    let world = fleet_world(n)?;
+    let t = Instant::now();
+    let mut fleet = Fleet::from_world(&world, StepConfig::SECV_1KHZ, workers)?;
+    let build_s = t.elapsed().as_secs_f64();
+    let ticks = ticks_for(n);
+    let t = Instant::now();
+    for _ in 0..ticks {
+        fleet.step();
+    }
+    let wall = t.elapsed().as_secs_f64();
+    let vehicle_ticks = (n as u64 * ticks) as f64;
+    let sim_s = ticks as f64 * StepConfig::SECV_1KHZ.dt_s();
+    Ok(serde_json::json!({
+        "vehicles": n,
+        "workers": fleet.workers(),
+        "ticks": ticks,
+        "build_s": build_s,
+        "step_wall_s": wall,
+        "ns_per_vehicle_tick_per_core": wall * 1e9 * workers as f64 / vehicle_ticks,
+        "ns_per_vehicle_tick_wall": wall * 1e9 / vehicle_ticks,
+        "aggregate_realtime_factor": n as f64 * sim_s / wall,
+        "aggregate_realtime_factor_with_build": n as f64 * sim_s / (wall + build_s),
+        "collisions": fleet.collisions_total(),
+    }))
+}
+
+/// The offline figures for each N, on 1 and 2 workers, with the single vehicle's beside them.
+pub fn offline(sizes: &[usize]) -> anyhow::Result<serde_json::Value> {
+    let before = single()?;
+    let mut rows = Vec::new();
+    for &n in sizes {
+        for workers in [1, 2] {
+            rows.push(fleet(n, workers)?);
+        }
+    }
+    let after = single()?;
+    Ok(serde_json::json!({
+        "scenario": SCENARIO,
+        "single_before": before,
+        "single_after": after,
+        "fleets": rows,
+    }))
+}
