@@ -12,6 +12,7 @@ pub mod check;
 pub use secv_sim::csv;
 #[cfg(feature = "mcap")]
 pub mod export;
+pub mod fleet_run;
 #[cfg(feature = "plots")]
 pub use secv_report::plot;
 pub mod record;

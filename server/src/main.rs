@@ -49,6 +49,9 @@ enum Command {
         /// per measurement at the sensor's rate).
         #[arg(long)]
         sensors: Option<PathBuf>,
+        /// A fleet scenario's worker threads (default: one per core).
+        #[arg(long)]
+        workers: Option<usize>,
     },
     /// Rebuild a run from its command tape and run it again as fast as the CPU allows: the same
     /// states (and CSV bytes) as the run that wrote it, or with --vehicle a what-if.
@@ -207,8 +210,10 @@ fn main() -> ExitCode {
             tape,
             record_hz,
             sensors,
+            workers,
         }) => run(
             &scenario,
+            workers,
             &RecordConfig {
                 csv,
                 rrd: record,
@@ -283,6 +288,57 @@ fn main() -> ExitCode {
     }
 }
 
+/// `run` of a fleet scenario: `--csv` names a folder (`<id>.csv` in it).
+fn run_fleet(
+    scenario: &Path,
+    workers: Option<usize>,
+    record: &RecordConfig,
+) -> anyhow::Result<ExitCode> {
+    for (flag, given) in [
+        ("--record", record.rrd.is_some()),
+        ("--rerun-connect", record.rerun_connect.is_some()),
+        ("--tape", record.tape.is_some()),
+        ("--record-hz", record.record_hz.is_some()),
+        ("--sensors", record.sensors.is_some()),
+    ] {
+        if given {
+            anyhow::bail!(
+                "{flag}: not recorded for a fleet yet ({} has [[fleet]]); --csv DIR writes DIR/<id>.csv",
+                scenario.display()
+            );
+        }
+    }
+    let workers = match workers {
+        Some(0) => anyhow::bail!("--workers: at least 1"),
+        Some(n) => n,
+        None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+    };
+    let s = secv_server::fleet_run::run(
+        scenario,
+        &secv_server::fleet_run::FleetRecord {
+            csv_dir: record.csv.clone(),
+        },
+        workers,
+    )?;
+    for (t, a, b) in &s.first_collisions {
+        println!("collision at {t:.3} s: {a} and {b}");
+    }
+    println!(
+        "{}: {} vehicles on {} workers, {:.3} s simulated in {:.3} s ({:.0}x real time, {:.0}x per vehicle summed; built in {:.3} s), {} collisions, {} cones struck",
+        scenario.display(),
+        s.vehicles,
+        s.workers,
+        s.sim_s,
+        s.wall_s,
+        s.sim_s / s.wall_s.max(1e-9),
+        s.vehicles as f64 * s.sim_s / s.wall_s.max(1e-9),
+        s.build_s,
+        s.collisions,
+        s.cones_struck
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
 fn serve(a: ServeArgs) -> anyhow::Result<ExitCode> {
     let cfg = ServeConfig {
         scenario_root: a.scenario_root,
@@ -315,8 +371,15 @@ fn serve(a: ServeArgs) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-fn run(scenario: &Path, record: &RecordConfig) -> anyhow::Result<ExitCode> {
+fn run(scenario: &Path, workers: Option<usize>, record: &RecordConfig) -> anyhow::Result<ExitCode> {
     let source = secv_server::record::tape::world_of(scenario)?;
+    let (parsed, _, _) = secv_server::sim::world::parse_world(&source)?;
+    if !parsed.fleet.is_empty() {
+        return run_fleet(scenario, workers, record);
+    }
+    if workers.is_some() {
+        anyhow::bail!("--workers: {} has no [[fleet]]", scenario.display());
+    }
     let mut sim = Sim::from_world(&source, StepConfig::SECV_1KHZ)?;
     let mut out = if record.any() {
         let world = World::of(&sim, &scenario.display().to_string());

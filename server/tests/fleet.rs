@@ -117,7 +117,7 @@ fn one_worker_and_two_give_the_same_bits() {
         .map(|i| {
             format!(
                 "[[fleet]]\nid = \"v{i}\"\nstart = [{}, {}, {}]\nexternal = {}\n",
-                -1.0 * f64::from(i % 6),
+                -f64::from(i % 6),
                 2.0 * f64::from(i / 6),
                 10.0 * f64::from(i % 3) - 10.0,
                 i % 2 == 1

@@ -16,15 +16,68 @@ fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
-fn shipped() -> Vec<String> {
+/// Whether a scenario file holds a fleet (`[[fleet]]` entries).
+fn is_fleet(path: &Path) -> bool {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .any(|l| l.trim_start().starts_with("[[fleet]]"))
+}
+
+/// The shipped scenarios: the single vehicles' (`fleets == false`) or the fleets'.
+fn shipped(fleets: bool) -> Vec<String> {
     let mut v: Vec<String> = std::fs::read_dir(repo().join("scenarios"))
         .unwrap()
         .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .filter(|p| p.extension().is_some_and(|x| x == "toml") && is_fleet(p) == fleets)
         .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
         .collect();
     v.sort();
     v
+}
+
+/// The fleets whose CSVs are golden too: those whose files stay small (a column of 100 for
+/// 330 s would write 8 GB).
+const GOLDEN_FLEETS: &[&str] = &["convoy-4-dlc-2kmh.toml"];
+
+fn hex(bytes: &[u8]) -> String {
+    Sha256::digest(bytes)
+        .iter()
+        .fold(String::new(), |mut s, b| {
+            let _ = write!(s, "{b:02x}");
+            s
+        })
+}
+
+/// The digests of the CSVs `secv-server run scenarios/<name> --csv DIR` writes for a fleet, as
+/// `sha256sum` lines named `<name>/<id>.csv`.
+fn fleet_digests(name: &str, dir: &Path) -> String {
+    let stem = name.trim_end_matches(".toml");
+    let out_dir = dir.join(stem);
+    let out = Command::new(env!("CARGO_BIN_EXE_secv-server"))
+        .args(["run", &format!("scenarios/{name}"), "--csv"])
+        .arg(&out_dir)
+        .current_dir(repo())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{name}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&out_dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    files.sort();
+    let mut text = String::new();
+    for f in files {
+        let bytes = std::fs::read(&f).unwrap();
+        let file = f.file_name().unwrap().to_string_lossy().into_owned();
+        let _ = writeln!(text, "{}  {stem}/{file}", hex(&bytes));
+    }
+    std::fs::remove_dir_all(&out_dir).unwrap();
+    text
 }
 
 /// The digest of the CSV of `secv-server run scenarios/<name> --csv F`.
@@ -43,20 +96,18 @@ fn digest(name: &str, dir: &Path) -> String {
     );
     let bytes = std::fs::read(&csv).unwrap();
     std::fs::remove_file(&csv).unwrap();
-    Sha256::digest(&bytes)
-        .iter()
-        .fold(String::new(), |mut s, b| {
-            let _ = write!(s, "{b:02x}");
-            s
-        })
+    hex(&bytes)
 }
 
 #[test]
 fn every_shipped_scenario_gives_its_golden_csv() {
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("golden");
     std::fs::create_dir_all(&dir).unwrap();
-    let names = shipped();
+    let names = shipped(false);
     assert!(names.len() >= 10, "found only {names:?}");
+    for f in GOLDEN_FLEETS {
+        assert!(shipped(true).iter().any(|n| n == f), "{f} is not shipped");
+    }
     // Two runs at a time: the scenarios are independent processes.
     let mut got: Vec<(String, String)> = Vec::new();
     for pair in names.chunks(2) {
@@ -72,10 +123,13 @@ fn every_shipped_scenario_gives_its_golden_csv() {
         });
         got.extend(ds);
     }
-    let text: String = got
+    let mut text: String = got
         .iter()
         .map(|(d, n)| format!("{d}  {}.csv\n", n.trim_end_matches(".toml")))
         .collect();
+    for f in GOLDEN_FLEETS {
+        text.push_str(&fleet_digests(f, &dir));
+    }
     let file = repo().join("scenarios/golden.sha256");
     if std::env::var_os("UPDATE_GOLDEN").is_some() {
         std::fs::write(&file, &text).unwrap();

@@ -18,8 +18,10 @@ fn shipped() -> Vec<(String, ScenarioFile, Vec<Sample>)> {
     files.sort();
     files
         .into_iter()
-        .map(|p| {
-            let s = ScenarioFile::load(&p).unwrap();
+        .map(|p| (ScenarioFile::load(&p).unwrap(), p))
+        // (The fleets have tests of their own.)
+        .filter(|(s, _)| s.fleet.is_empty())
+        .map(|(s, p)| {
             let samples = run(&s);
             (
                 p.file_name().unwrap().to_string_lossy().into_owned(),

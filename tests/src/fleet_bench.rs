@@ -11,8 +11,8 @@ use secv_server::sim::{Sim, StepConfig};
 /// The scenario every vehicle drives.
 const SCENARIO: &str = "dlc-2kmh.toml";
 
-/// Vehicle-ticks each measurement takes, about (enough for a second of work at 50 ns).
-const WORK: u64 = 20_000_000;
+/// Vehicle-ticks each measurement takes, about (a few seconds of work).
+const WORK: u64 = 5_000_000;
 
 /// The scenario text with a fleet of `n` on a grid: columns 4 m apart across (the course
 /// shifts each 1.8 m to the left and back, all together), rows 40 m apart along (the course
@@ -41,14 +41,14 @@ pub fn fleet_world(n: usize) -> anyhow::Result<FleetWorld> {
 }
 
 fn ticks_for(n: usize) -> u64 {
-    (WORK / n as u64).clamp(200, 20_000)
+    (WORK / n as u64).clamp(200, 5_000)
 }
 
 /// One SECV's tick and its model step, ns each.
 pub fn single() -> anyhow::Result<serde_json::Value> {
     let world = secv_server::sim::world::world_of(&crate::scenarios_dir().join(SCENARIO))?;
     let mut sim = Sim::from_world(&world, StepConfig::SECV_1KHZ)?;
-    let ticks = 20_000u64;
+    let ticks = 5_000u64;
     let t = Instant::now();
     for _ in 0..ticks {
         sim.step();
@@ -96,20 +96,61 @@ pub fn fleet(n: usize, workers: usize) -> anyhow::Result<serde_json::Value> {
     }))
 }
 
-/// The offline figures for each N, on 1 and 2 workers, with the single vehicle's beside them.
-pub fn offline(sizes: &[usize]) -> anyhow::Result<serde_json::Value> {
-    let before = single()?;
-    let mut rows = Vec::new();
+/// The offline figures for each N, on 1 and 2 workers, with the single vehicle's beside them:
+/// `rounds` rounds, each measuring every configuration once in turn (a machine whose speed
+/// drifts drifts for all of them alike), and each figure's median over the rounds.
+pub fn offline(sizes: &[usize], rounds: usize) -> anyhow::Result<serde_json::Value> {
+    let rounds = rounds.max(1);
+    let mut singles = Vec::new();
+    let mut rows: Vec<Vec<serde_json::Value>> = vec![Vec::new(); 2 * sizes.len()];
+    // A round first that is not counted: the first measurements of a run were up to twice
+    // as slow as the rest on the 2-core VM (clocks, page faults, caches).
+    single()?;
     for &n in sizes {
-        for workers in [1, 2] {
-            rows.push(fleet(n, workers)?);
+        fleet(n, 2)?;
+    }
+    for _ in 0..rounds {
+        singles.push(single()?);
+        for (k, &n) in sizes.iter().enumerate() {
+            for (w, workers) in [1, 2].into_iter().enumerate() {
+                rows[2 * k + w].push(fleet(n, workers)?);
+            }
         }
     }
-    let after = single()?;
+    let median = |samples: &[serde_json::Value], key: &str| -> f64 {
+        let mut v: Vec<f64> = samples.iter().filter_map(|s| s[key].as_f64()).collect();
+        v.sort_by(f64::total_cmp);
+        v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+    };
+    let sim_tick_ns = median(&singles, "sim_tick_ns");
+    let model_step_ns = median(&singles, "model_step_ns");
+    let fleets: Vec<serde_json::Value> = rows
+        .iter()
+        .map(|samples| {
+            let per_core = median(samples, "ns_per_vehicle_tick_per_core");
+            serde_json::json!({
+                "vehicles": samples[0]["vehicles"],
+                "workers": samples[0]["workers"],
+                "ticks": samples[0]["ticks"],
+                "ns_per_vehicle_tick_per_core": per_core,
+                "ns_per_vehicle_tick_wall": median(samples, "ns_per_vehicle_tick_wall"),
+                "aggregate_realtime_factor": median(samples, "aggregate_realtime_factor"),
+                "aggregate_realtime_factor_with_build": median(samples, "aggregate_realtime_factor_with_build"),
+                "build_s": median(samples, "build_s"),
+                "per_vehicle_tick_over_single_tick": per_core / sim_tick_ns,
+                "per_vehicle_tick_over_model_step": per_core / model_step_ns,
+                "samples": samples,
+            })
+        })
+        .collect();
     Ok(serde_json::json!({
         "scenario": SCENARIO,
-        "single_before": before,
-        "single_after": after,
-        "fleets": rows,
+        "rounds": rounds,
+        "single": {
+            "sim_tick_ns": sim_tick_ns,
+            "model_step_ns": model_step_ns,
+            "samples": singles,
+        },
+        "fleets": fleets,
     }))
 }

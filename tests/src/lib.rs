@@ -58,12 +58,34 @@ pub fn venv_tool(name: &str) -> PathBuf {
         .join(name)
 }
 
-/// Every scenario file shipped in `scenarios/` (not the vehicle files), sorted.
+/// Every single-vehicle scenario file shipped in `scenarios/` (not the vehicle files, not the
+/// fleets), sorted.
 pub fn shipped_scenarios() -> Vec<PathBuf> {
     let mut v: Vec<PathBuf> = std::fs::read_dir(scenarios_dir())
         .map(|d| {
             d.filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+                .filter(|p| p.extension().is_some_and(|x| x == "toml") && !is_fleet(p))
+                .collect()
+        })
+        .unwrap_or_default();
+    v.sort();
+    v
+}
+
+/// Whether a scenario file holds a fleet (`[[fleet]]` entries).
+pub fn is_fleet(path: &std::path::Path) -> bool {
+    std::fs::read_to_string(path)
+        .unwrap_or_default()
+        .lines()
+        .any(|l| l.trim_start().starts_with("[[fleet]]"))
+}
+
+/// Every fleet scenario shipped in `scenarios/`, sorted.
+pub fn shipped_fleets() -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(scenarios_dir())
+        .map(|d| {
+            d.filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.extension().is_some_and(|x| x == "toml") && is_fleet(p))
                 .collect()
         })
         .unwrap_or_default();

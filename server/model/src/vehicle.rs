@@ -82,7 +82,8 @@ pub struct Health {
 /// The vehicle model: parameters, state and the step.
 #[derive(Debug, Clone)]
 pub struct Vehicle {
-    params: Params,
+    /// Shared by a vehicle's copies (a fleet of one vehicle file reads one, hot in cache).
+    params: Arc<Params>,
     /// The state and the buffer the next step is written into; `current` says which is which,
     /// so that a step needs no copy of the state to be undone.
     states: [State; 2],
@@ -95,8 +96,8 @@ pub struct Vehicle {
     /// The ground; `None` for the flat plane of `mu` (the step's flat path).
     ground: Option<Arc<Ground>>,
     substeps: u32,
-    /// Constants derived from the parameters, computed once.
-    inv: Inverses,
+    /// Constants derived from the parameters, computed once (shared as the parameters are).
+    inv: Arc<Inverses>,
     /// The instructions the step is compiled for, the widest the CPU has; the results are the
     /// same bits on each.
     isa: StepIsa,
@@ -210,9 +211,9 @@ impl Vehicle {
             tread_y_m: [0.0; WHEELS],
         };
         Vehicle {
-            inv: Inverses::of(&params),
+            inv: Arc::new(Inverses::of(&params)),
             step_cache: StepCache::of(&params, 0.0, 1),
-            params,
+            params: Arc::new(params),
             states: [state; 2],
             current: 0,
             outputs: Outputs::default(),

@@ -37,6 +37,9 @@ use crate::model::{Drive, Inputs, Params};
 /// Controllers the daemon tells apart at once.
 pub const MAX_CONTROLLERS: usize = 16;
 
+// (The arbiter keeps a bit per controller in a `u32`.)
+const _: () = assert!(MAX_CONTROLLERS <= 32);
+
 /// A validated external command, as the tick applies it (plain data, no allocation; kept
 /// unboxed on purpose).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -70,6 +73,11 @@ pub struct Arbiter {
     stopped: bool,
     state: Watchdog,
     held_steering_wheel_rad: f64,
+    /// Bit `slot` set while `last_tick[slot]` is, and while `wheels[slot]` is: so that a tick
+    /// with no controller (the built-in driver's, a fleet's every vehicle) reads two words
+    /// instead of every slot.
+    timed: u32,
+    wheeled: u32,
 }
 
 /// What became of an offered command.
@@ -93,6 +101,8 @@ impl Arbiter {
             stopped: false,
             state: Watchdog::Idle,
             held_steering_wheel_rad: 0.0,
+            timed: 0,
+            wheeled: 0,
         }
     }
 
@@ -109,9 +119,13 @@ impl Arbiter {
                 self.driver = Some((slot, *d));
                 self.stopped = false;
             }
-            External::Wheels(w) => self.wheels[slot] = Some(*w),
+            External::Wheels(w) => {
+                self.wheels[slot] = Some(*w);
+                self.wheeled |= 1 << slot;
+            }
         }
         self.last_tick[slot] = Some(tick);
+        self.timed |= 1 << slot;
         // A controlled stop lasts until a driver command takes over: wheels commands are kept
         // meanwhile but do not lift it.
         if self.stopped {
@@ -127,6 +141,8 @@ impl Arbiter {
     fn release_slot(&mut self, slot: usize) -> bool {
         let mut had = self.wheels[slot].take().is_some();
         self.last_tick[slot] = None;
+        self.timed &= !(1 << slot);
+        self.wheeled &= !(1 << slot);
         if let Some((owner, d)) = self.driver
             && owner == slot
         {
@@ -157,6 +173,9 @@ impl Arbiter {
     /// Checks every controller's watchdog at the start of tick `tick`: a silent one's commands
     /// are released.
     pub fn check(&mut self, tick: u64) -> Option<WatchdogChange> {
+        if self.timed == 0 {
+            return None;
+        }
         let mut tripped = false;
         for slot in 0..MAX_CONTROLLERS {
             if self.last_tick[slot]
@@ -194,7 +213,7 @@ impl Arbiter {
     /// Applies the wheels commands to the powertrain's inputs.
     pub fn compose(&self, inputs: &mut Inputs, params: &Params) {
         // A controlled stop takes no wheels command; with none in force there is nothing to do.
-        if self.stopped || self.wheels.iter().all(Option::is_none) {
+        if self.stopped || self.wheeled == 0 {
             return;
         }
         let amps_per_wheel_nm = 1.0 / (params.motor.torque_constant_nm_per_a * params.gear_ratio);

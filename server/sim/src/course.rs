@@ -403,6 +403,31 @@ pub fn footprint_hits(
     cone: [f64; 2],
 ) -> bool {
     let (s, c) = pose[2].sin_cos();
+    footprint_hits_turned(pose, s, c, front_x_m, length_m, width_m, cone)
+}
+
+/// How far a point of a footprint (see [`footprint_hits`]) can lie from the pose's point, and a
+/// cone's base beyond it still touch: a cone farther away than this cannot be hit.
+pub fn footprint_reach_m(front_x_m: f64, length_m: f64, width_m: f64) -> f64 {
+    // (A millionth more: the test that skips a cone must never skip one that touches.)
+    (front_x_m
+        .abs()
+        .max((length_m - front_x_m).abs())
+        .hypot(0.5 * width_m)
+        + CONE_RADIUS_M)
+        * (1.0 + 1e-6)
+}
+
+/// [`footprint_hits`] with the pose's yaw already as its sine and cosine.
+pub fn footprint_hits_turned(
+    pose: [f64; 3],
+    s: f64,
+    c: f64,
+    front_x_m: f64,
+    length_m: f64,
+    width_m: f64,
+    cone: [f64; 2],
+) -> bool {
     let dx = cone[0] - pose[0];
     let dy = cone[1] - pose[1];
     let lx = c * dx + s * dy;

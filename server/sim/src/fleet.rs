@@ -30,7 +30,7 @@
 //! Vehicles do not meet cones or anything else.
 
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicPtr, AtomicU64, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::thread::{JoinHandle, Thread};
 
 use anyhow::Context;
@@ -183,13 +183,14 @@ impl Fleet {
             sims.push(sim);
         }
         let n = sims.len();
-        let contacts = Contacts::new(&sims);
+        let workers = workers.max(1);
+        let contacts = Contacts::new(&sims, workers);
         Ok(Fleet {
             ids,
             events: vec![StepEvents::default(); n],
             sims,
             contacts,
-            pool: Pool::new(workers.max(1)),
+            pool: Pool::new(workers),
             tick: 0,
             dt_s: config.dt_s(),
         })
@@ -206,8 +207,23 @@ impl Fleet {
 
     /// Advances every vehicle one tick (see the module's documentation). Allocates nothing.
     pub fn step(&mut self) {
-        self.contacts.apply(&mut self.sims, self.dt_s);
-        self.pool.run(&mut self.sims, &mut self.events);
+        let workers = self.pool.workers();
+        self.contacts.build_grid();
+        let c = &mut self.contacts;
+        let next = 1 - c.current;
+        let job = Job {
+            sims: self.sims.as_mut_ptr(),
+            events: self.events.as_mut_ptr(),
+            next_prints: c.prints[next].as_mut_ptr(),
+            found: c.found.as_mut_ptr(),
+            found_len: c.found_len.as_mut_ptr(),
+            contacts: c as *const Contacts,
+            len: self.sims.len(),
+            dt_s: self.dt_s,
+        };
+        self.pool.run(job);
+        self.contacts.gather(workers);
+        self.contacts.current = next;
         self.tick += 1;
     }
 
@@ -283,33 +299,67 @@ fn build(
     Ok(sim)
 }
 
-/// A body's footprint seen from above.
+/// What the contacts read of a body, a snapshot taken at the end of each tick so that every
+/// worker reads the same one: its mass centre, heading and velocities, and its box's
+/// dimensions. The box itself ([`Footprint`]) is worked out only for bodies near another.
 #[derive(Debug, Clone, Copy, Default)]
+struct Snapshot {
+    cg: [f64; 2],
+    yaw: f64,
+    /// Velocity in the body frame, and the yaw rate.
+    uv: [f64; 2],
+    r: f64,
+    /// The box's centre ahead of the mass centre, and its half length and half width.
+    offset: f64,
+    half: [f64; 2],
+}
+
+impl Snapshot {
+    fn of(sim: &Sim) -> Snapshot {
+        let p = sim.vehicle().params();
+        let s = sim.vehicle().state();
+        let [len, wid, _] = p.body_size_m;
+        Snapshot {
+            cg: [s.position_m.x, s.position_m.y],
+            yaw: s.attitude_rad.z,
+            uv: [s.velocity_mps.x, s.velocity_mps.y],
+            r: s.rate_radps.z,
+            offset: p.body_front_x_m - 0.5 * len,
+            half: [0.5 * len, 0.5 * wid],
+        }
+    }
+
+    /// How far its box reaches from its mass centre, m.
+    fn radius(&self) -> f64 {
+        self.offset.abs() + self.half[0].hypot(self.half[1])
+    }
+}
+
+/// A body's box seen from above, and its motion.
+#[derive(Debug, Clone, Copy)]
 struct Footprint {
     centre: [f64; 2],
     /// Unit vectors of its length and its width.
     ax: [f64; 2],
     ay: [f64; 2],
     half: [f64; 2],
+    cg: [f64; 2],
+    uv: [f64; 2],
+    r: f64,
 }
 
 impl Footprint {
-    fn of(sim: &Sim) -> Footprint {
-        let p = sim.vehicle().params();
-        let s = sim.vehicle().state();
-        let (sy, cy) = s.attitude_rad.z.sin_cos();
-        let [len, wid, _] = p.body_size_m;
-        let off = p.body_front_x_m - 0.5 * len;
+    fn of(s: &Snapshot) -> Footprint {
+        let (sy, cy) = s.yaw.sin_cos();
         Footprint {
-            centre: [s.position_m.x + cy * off, s.position_m.y + sy * off],
+            centre: [s.cg[0] + cy * s.offset, s.cg[1] + sy * s.offset],
             ax: [cy, sy],
             ay: [-sy, cy],
-            half: [0.5 * len, 0.5 * wid],
+            half: s.half,
+            cg: s.cg,
+            uv: s.uv,
+            r: s.r,
         }
-    }
-
-    fn radius(&self) -> f64 {
-        self.half[0].hypot(self.half[1])
     }
 
     /// Its half extent along unit vector `n`.
@@ -325,6 +375,14 @@ impl Footprint {
             self.centre[0] + sx * self.ax[0] + sy * self.ay[0],
             self.centre[1] + sx * self.ax[1] + sy * self.ay[1],
         ]
+    }
+
+    /// The body's velocity at world point `at` (as [`Vehicle::point_velocity`] computes it).
+    fn velocity_at(&self, at: [f64; 2]) -> [f64; 2] {
+        let [cy, sy] = self.ax;
+        let [u, v] = self.uv;
+        let (rx, ry) = (at[0] - self.cg[0], at[1] - self.cg[1]);
+        [cy * u - sy * v - self.r * ry, sy * u + cy * v + self.r * rx]
     }
 }
 
@@ -361,11 +419,36 @@ fn touch(a: &Footprint, b: &Footprint) -> Option<([f64; 2], f64, [f64; 2])> {
     Some((n, depth, at))
 }
 
-/// The contact search: footprints hashed into a grid of cells one body across, so that each
-/// body is tested against those in its own and the eight cells around. Every buffer is sized
+/// The impulse on `b` (on `a`, its negative) of the contact between footprints `a` and `b`
+/// over one tick, and where it acts; `None` when they do not touch.
+fn contact(a: &Snapshot, b: &Snapshot, dt_s: f64) -> Option<([f64; 2], [f64; 2])> {
+    let (ra, rb) = (a.radius(), b.radius());
+    let (dx, dy) = (b.cg[0] - a.cg[0], b.cg[1] - a.cg[1]);
+    if dx * dx + dy * dy > (ra + rb) * (ra + rb) {
+        return None;
+    }
+    let (a, b) = (Footprint::of(a), Footprint::of(b));
+    let (n, depth, at) = touch(&a, &b)?;
+    let (va, vb) = (a.velocity_at(at), b.velocity_at(at));
+    // The depth grows as `a` closes on `b` along n.
+    let closing = dot([va[0] - vb[0], va[1] - vb[1]], n);
+    let force = (CONTACT_STIFFNESS_N_PER_M * depth + CONTACT_DAMPING_NS_PER_M * closing).max(0.0);
+    let j = force * dt_s;
+    Some(([j * n[0], j * n[1]], at))
+}
+
+/// Most pairs a worker records as touching per vehicle of its range (beyond, a pair's onset
+/// may be reported again; its push is never lost).
+const PAIRS_PER_VEHICLE: usize = 4;
+
+/// The contact search: footprints hashed into a grid of square cells two bodies across (four
+/// of the largest footprint's radii), so that each body is tested against those in the four
+/// cells its own reach can overlap. Every buffer is sized
 /// when the fleet is built.
 struct Contacts {
-    prints: Vec<Footprint>,
+    /// The snapshots of the tick's start, and the buffer the tick's end writes.
+    prints: [Vec<Snapshot>; 2],
+    current: usize,
     cell_m: f64,
     /// Each body's cell and its hash.
     cells: Vec<(i64, i64)>,
@@ -375,6 +458,10 @@ struct Contacts {
     cursor: Vec<u32>,
     order: Vec<u32>,
     mask: u32,
+    /// The pairs (a < b) the owner of `a` found touching: its range's own slots, and how many
+    /// it filled, per worker.
+    found: Vec<(u32, u32)>,
+    found_len: Vec<usize>,
     /// Pairs touching now and at the last tick, sorted.
     pairs: Vec<(u32, u32)>,
     last: Vec<(u32, u32)>,
@@ -383,27 +470,24 @@ struct Contacts {
     dropped: u64,
 }
 
-/// Most pairs tracked as touching at once, per vehicle (beyond it a pair's onset may be
-/// reported again).
-const PAIRS_PER_VEHICLE: usize = 4;
-
 impl Contacts {
-    fn new(sims: &[Sim]) -> Contacts {
+    fn new(sims: &[Sim], workers: usize) -> Contacts {
         let n = sims.len();
-        let radius = sims
-            .iter()
-            .map(|s| Footprint::of(s).radius())
-            .fold(0.0, f64::max);
+        let prints: Vec<Snapshot> = sims.iter().map(Snapshot::of).collect();
+        let radius = prints.iter().map(Snapshot::radius).fold(0.0, f64::max);
         let table = (2 * n).next_power_of_two().max(2);
         Contacts {
-            prints: vec![Footprint::default(); n],
-            cell_m: (2.0 * radius).max(1e-3),
+            prints: [prints.clone(), prints],
+            current: 0,
+            cell_m: (4.0 * radius).max(1e-3),
             cells: vec![(0, 0); n],
             hashes: vec![0; n],
             start: vec![0; table + 1],
             cursor: vec![0; table],
             order: vec![0; n],
             mask: (table - 1) as u32,
+            found: vec![(0, 0); PAIRS_PER_VEHICLE * n],
+            found_len: vec![0; workers],
             pairs: Vec::with_capacity(PAIRS_PER_VEHICLE * n),
             last: Vec::with_capacity(PAIRS_PER_VEHICLE * n),
             onsets: Vec::with_capacity(MAX_COLLISIONS_PER_TICK),
@@ -412,29 +496,22 @@ impl Contacts {
         }
     }
 
-    fn hash(&self, (cx, cy): (i64, i64)) -> u32 {
+    fn hash(mask: u32, (cx, cy): (i64, i64)) -> u32 {
         let h = (cx as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
             ^ (cy as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F);
-        ((h >> 32) as u32) & self.mask
+        ((h >> 32) as u32) & mask
     }
 
-    /// Finds the bodies that touch and applies their contact impulses.
-    fn apply(&mut self, sims: &mut [Sim], dt_s: f64) {
-        std::mem::swap(&mut self.pairs, &mut self.last);
-        self.pairs.clear();
-        self.onsets.clear();
-        if sims.len() < 2 {
-            return;
-        }
-        for (i, s) in sims.iter().enumerate() {
-            let f = Footprint::of(s);
+    /// Hashes the tick's footprints into the grid (one thread).
+    fn build_grid(&mut self) {
+        let prints = &self.prints[self.current];
+        for (i, f) in prints.iter().enumerate() {
             let cell = (
-                (f.centre[0] / self.cell_m).floor() as i64,
-                (f.centre[1] / self.cell_m).floor() as i64,
+                (f.cg[0] / self.cell_m).floor() as i64,
+                (f.cg[1] / self.cell_m).floor() as i64,
             );
-            self.prints[i] = f;
             self.cells[i] = cell;
-            self.hashes[i] = self.hash(cell);
+            self.hashes[i] = Self::hash(self.mask, cell);
         }
         self.start.fill(0);
         for &h in &self.hashes {
@@ -447,35 +524,27 @@ impl Contacts {
         // bucket in vehicle order.
         let buckets = self.cursor.len();
         self.cursor.copy_from_slice(&self.start[..buckets]);
-        for i in 0..sims.len() {
+        for i in 0..self.hashes.len() {
             let h = self.hashes[i] as usize;
             self.order[self.cursor[h] as usize] = i as u32;
             self.cursor[h] += 1;
         }
-        for a in 0..sims.len() {
-            let (cx, cy) = self.cells[a];
-            for dx in -1..=1 {
-                for dy in -1..=1 {
-                    let cell = (cx + dx, cy + dy);
-                    let h = self.hash(cell) as usize;
-                    let (lo, hi) = (self.start[h] as usize, self.start[h + 1] as usize);
-                    for k in lo..hi {
-                        let b = self.order[k] as usize;
-                        if b <= a || self.cells[b] != cell {
-                            continue;
-                        }
-                        if let Some(hit) = touch(&self.prints[a], &self.prints[b]) {
-                            push_impulse(sims, a, b, hit, dt_s);
-                            if self.pairs.len() < self.pairs.capacity() {
-                                self.pairs.push((a as u32, b as u32));
-                            }
-                        }
-                    }
-                }
-            }
+    }
+
+    /// The pairs touching now from the workers' findings, and the onsets among them.
+    fn gather(&mut self, workers: usize) {
+        std::mem::swap(&mut self.pairs, &mut self.last);
+        self.pairs.clear();
+        self.onsets.clear();
+        let n = self.cells.len();
+        for k in 0..workers {
+            let lo = range(k, workers, n).start * PAIRS_PER_VEHICLE;
+            let len = self.found_len[k];
+            self.pairs.extend_from_slice(&self.found[lo..lo + len]);
         }
+        // (Each worker's pairs come in order of `a`, the workers in order of their ranges;
+        // within one `a` the grid's order: sorted here.)
         self.pairs.sort_unstable();
-        // Onsets: pairs touching now that did not at the last tick (both lists sorted).
         let mut j = 0;
         for &pair in &self.pairs {
             while j < self.last.len() && self.last[j] < pair {
@@ -497,22 +566,88 @@ impl Contacts {
     }
 }
 
-/// Applies the contact force between `a` and `b` over one tick.
-fn push_impulse(
-    sims: &mut [Sim],
-    a: usize,
-    b: usize,
-    (n, depth, at): ([f64; 2], f64, [f64; 2]),
+/// What a worker's part of a tick reads and writes, as raw parts: built on the calling thread
+/// for each tick, valid until every worker has finished it.
+#[derive(Clone, Copy)]
+struct Job {
+    sims: *mut Sim,
+    events: *mut StepEvents,
+    contacts: *const Contacts,
+    /// The footprints the tick's end writes (the other buffer of `Contacts::prints`).
+    next_prints: *mut Snapshot,
+    found: *mut (u32, u32),
+    found_len: *mut usize,
+    len: usize,
     dt_s: f64,
-) {
-    let va = sims[a].vehicle().point_velocity(at);
-    let vb = sims[b].vehicle().point_velocity(at);
-    // The depth grows as `a` closes on `b` along n.
-    let closing = dot([va[0] - vb[0], va[1] - vb[1]], n);
-    let force = (CONTACT_STIFFNESS_N_PER_M * depth + CONTACT_DAMPING_NS_PER_M * closing).max(0.0);
-    let j = force * dt_s;
-    sims[a].push_body([-j * n[0], -j * n[1]], at);
-    sims[b].push_body([j * n[0], j * n[1]], at);
+}
+
+/// Worker `k`'s part of a tick: for each vehicle of its range, the pushes of every body it
+/// touches (each pair's computed alike by both owners from the same footprints, so that the
+/// two pushes are exactly opposite), its tick, and its new footprint.
+///
+/// # Safety
+///
+/// `job`'s pointers are valid for `job.len` vehicles; the grid and the footprints of
+/// `contacts` are not written while this runs; worker `k` alone writes the vehicles, events,
+/// next footprints and `found` slots of its range, and `found_len[k]`.
+unsafe fn part(job: &Job, k: usize, workers: usize) {
+    let r = range(k, workers, job.len);
+    // SAFETY: the function's contract.
+    let c = unsafe { &*job.contacts };
+    let prints = &c.prints[c.current];
+    let found_lo = r.start * PAIRS_PER_VEHICLE;
+    let found_hi = r.end * PAIRS_PER_VEHICLE;
+    let mut found = found_lo;
+    for a in r {
+        // SAFETY: vehicle `a` is in this worker's range.
+        let sim = unsafe { &mut *job.sims.add(a) };
+        if job.len > 1 {
+            // Cells are two bodies across: a body within reach of this one lies in its cell or
+            // in the neighbours on the side of the cell's middle where this one lies.
+            let (cx, cy) = c.cells[a];
+            let f = &prints[a];
+            let side = |v: f64, cell: i64| {
+                if v - (cell as f64 + 0.5) * c.cell_m >= 0.0 {
+                    [0, 1]
+                } else {
+                    [-1, 0]
+                }
+            };
+            for dx in side(f.cg[0], cx) {
+                for dy in side(f.cg[1], cy) {
+                    let cell = (cx + dx, cy + dy);
+                    let h = Contacts::hash(c.mask, cell) as usize;
+                    for &b in &c.order[c.start[h] as usize..c.start[h + 1] as usize] {
+                        let b = b as usize;
+                        if b == a || c.cells[b] != cell {
+                            continue;
+                        }
+                        let (lo, hi) = (a.min(b), a.max(b));
+                        let Some((j, at)) = contact(&prints[lo], &prints[hi], job.dt_s) else {
+                            continue;
+                        };
+                        if a == lo {
+                            sim.push_body([-j[0], -j[1]], at);
+                            if found < found_hi {
+                                // SAFETY: slot `found` is in this worker's part of `found`.
+                                unsafe { *job.found.add(found) = (a as u32, b as u32) };
+                                found += 1;
+                            }
+                        } else {
+                            sim.push_body(j, at);
+                        }
+                    }
+                }
+            }
+        }
+        // SAFETY: vehicle `a` is in this worker's range.
+        unsafe {
+            *job.events.add(a) = sim.step();
+            *job.next_prints.add(a) = Snapshot::of(sim);
+        }
+    }
+    // SAFETY: `found_len[k]` is this worker's.
+    unsafe { *job.found_len.add(k) = found - found_lo };
 }
 
 /// The worker threads: prepared with the fleet, woken once a tick, each stepping its fixed
@@ -529,10 +664,17 @@ struct Shared {
     epoch: AtomicU64,
     remaining: AtomicUsize,
     stop: AtomicBool,
-    sims: AtomicPtr<Sim>,
-    events: AtomicPtr<StepEvents>,
-    len: AtomicUsize,
+    /// The tick's job: written by the calling thread before `epoch` moves on (release), read
+    /// by the workers after they see it move (acquire).
+    job: std::cell::UnsafeCell<Option<Job>>,
 }
+
+// SAFETY: `job` is written only while no worker reads it (between ticks, before the epoch's
+// release) and read only after the epoch's acquire; the pointers it holds are used only as
+// `part` allows.
+unsafe impl Sync for Shared {}
+// SAFETY: as above; the pointers are used only while the tick that made them runs.
+unsafe impl Send for Shared {}
 
 /// Spins a worker makes for the next tick before it parks.
 const SPINS: u32 = 20_000;
@@ -542,21 +684,6 @@ fn range(k: usize, workers: usize, len: usize) -> std::ops::Range<usize> {
     (k * len / workers)..((k + 1) * len / workers)
 }
 
-/// Steps vehicles `r` of the arrays at `sims` and `events`.
-///
-/// # Safety
-///
-/// `sims` and `events` point to arrays of at least `r.end` elements that nothing else reads
-/// or writes in `r` while this runs.
-unsafe fn step_range(sims: *mut Sim, events: *mut StepEvents, r: std::ops::Range<usize>) {
-    for i in r {
-        // SAFETY: as the function's contract says.
-        unsafe {
-            *events.add(i) = (*sims.add(i)).step();
-        }
-    }
-}
-
 impl Pool {
     fn new(workers: usize) -> Pool {
         let shared = Arc::new(Shared {
@@ -564,9 +691,7 @@ impl Pool {
             epoch: AtomicU64::new(0),
             remaining: AtomicUsize::new(0),
             stop: AtomicBool::new(false),
-            sims: AtomicPtr::new(std::ptr::null_mut()),
-            events: AtomicPtr::new(std::ptr::null_mut()),
-            len: AtomicUsize::new(0),
+            job: std::cell::UnsafeCell::new(None),
         });
         let mut handles = Vec::new();
         for k in 1..workers {
@@ -591,32 +716,28 @@ impl Pool {
         self.shared.workers
     }
 
-    fn run(&mut self, sims: &mut [Sim], events: &mut [StepEvents]) {
-        let len = sims.len().min(events.len());
+    /// Runs one tick's job on every worker, this thread taking part 0, and returns when all
+    /// have finished.
+    fn run(&mut self, job: Job) {
         let workers = self.shared.workers;
         if self.handles.len() + 1 < workers {
-            // A worker did not start: the calling thread steps every vehicle (the same bits).
-            // SAFETY: both slices hold `len` elements and are borrowed mutably here.
-            unsafe { step_range(sims.as_mut_ptr(), events.as_mut_ptr(), 0..len) };
+            // A worker did not start: this thread does every part, in order (the same bits).
+            for k in 0..workers {
+                // SAFETY: one part at a time, on this thread.
+                unsafe { part(&job, k, workers) };
+            }
             return;
         }
         let sh = &self.shared;
-        sh.sims.store(sims.as_mut_ptr(), Ordering::Relaxed);
-        sh.events.store(events.as_mut_ptr(), Ordering::Relaxed);
-        sh.len.store(len, Ordering::Relaxed);
+        // SAFETY: no worker reads `job` until the epoch moves on below.
+        unsafe { *sh.job.get() = Some(job) };
         sh.remaining.store(workers - 1, Ordering::Relaxed);
         sh.epoch.fetch_add(1, Ordering::Release);
         for t in &self.threads {
             t.unpark();
         }
-        // SAFETY: range 0 is this thread's; the workers take the others, disjoint.
-        unsafe {
-            step_range(
-                sims.as_mut_ptr(),
-                events.as_mut_ptr(),
-                range(0, workers, len),
-            )
-        };
+        // SAFETY: part 0 is this thread's; the workers take the others.
+        unsafe { part(&job, 0, workers) };
         let mut spins = 0u32;
         while sh.remaining.load(Ordering::Acquire) != 0 {
             if spins < SPINS {
@@ -649,14 +770,13 @@ fn worker(sh: &Shared, k: usize) {
                 std::thread::park();
             }
         }
-        let len = sh.len.load(Ordering::Relaxed);
-        let (sims, events) = (
-            sh.sims.load(Ordering::Relaxed),
-            sh.events.load(Ordering::Relaxed),
-        );
-        // SAFETY: the caller of `Pool::run` holds both arrays borrowed until `remaining` is
-        // zero, and worker k alone steps range k.
-        unsafe { step_range(sims, events, range(k, sh.workers, len)) };
+        // SAFETY: the epoch's acquire above orders this read after the job's write, and the
+        // job is not written again until `remaining` reaches zero.
+        if let Some(job) = unsafe { *sh.job.get() } {
+            // SAFETY: the caller of `Pool::run` holds everything the job points to until
+            // `remaining` is zero, and worker k alone takes part k.
+            unsafe { part(&job, k, sh.workers) };
+        }
         sh.remaining.fetch_sub(1, Ordering::Release);
     }
 }
@@ -708,11 +828,13 @@ mod tests {
         })
         .unwrap();
         let mut sims = vec![a, b];
-        let hit = touch(&Footprint::of(&sims[0]), &Footprint::of(&sims[1])).unwrap();
-        assert!(hit.1 > 0.0);
+        let (fa, fb) = (Snapshot::of(&sims[0]), Snapshot::of(&sims[1]));
+        let (j, at) = contact(&fa, &fb, 1e-3).unwrap();
         let (p0, l0) = momentum(&sims);
-        push_impulse(&mut sims, 0, 1, hit, 1e-3);
+        sims[0].push_body([-j[0], -j[1]], at);
+        sims[1].push_body(j, at);
         let (p1, l1) = momentum(&sims);
+        assert!(j[0].hypot(j[1]) > 1e-3, "impulse {j:?}");
         for k in 0..2 {
             assert!(
                 (p1[k] - p0[k]).abs() < 1e-12,
@@ -720,9 +842,11 @@ mod tests {
             );
         }
         assert!((l1 - l0).abs() < 1e-12, "angular {l0} -> {l1}");
-        // b was pushed along the normal, away from a.
-        let vb = sims[1].vehicle().point_velocity([0.3, 0.5]);
-        assert!(dot(vb, hit.0) > 0.0);
+        // b was pushed away from a, and its footprint's velocity reads as the vehicle's.
+        let vb = sims[1].vehicle().point_velocity(at);
+        assert!(dot(vb, j) > 0.0);
+        let fb = Footprint::of(&Snapshot::of(&sims[1]));
+        assert_eq!(fb.velocity_at(at), vb);
     }
 
     #[test]
@@ -735,7 +859,8 @@ mod tests {
             yaw_rad: 0.0,
         })
         .unwrap();
-        let (fa, fb) = (Footprint::of(&sim), Footprint::of(&b));
+        let print = |s: &Sim| Footprint::of(&Snapshot::of(s));
+        let (fa, fb) = (print(&sim), print(&b));
         assert!(touch(&fa, &fb).is_none(), "0.81 m apart, 0.80 m long");
         let mut c = sim.clone();
         c.place_at(Pose {
@@ -744,7 +869,7 @@ mod tests {
             yaw_rad: 0.0,
         })
         .unwrap();
-        let (n, depth, _) = touch(&fa, &Footprint::of(&c)).unwrap();
+        let (n, depth, _) = touch(&fa, &print(&c)).unwrap();
         assert!((depth - 0.01).abs() < 1e-9, "depth {depth}");
         assert!(
             (n[0] - 1.0).abs() < 1e-12 && n[1].abs() < 1e-12,

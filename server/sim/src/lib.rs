@@ -465,10 +465,14 @@ impl Sim {
         let [len, wid, _] = p.body_size_m;
         let t = self.tick as f64 / self.config.rate_hz;
         let mut reported = 0;
+        let (sin, cos) = pose[2].sin_cos();
+        let reach = course::footprint_reach_m(p.body_front_x_m, len, wid);
         for (i, cone) in course.cones.iter().enumerate() {
-            if self.struck_s[i].is_none()
-                && course::footprint_hits(pose, p.body_front_x_m, len, wid, *cone)
-            {
+            let (dx, dy) = (cone[0] - pose[0], cone[1] - pose[1]);
+            if dx * dx + dy * dy > reach * reach || self.struck_s[i].is_some() {
+                continue;
+            }
+            if course::footprint_hits_turned(pose, sin, cos, p.body_front_x_m, len, wid, *cone) {
                 self.struck_s[i] = Some(t);
                 self.strikes += 1;
                 if reported < MAX_STRIKES_PER_TICK {

@@ -154,6 +154,13 @@ impl Sim {
     /// variants with [`Sim::new`] from the parts [`parse_world`] gives.)
     pub fn from_world(world: &TapeWorld, config: StepConfig) -> anyhow::Result<Sim> {
         let (scenario, vehicle, tables) = parse_world(world)?;
+        if !scenario.fleet.is_empty() {
+            anyhow::bail!(
+                "{}: a fleet of {} vehicles ([[fleet]]): build it with secv_sim::fleet::Fleet",
+                world.scenario_name,
+                scenario.fleet.len()
+            );
+        }
         let p = params::params_from(&vehicle, tables).map_err(anyhow::Error::msg)?;
         let mut sim = Sim::new(&scenario, p, config);
         fit_sensors(&mut sim, world, &scenario)?;

@@ -16,7 +16,7 @@
 //!
 //! The client of (2) is the shipped TVC controller answering every state.
 //!
-//! `secv-bench fleet [--vehicles 1,10,100,1000,10000]` measures fleets offline instead (see
+//! `secv-bench fleet [--vehicles 1,10,100,1000,10000] [--rounds 3]` measures fleets offline instead (see
 //! `secv_tests::fleet_bench`).
 //!
 //! `secv-bench [--seconds 60] [--rt auto|on|off] [--port 17500]`,
@@ -49,7 +49,7 @@ fn main() -> anyhow::Result<()> {
                 .context("--vehicles: a list of counts, as 1,10,100")?;
             let out = serde_json::json!({
                 "machine": machine(),
-                "offline": secv_tests::fleet_bench::offline(&sizes)?,
+                "offline": secv_tests::fleet_bench::offline(&sizes, arg(&args, "--rounds", 3))?,
             });
             println!("{}", serde_json::to_string_pretty(&out)?);
             return Ok(());

@@ -1,0 +1,106 @@
+//! `secv-server run` of a fleet scenario: every vehicle stepped offline as fast as the CPU
+//! allows on a set of workers, one CSV per vehicle (`DIR/<id>.csv`, the single vehicle's
+//! columns), and the collisions as they happen.
+
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+
+use crate::sim::StepConfig;
+use crate::sim::fleet::Fleet;
+
+/// What `run` of a fleet may write.
+#[derive(Debug, Clone, Default)]
+pub struct FleetRecord {
+    /// A folder for one CSV per vehicle.
+    pub csv_dir: Option<PathBuf>,
+}
+
+/// What a fleet's run did.
+#[derive(Debug, Clone)]
+pub struct FleetSummary {
+    /// Vehicles.
+    pub vehicles: usize,
+    /// Worker threads.
+    pub workers: usize,
+    /// Simulated time, s.
+    pub sim_s: f64,
+    /// Wall time of the ticks (the build and the files' opening excluded), s.
+    pub wall_s: f64,
+    /// Wall time of the fleet's build, s.
+    pub build_s: f64,
+    /// Pairs of bodies that started to touch, and the first few as (t_s, id, id).
+    pub collisions: u64,
+    /// The first collisions, as (time, one id, the other).
+    pub first_collisions: Vec<(f64, String, String)>,
+    /// Cones struck, over every vehicle.
+    pub cones_struck: u64,
+}
+
+/// Collisions kept by name in the summary.
+const NAMED_COLLISIONS: usize = 20;
+
+/// Runs a fleet scenario to its end.
+pub fn run(scenario: &Path, record: &FleetRecord, workers: usize) -> anyhow::Result<FleetSummary> {
+    let config = StepConfig::SECV_1KHZ;
+    let started = std::time::Instant::now();
+    let mut fleet = Fleet::load(scenario, config, workers)?;
+    let build_s = started.elapsed().as_secs_f64();
+    let ground = fleet
+        .sims()
+        .first()
+        .is_some_and(|s| s.vehicle().ground().is_some());
+    let mut csvs = match &record.csv_dir {
+        Some(dir) => {
+            std::fs::create_dir_all(dir)
+                .with_context(|| format!("{}: cannot create", dir.display()))?;
+            let mut out = Vec::with_capacity(fleet.ids().len());
+            for id in fleet.ids() {
+                let path = dir.join(format!("{}.csv", id.as_str()));
+                let file = std::fs::File::create(&path)
+                    .with_context(|| format!("{}: cannot create", path.display()))?;
+                let mut w = BufWriter::new(file);
+                writeln!(w, "{}", crate::csv::header(ground))?;
+                out.push((path, w));
+            }
+            out
+        }
+        None => Vec::new(),
+    };
+    let ticks = fleet.duration_ticks();
+    let mut first_collisions = Vec::new();
+    let t0 = std::time::Instant::now();
+    for _ in 0..ticks {
+        fleet.step();
+        for c in fleet.collisions() {
+            if first_collisions.len() < NAMED_COLLISIONS {
+                let id = |i: u32| fleet.ids()[i as usize].as_str().to_string();
+                first_collisions.push((fleet.tick() as f64 * config.dt_s(), id(c.a), id(c.b)));
+            }
+        }
+        for (sim, (path, w)) in fleet.sims().iter().zip(csvs.iter_mut()) {
+            crate::csv::write_row(w, &sim.state_msg(), ground)
+                .with_context(|| format!("{}: cannot write", path.display()))?;
+        }
+    }
+    let wall_s = t0.elapsed().as_secs_f64();
+    for (path, mut w) in csvs {
+        w.flush()
+            .with_context(|| format!("{}: cannot write", path.display()))?;
+    }
+    Ok(FleetSummary {
+        vehicles: fleet.ids().len(),
+        workers: fleet.workers(),
+        sim_s: ticks as f64 * config.dt_s(),
+        wall_s,
+        build_s,
+        collisions: fleet.collisions_total(),
+        first_collisions,
+        cones_struck: fleet
+            .sims()
+            .iter()
+            .map(|s| u64::from(s.cones_struck()))
+            .sum(),
+    })
+}
