@@ -23,6 +23,7 @@
 
 pub mod control;
 pub mod estimate;
+pub mod platoon;
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};

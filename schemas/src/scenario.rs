@@ -625,6 +625,10 @@ pub enum Maneuver {
         /// Straight run-up before the first gate, m (default 4 m: the vehicle reaches its speed).
         #[serde(default = "default_run_up")]
         run_up_m: f64,
+        /// Straight run-out after the last gate before the driver stops, m (default 0): a
+        /// convoy's leader drives on until its column has passed the course.
+        #[serde(default)]
+        run_out_m: f64,
     },
     /// Weave through a line of cones, closed loop.
     Slalom {
@@ -1016,6 +1020,7 @@ impl ScenarioFile {
                 length_m,
                 offset_m,
                 run_up_m,
+                run_out_m,
                 ..
             } => {
                 match (standard, length_m, offset_m) {
@@ -1036,6 +1041,7 @@ impl ScenarioFile {
                     c.within("maneuver.offset_m", *o, 0.05, 50.0);
                 }
                 c.within("maneuver.run_up_m", *run_up_m, 0.0, 1000.0);
+                c.within("maneuver.run_out_m", *run_out_m, 0.0, 10_000.0);
             }
             Maneuver::Slalom {
                 cone_spacing_m,

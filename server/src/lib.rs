@@ -17,6 +17,7 @@ pub mod fleet_run;
 pub use secv_report::plot;
 pub mod record;
 pub mod replay;
+pub use secv_report::platoon;
 pub use secv_report::sensor_loop;
 pub use secv_sim::sensor_csv;
 pub mod serve;

@@ -510,16 +510,37 @@ fn validate(
     let mut all = Vec::new();
     for scenario in scenarios {
         let s = secv_schemas::scenario::ScenarioFile::load(scenario)?;
+        let dir = if several {
+            out.join(scenario.file_stem().unwrap_or_default())
+        } else {
+            out.to_path_buf()
+        };
+        if !s.fleet.is_empty() {
+            // A fleet's report is its convoy's: the platoon controller on every follower.
+            let world = secv_server::sim::fleet::fleet_world_of(scenario)?;
+            let workers = std::thread::available_parallelism().map_or(1, |n| n.get());
+            let f = secv_server::platoon::write(&world, &dir, workers)?;
+            println!(
+                "{}: {} vehicles, {} collisions, string stable: {}, peak spacing errors {:.1} mm (first follower) .. {:.1} mm (last); report in {}",
+                scenario.display(),
+                f.vehicles,
+                f.collisions,
+                f.string_stable,
+                f.followers
+                    .first()
+                    .map_or(0.0, |x| 1e3 * x.peak_spacing_error_m),
+                f.followers
+                    .last()
+                    .map_or(0.0, |x| 1e3 * x.peak_spacing_error_m),
+                dir.join("report.md").display()
+            );
+            continue;
+        }
         let vehicle = s.load_vehicle()?;
         let params = params_of(&vehicle)?;
         let log = match measured {
             Some(p) => Some((p, secv_schemas::measured::MeasuredLog::load(p)?)),
             None => None,
-        };
-        let dir = if several {
-            out.join(scenario.file_stem().unwrap_or_default())
-        } else {
-            out.to_path_buf()
         };
         let m = secv_server::validate::validate(
             &s,

@@ -220,3 +220,41 @@ fn broken_fleet_entries_are_named() {
         assert!(msg.contains(key), "{entry}: {msg}");
     }
 }
+
+#[test]
+fn the_convoy_passes_the_double_lane_change_untouched_and_damps_the_start() {
+    let world =
+        secv_server::sim::fleet::fleet_world_of(&scenarios_dir().join("convoy-4-dlc-2kmh.toml"))
+            .unwrap();
+    let (f, series) =
+        secv_server::platoon::run(&world, secv_client::platoon::PlatoonGains::default(), 2)
+            .unwrap();
+    assert_eq!(f.vehicles, 4);
+    assert_eq!(f.collisions, 0);
+    assert_eq!(f.refused, 0);
+    assert_eq!(f.leader_cones_struck + f.followers_cones_struck, 0);
+    for x in &f.followers {
+        // Each follower drove the course and its run-out behind the leader, never closer than
+        // most of its standstill distance.
+        assert!(
+            x.distance_driven_m > 28.0,
+            "{}: {} m",
+            x.id,
+            x.distance_driven_m
+        );
+        assert!(x.min_distance_m > 0.25, "{}: {} m", x.id, x.min_distance_m);
+        // The lane change and the stop move the spacing by centimetres, not by nothing.
+        assert!(
+            (0.005..0.1).contains(&x.peak_spacing_error_m),
+            "{}: {} m",
+            x.id,
+            x.peak_spacing_error_m
+        );
+    }
+    // The leader's speed ramp on the straight start shrinks down the column.
+    assert!(f.string_stable_start, "start peaks {:?}", f.followers);
+    for w in f.followers.windows(2) {
+        assert!(w[1].peak_start_spacing_error_m < w[0].peak_start_spacing_error_m);
+    }
+    assert_eq!(series.len(), 3);
+}

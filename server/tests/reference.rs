@@ -58,6 +58,13 @@ fn fast_step_follows_the_reference_step_on_every_shipped_scenario() {
         .unwrap()
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        // (A fleet is many of these vehicles: `fleet.rs` checks a lone one against its single run.)
+        .filter(|p| {
+            secv_schemas::scenario::ScenarioFile::load(p)
+                .unwrap()
+                .fleet
+                .is_empty()
+        })
         .collect();
     files.sort();
     assert!(files.len() >= 10);

@@ -5,6 +5,7 @@
 pub use secv_sim as sim;
 pub use secv_sim::model;
 
+pub mod platoon;
 #[cfg(feature = "plots")]
 pub mod plot;
 pub mod sensor_loop;

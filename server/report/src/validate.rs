@@ -1807,6 +1807,7 @@ fn seed_discussion(m: &ValidationMetrics, scenario: &ScenarioFile, params: &Para
         offset_m: Some(offset),
         offset_is,
         run_up_m,
+        ..
     } = &scenario.maneuver
     {
         let width = params.body_size_m[1];

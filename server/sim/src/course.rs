@@ -165,12 +165,41 @@ pub fn of_double_lane_change(m: &Maneuver, width_m: f64, line: DriverLine) -> Op
             offset_m,
             offset_is,
             run_up_m,
+            ..
         } => Some(double_lane_change(
             *standard, *length_m, *offset_m, *offset_is, *run_up_m, width_m, line,
         )),
         _ => None,
     }
 }
+
+impl Course {
+    /// The course with `run_out_m` more of straight past its end, along its path's last
+    /// heading, before the driver stops (nothing changes for 0).
+    pub fn with_run_out(mut self, run_out_m: f64) -> Course {
+        if run_out_m <= 0.0 {
+            return self;
+        }
+        let pts = self.path.points();
+        let (n, last) = (pts.len(), pts[pts.len() - 1]);
+        let prev = pts[n.saturating_sub(2)];
+        let (dx, dy) = (last[0] - prev[0], last[1] - prev[1]);
+        let len = dx.hypot(dy).max(1e-9);
+        let (ux, uy) = (dx / len, dy / len);
+        let mut points = pts.to_vec();
+        let steps = (run_out_m / RUN_OUT_STEP_M).ceil() as usize;
+        for k in 1..=steps {
+            let d = k as f64 * RUN_OUT_STEP_M;
+            points.push([last[0] + ux * d, last[1] + uy * d]);
+        }
+        self.path = Path::new(points, false);
+        self.end_m += run_out_m;
+        self
+    }
+}
+
+/// Spacing of a run-out's points, m.
+const RUN_OUT_STEP_M: f64 = 0.05;
 
 /// A double lane change starting `run_up_m` ahead of the origin, for a vehicle `width_m` wide.
 /// `length_m` and `offset_m` stretch the layout (see the module notes); `None` keeps it.

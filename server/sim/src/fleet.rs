@@ -663,6 +663,9 @@ struct Shared {
     workers: usize,
     epoch: AtomicU64,
     remaining: AtomicUsize,
+    /// Workers that have started (the pool is ready when all have: a thread's start-up
+    /// allocates, and that belongs to the fleet's build, not to its first ticks).
+    ready: AtomicUsize,
     stop: AtomicBool,
     /// The tick's job: written by the calling thread before `epoch` moves on (release), read
     /// by the workers after they see it move (acquire).
@@ -690,6 +693,7 @@ impl Pool {
             workers,
             epoch: AtomicU64::new(0),
             remaining: AtomicUsize::new(0),
+            ready: AtomicUsize::new(0),
             stop: AtomicBool::new(false),
             job: std::cell::UnsafeCell::new(None),
         });
@@ -705,6 +709,9 @@ impl Pool {
             }
         }
         let threads = handles.iter().map(|h| h.thread().clone()).collect();
+        while shared.ready.load(Ordering::Acquire) < handles.len() {
+            std::thread::yield_now();
+        }
         Pool {
             shared,
             threads,
@@ -751,6 +758,7 @@ impl Pool {
 }
 
 fn worker(sh: &Shared, k: usize) {
+    sh.ready.fetch_add(1, Ordering::Release);
     let mut seen = 0u64;
     loop {
         let mut spins = 0u32;

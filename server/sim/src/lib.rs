@@ -212,8 +212,10 @@ impl Sim {
                 frequency_hz: *frequency_hz,
                 dwell_s: *dwell_s,
             }),
-            m @ Maneuver::DoubleLaneChange { .. } => {
-                match course::of_double_lane_change(m, width_m, line) {
+            m @ Maneuver::DoubleLaneChange { run_out_m, .. } => {
+                match course::of_double_lane_change(m, width_m, line)
+                    .map(|c| c.with_run_out(*run_out_m))
+                {
                     Some(c) => (Steer::Follow(c.path.clone()), Some(c.end_m), Some(c)),
                     // (Not reached: a double lane change always lays out its course.)
                     None => (Steer::Follow(straight()), None, None),
