@@ -1,6 +1,6 @@
 //! `secv-server run` of a fleet scenario: every vehicle stepped offline as fast as the CPU
 //! allows on a set of workers, one CSV per vehicle (`DIR/<id>.csv`, the single vehicle's
-//! columns), and the collisions as they happen.
+//! columns), a Rerun recording of them all, and the collisions as they happen.
 
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -15,6 +15,10 @@ use crate::sim::fleet::Fleet;
 pub struct FleetRecord {
     /// A folder for one CSV per vehicle.
     pub csv_dir: Option<PathBuf>,
+    /// A Rerun recording of every vehicle (`record::fleet_rrd`).
+    pub rrd: Option<PathBuf>,
+    /// The recording's pose rate at most, Hz.
+    pub record_hz: Option<f64>,
 }
 
 /// What a fleet's run did.
@@ -68,6 +72,23 @@ pub fn run(scenario: &Path, record: &FleetRecord, workers: usize) -> anyhow::Res
         }
         None => Vec::new(),
     };
+    #[cfg(feature = "rerun")]
+    let mut rrd = match &record.rrd {
+        Some(f) => Some(crate::record::fleet_rrd::FleetRrd::create(
+            f,
+            &format!("secv run {}", scenario.display()),
+            &fleet,
+            record.record_hz,
+        )?),
+        None => None,
+    };
+    #[cfg(not(feature = "rerun"))]
+    if let Some(f) = &record.rrd {
+        anyhow::bail!(
+            "{}: this build of secv has no Rerun recording (built without the `rerun` feature)",
+            f.display()
+        );
+    }
     let ticks = fleet.duration_ticks();
     let mut first_collisions = Vec::new();
     let t0 = std::time::Instant::now();
@@ -79,12 +100,20 @@ pub fn run(scenario: &Path, record: &FleetRecord, workers: usize) -> anyhow::Res
                 first_collisions.push((fleet.tick() as f64 * config.dt_s(), id(c.a), id(c.b)));
             }
         }
+        #[cfg(feature = "rerun")]
+        if let Some(r) = rrd.as_mut() {
+            r.push(&fleet)?;
+        }
         for (sim, (path, w)) in fleet.sims().iter().zip(csvs.iter_mut()) {
             crate::csv::write_row(w, &sim.state_msg(), ground)
                 .with_context(|| format!("{}: cannot write", path.display()))?;
         }
     }
     let wall_s = t0.elapsed().as_secs_f64();
+    #[cfg(feature = "rerun")]
+    if let Some(r) = rrd {
+        r.finish()?;
+    }
     for (path, mut w) in csvs {
         w.flush()
             .with_context(|| format!("{}: cannot write", path.display()))?;

@@ -295,15 +295,13 @@ fn run_fleet(
     record: &RecordConfig,
 ) -> anyhow::Result<ExitCode> {
     for (flag, given) in [
-        ("--record", record.rrd.is_some()),
         ("--rerun-connect", record.rerun_connect.is_some()),
         ("--tape", record.tape.is_some()),
-        ("--record-hz", record.record_hz.is_some()),
         ("--sensors", record.sensors.is_some()),
     ] {
         if given {
             anyhow::bail!(
-                "{flag}: not recorded for a fleet yet ({} has [[fleet]]); --csv DIR writes DIR/<id>.csv",
+                "{flag}: not recorded for a fleet yet ({} has [[fleet]]); --csv DIR writes DIR/<id>.csv, --record F.rrd the Rerun recording",
                 scenario.display()
             );
         }
@@ -317,6 +315,8 @@ fn run_fleet(
         scenario,
         &secv_server::fleet_run::FleetRecord {
             csv_dir: record.csv.clone(),
+            rrd: record.rrd.clone(),
+            record_hz: record.record_hz,
         },
         workers,
     )?;

@@ -447,3 +447,48 @@ fn sensors_are_recorded_at_their_own_rates_beside_the_truth() {
     }
     rerun_verify(&rrd, true);
 }
+
+#[test]
+fn a_fleet_is_recorded_with_an_entity_per_vehicle() {
+    let dir = out_dir("fleet");
+    let rrd = dir.join("convoy.rrd");
+    let text = std::fs::read_to_string(common::scenarios_dir().join("convoy-4-dlc-2kmh.toml"))
+        .unwrap()
+        .replace(
+            "vehicle = \"vehicles/secv-corrected.toml\"",
+            &format!(
+                "vehicle = \"{}\"",
+                common::scenarios_dir()
+                    .join("vehicles/secv-corrected.toml")
+                    .display()
+            ),
+        )
+        .replace("duration_s = 70.0", "duration_s = 3.0");
+    let scenario = dir.join("convoy-short.toml");
+    std::fs::write(&scenario, text).unwrap();
+    let out = bin()
+        .arg("run")
+        .arg(&scenario)
+        .arg("--record")
+        .arg(&rrd)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let ents = read_rrd(&rrd).unwrap();
+    for id in ["lead", "f1", "f2", "f3"] {
+        // Posed at 100 Hz (four vehicles are within the poses' budget), from tick 10 to 3000.
+        let e = &ents[&format!("world/fleet/{id}")];
+        assert_eq!(e.rows, 300, "{id}: poses");
+        assert_eq!(e.tick, Some((10, 3000)), "{id}: ticks");
+        assert_eq!(ents[&format!("signals/{id}/speed_kmh")].rows, 300);
+        assert_eq!(ents[&format!("world/fleet/{id}/body")].static_rows, 1);
+    }
+    // The driven leader's course is drawn; the external followers drive none of their own.
+    assert_eq!(ents["world/courses/lead/cones"].static_rows, 1);
+    assert!(!ents.contains_key("world/courses/f1/cones"));
+    rerun_verify(&rrd, true);
+}

@@ -456,6 +456,11 @@ impl Sim {
 
     /// Marks every cone the body's footprint touches now (each counts once).
     fn check_cones(&mut self, events: &mut StepEvents) {
+        // (A fleet's external vehicle drives no course of its own: the cones it passes are
+        // another's, which the convoy's report checks.)
+        if self.external_only {
+            return;
+        }
         let Some(course) = &self.course else { return };
         let p = self.vehicle.params();
         let s = self.vehicle.state();

@@ -13,6 +13,8 @@
 //! no footer, which only costs a viewer random access). SIGINT/SIGTERM finish both files.
 
 #[cfg(feature = "rerun")]
+pub mod fleet_rrd;
+#[cfg(feature = "rerun")]
 pub mod rrd;
 #[cfg(not(feature = "rerun"))]
 #[path = "rrd_absent.rs"]

@@ -840,7 +840,7 @@ fn mul(a: Quat, b: Quat) -> Quaternion {
 }
 
 /// The body's Z-Y-X (yaw, pitch, roll) attitude as a quaternion.
-fn euler_zyx(roll: f64, pitch: f64, yaw: f64) -> Quaternion {
+pub(super) fn euler_zyx(roll: f64, pitch: f64, yaw: f64) -> Quaternion {
     let (sr, cr) = (0.5 * roll).sin_cos();
     let (sp, cp) = (0.5 * pitch).sin_cos();
     let (sy, cy) = (0.5 * yaw).sin_cos();
