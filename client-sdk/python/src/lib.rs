@@ -552,6 +552,176 @@ impl Sim {
     }
 }
 
+/// A fleet's world from a scenario argument: a shipped scenario's name, a path, or TOML text.
+fn load_fleet_world(scenario: &str) -> PyResult<secv_sim::fleet::FleetWorld> {
+    let path = Path::new(scenario);
+    let name = scenario.strip_suffix(".toml").unwrap_or(scenario);
+    let world = if scenario.contains('\n') {
+        let here = std::env::current_dir()
+            .unwrap_or_default()
+            .join("scenario.toml");
+        secv_sim::world::world_of_text(&here, scenario.to_string()).map(|world| {
+            secv_sim::fleet::FleetWorld {
+                world,
+                vehicles: Vec::new(),
+            }
+        })
+    } else if path.is_file() {
+        secv_sim::fleet::fleet_world_of(path)
+    } else if shipped::names().contains(&name) {
+        shipped_world(name).map(|world| secv_sim::fleet::FleetWorld {
+            world,
+            vehicles: Vec::new(),
+        })
+    } else {
+        return Err(pyo3::exceptions::PyFileNotFoundError::new_err(format!(
+            "{scenario}: no such file, and no shipped scenario of that name (secv.scenarios() \
+             lists them)"
+        )));
+    };
+    world.map_err(|e| value_error(format!("{e:#}")))
+}
+
+/// Many vehicles in one world (a scenario's `[[fleet]]`), stepped on `workers` threads.
+#[pyclass(module = "secv._secv")]
+struct Fleet {
+    fleet: secv_sim::fleet::Fleet,
+}
+
+#[pymethods]
+impl Fleet {
+    /// The fleet of `scenario` (a shipped one's name, a path, or TOML text) on `workers`
+    /// threads (the calling one included).
+    #[new]
+    #[pyo3(signature = (scenario, workers=1))]
+    fn new(scenario: &str, workers: usize) -> PyResult<Self> {
+        if workers == 0 {
+            return Err(value_error("workers: at least 1"));
+        }
+        let world = load_fleet_world(scenario)?;
+        let fleet = secv_sim::fleet::Fleet::from_world(&world, StepConfig::SECV_1KHZ, workers)
+            .map_err(|e| value_error(format!("{e:#}")))?;
+        Ok(Fleet { fleet })
+    }
+    /// The vehicles' ids, in the fleet's order.
+    #[getter]
+    fn ids(&self) -> Vec<String> {
+        self.fleet
+            .ids()
+            .iter()
+            .map(|i| i.as_str().to_string())
+            .collect()
+    }
+    /// `n` ticks (the GIL released); returns the collisions they began, as (id, id, tick).
+    #[pyo3(signature = (n=1))]
+    fn step(&mut self, py: Python<'_>, n: u64) -> Vec<(String, String, u64)> {
+        let fleet = &mut self.fleet;
+        let hits = py.allow_threads(|| {
+            let mut hits = Vec::new();
+            for _ in 0..n {
+                fleet.step();
+                for c in fleet.collisions() {
+                    hits.push((c.a, c.b, fleet.tick()));
+                }
+            }
+            hits
+        });
+        let id = |i: u32| self.fleet.ids()[i as usize].as_str().to_string();
+        hits.into_iter()
+            .map(|(a, b, t)| (id(a), id(b), t))
+            .collect()
+    }
+    /// Every vehicle's state, in the fleet's order.
+    fn states(&self) -> Vec<State> {
+        self.fleet
+            .sims()
+            .iter()
+            .map(|s| State(s.state_msg()))
+            .collect()
+    }
+    /// A driver command for vehicle `i` (speed m/s, steering-wheel angle rad), checked as the
+    /// daemon checks one, held until replaced and released by the watchdog (100 ms) when not
+    /// repeated.
+    #[pyo3(signature = (i, speed_mps, steering_wheel_rad, mode="front-two-axle"))]
+    fn drive(
+        &mut self,
+        i: usize,
+        speed_mps: f64,
+        steering_wheel_rad: f64,
+        mode: &str,
+    ) -> PyResult<()> {
+        let mode = secv_sim::check::mode_of(mode_of(mode)?);
+        let sim = self
+            .fleet
+            .sim_mut(i)
+            .ok_or_else(|| value_error(format!("vehicle {i}: the fleet has fewer")))?;
+        let lim = secv_sim::check::Limits::of(sim.vehicle().params());
+        let (speed, sw) = secv_sim::check::driver_within(
+            secv_schemas::wire::SpeedCmd::TargetMps(finite("speed_mps", speed_mps)?),
+            finite("steering_wheel_rad", steering_wheel_rad)?,
+            &lim,
+        )
+        .map_err(|r| {
+            value_error(format!(
+                "driver command refused ({r:?}), as the daemon refuses it"
+            ))
+        })?;
+        let _ = sim.accept(
+            1,
+            &External::Driver(DriverCommand {
+                speed,
+                steering_wheel_rad: sw,
+                mode,
+            }),
+        );
+        Ok(())
+    }
+    /// Whether vehicle `i` is driven by external commands only.
+    fn external(&self, i: usize) -> PyResult<bool> {
+        self.fleet
+            .sims()
+            .get(i)
+            .map(|s| s.external_only())
+            .ok_or_else(|| value_error(format!("vehicle {i}: the fleet has fewer")))
+    }
+    /// Vehicle `i`'s summary (what `srv/params` gives) with its body's length, as JSON text.
+    fn summary_json(&self, i: usize) -> PyResult<String> {
+        let sim = self
+            .fleet
+            .sims()
+            .get(i)
+            .ok_or_else(|| value_error(format!("vehicle {i}: the fleet has fewer")))?;
+        let v = sim.vehicle();
+        let s = secv_sim::vehicle_summary(v.params(), v.mu(), sim.config().rate_hz);
+        let mut j = serde_json::to_value(s).map_err(value_error)?;
+        j["body_length_m"] = serde_json::json!(v.params().body_size_m[0]);
+        serde_json::to_string(&j).map_err(value_error)
+    }
+    /// Ticks taken since t = 0.
+    #[getter]
+    fn tick(&self) -> u64 {
+        self.fleet.tick()
+    }
+    /// Ticks the scenario lasts.
+    #[getter]
+    fn duration_ticks(&self) -> u64 {
+        self.fleet.duration_ticks()
+    }
+    /// Pairs of bodies that have started to touch since the start.
+    #[getter]
+    fn collisions_total(&self) -> u64 {
+        self.fleet.collisions_total()
+    }
+    /// The worker threads.
+    #[getter]
+    fn workers(&self) -> usize {
+        self.fleet.workers()
+    }
+    fn __len__(&self) -> usize {
+        self.fleet.ids().len()
+    }
+}
+
 /// Runs a scenario to its end with its built-in driver (the GIL released): the number of rows
 /// and the rows' values, row-major little-endian f64 in `COLUMNS` order (what `secv-server run
 /// --csv` writes, value for value).
@@ -1344,6 +1514,7 @@ fn _secv(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<State>()?;
     m.add_class::<Sim>()?;
     m.add_class::<VecSim>()?;
+    m.add_class::<Fleet>()?;
     m.add_class::<Command>()?;
     m.add_class::<RustController>()?;
     m.add_class::<SingleTrack>()?;

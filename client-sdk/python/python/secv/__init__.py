@@ -39,6 +39,7 @@ __all__ = [
     "VERSION",
     "Command",
     "Controller",
+    "Fleet",
     "RustController",
     "Sim",
     "SingleTrack",
@@ -229,6 +230,59 @@ class Sim:
         """The vehicle's summary, as ``Vehicle.params()['summary']`` gives it: masses, axles,
         cornering stiffnesses, motor and steering limits."""
         return json.loads(self._sim.summary_json())
+
+
+class Fleet:
+    """Many SECVs in one world (a scenario's ``[[fleet]]``), one ground, one clock, stepped on
+    ``workers`` threads with the GIL released; bodies that meet push each other apart.
+
+    ``step(n)`` returns the collisions the ``n`` ticks began, as ``(id, id, tick)``.
+    ``states()`` gives every vehicle's ``State``; ``drive(i, speed_mps, steering_wheel_rad)``
+    commands vehicle ``i`` (an ``external`` one stands braked without), checked and held as the
+    daemon holds a controller's command (released after 100 ms without one).
+    """
+
+    def __init__(self, scenario: ScenarioLike, workers: int = 1):
+        self._f = _secv.Fleet(_scenario(scenario), int(workers))
+
+    @property
+    def ids(self) -> List[str]:
+        return self._f.ids
+
+    def __len__(self) -> int:
+        return len(self._f)
+
+    def step(self, n: int = 1) -> List[Tuple[str, str, int]]:
+        return self._f.step(int(n))
+
+    def states(self) -> List[State]:
+        return self._f.states()
+
+    def drive(self, i: int, speed_mps: float, steering_wheel_rad: float, mode: str = "front-two-axle") -> None:
+        self._f.drive(int(i), float(speed_mps), float(steering_wheel_rad), mode)
+
+    def external(self, i: int) -> bool:
+        return self._f.external(int(i))
+
+    def summary(self, i: int) -> dict:
+        """Vehicle ``i``'s figures (as ``Vehicle.params()`` gives them) and ``body_length_m``."""
+        return json.loads(self._f.summary_json(int(i)))
+
+    @property
+    def tick(self) -> int:
+        return self._f.tick
+
+    @property
+    def duration_ticks(self) -> int:
+        return self._f.duration_ticks
+
+    @property
+    def collisions_total(self) -> int:
+        return self._f.collisions_total
+
+    @property
+    def workers(self) -> int:
+        return self._f.workers
 
 
 class VecSim:
