@@ -154,3 +154,63 @@ pub fn offline(sizes: &[usize], rounds: usize) -> anyhow::Result<serde_json::Val
         "fleets": fleets,
     }))
 }
+
+/// A fleet of `n` stepped in real time at 1 kHz for `seconds` on 2 workers, on the daemon's
+/// absolute-deadline schedule (this thread under SCHED_FIFO when granted), every vehicle's
+/// state message built at 100 Hz as a publisher would take it: the tick's lateness and
+/// overruns, and the CPU time per vehicle-tick. No network: what stepping and reading out a
+/// fleet leave of the period.
+pub fn realtime(n: usize, seconds: u64) -> anyhow::Result<serde_json::Value> {
+    use secv_server::serve::clock::{Histogram, Schedule, now_ns};
+    const PERIOD_NS: u64 = 1_000_000;
+    let world = fleet_world(n)?;
+    let mut fleet = Fleet::from_world(&world, StepConfig::SECV_1KHZ, 2)?;
+    let rt = secv_server::serve::rt::make_realtime().is_ok()
+        && fleet
+            .make_workers_realtime(secv_server::serve::rt::FIFO_PRIORITY)
+            .is_ok();
+    let lateness = Histogram::new(PERIOD_NS);
+    let busy = Histogram::new(PERIOD_NS);
+    let mut schedule = Schedule::new(PERIOD_NS);
+    let (mut overruns, mut skipped, mut states) = (0u64, 0u64, 0u64);
+    let ticks = seconds * 1000;
+    let cpu0 = cpu_ns();
+    for tick in 0..ticks {
+        let start = schedule.wait(0);
+        lateness.record(start.late_ns);
+        overruns += u64::from(start.overrun);
+        skipped += start.skipped;
+        let t0 = now_ns();
+        fleet.step();
+        if tick.is_multiple_of(10) {
+            for s in fleet.sims() {
+                std::hint::black_box(s.state_msg());
+                states += 1;
+            }
+        }
+        busy.record(now_ns() - t0);
+    }
+    let cpu = cpu_ns() - cpu0;
+    let l = lateness.percentiles();
+    let b = busy.percentiles();
+    Ok(serde_json::json!({
+        "vehicles": n, "seconds": seconds, "sched_fifo": rt,
+        "lateness_p50_ns": l.p50_ns, "lateness_p99_ns": l.p99_ns, "lateness_max_ns": l.max_ns,
+        "overruns": overruns, "skipped": skipped,
+        "tick_work_p50_ns": b.p50_ns, "tick_work_p99_ns": b.p99_ns, "tick_work_max_ns": b.max_ns,
+        "states_built": states,
+        "cpu_ns_per_vehicle_tick": cpu as f64 / (n as f64 * ticks as f64),
+        "holds_1khz": l.p99_ns < PERIOD_NS,
+    }))
+}
+
+/// The process's CPU time, ns (both workers').
+fn cpu_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid, writable timespec.
+    unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}

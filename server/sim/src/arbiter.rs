@@ -66,7 +66,9 @@ pub struct Arbiter {
     watchdog_ticks: u64,
     /// The driver command in force and the slot of the controller that owns it.
     driver: Option<(usize, DriverCommand)>,
-    wheels: [Option<[WheelCmd; WHEELS]>; MAX_CONTROLLERS],
+    /// Boxed: 4 KB that a tick without a wheels command never reads, kept out of the way of
+    /// what it does (a fleet's thousand simulations share the cache).
+    wheels: Box<[Option<[WheelCmd; WHEELS]>; MAX_CONTROLLERS]>,
     /// Tick of each controller's latest accepted command, while it has commands in force.
     last_tick: [Option<u64>; MAX_CONTROLLERS],
     /// A released driver left the vehicle in a controlled stop.
@@ -96,7 +98,7 @@ impl Arbiter {
         Arbiter {
             watchdog_ticks,
             driver: None,
-            wheels: [None; MAX_CONTROLLERS],
+            wheels: Box::new([None; MAX_CONTROLLERS]),
             last_tick: [None; MAX_CONTROLLERS],
             stopped: false,
             state: Watchdog::Idle,

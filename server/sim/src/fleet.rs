@@ -272,6 +272,52 @@ impl Fleet {
         self.pool.workers()
     }
 
+    /// Puts the other workers under SCHED_FIFO at `priority`, each on a CPU of its own other
+    /// than the last (where the real-time tick runs: `serve::rt::make_realtime` pins it there).
+    /// Without it a worker the scheduler leaves on the tick's CPU waits behind the tick, which
+    /// spins for it: 500 SECVs took 1.4 ms a tick instead of 0.1 (`secv-bench fleet
+    /// --realtime`). `Err` says what was refused; the workers run on as they were.
+    pub fn make_workers_realtime(&self, priority: i32) -> Result<(), String> {
+        use std::os::unix::thread::JoinHandleExt;
+        // SAFETY: sysconf has no preconditions.
+        let cpus = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) }.max(1) as usize;
+        for (k, h) in self.pool.handles.iter().enumerate() {
+            let t = h.as_pthread_t();
+            // SAFETY: `t` is a live thread of this pool (joined only when the pool drops);
+            // the set and the parameters are valid values.
+            unsafe {
+                if cpus > 1 {
+                    let mut set: libc::cpu_set_t = std::mem::zeroed();
+                    libc::CPU_SET(k % (cpus - 1), &mut set);
+                    let rc = libc::pthread_setaffinity_np(
+                        t,
+                        std::mem::size_of::<libc::cpu_set_t>(),
+                        &set,
+                    );
+                    if rc != 0 {
+                        return Err(format!(
+                            "worker {}: affinity: {}",
+                            k + 1,
+                            std::io::Error::from_raw_os_error(rc)
+                        ));
+                    }
+                }
+                let param = libc::sched_param {
+                    sched_priority: priority,
+                };
+                let rc = libc::pthread_setschedparam(t, libc::SCHED_FIFO, &param);
+                if rc != 0 {
+                    return Err(format!(
+                        "worker {}: SCHED_FIFO: {}",
+                        k + 1,
+                        std::io::Error::from_raw_os_error(rc)
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// Ticks taken since t = 0.
     pub fn tick(&self) -> u64 {
         self.tick

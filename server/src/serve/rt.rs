@@ -17,7 +17,8 @@ pub enum RtMode {
 
 /// SCHED_FIFO priority of the tick thread (below the kernel's own threaded IRQs at 50 would be
 /// wrong for a 1 kHz loop; 80 leaves room above for watchdogs).
-const FIFO_PRIORITY: libc::c_int = 80;
+/// (Public: a fleet's workers run at the tick's priority, `Fleet::make_workers_realtime`.)
+pub const FIFO_PRIORITY: libc::c_int = 80;
 
 /// Locks memory and puts the calling thread under SCHED_FIFO on the last CPU.
 /// Returns what is in force, or the reason it was refused.

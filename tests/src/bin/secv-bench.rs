@@ -16,7 +16,8 @@
 //!
 //! The client of (2) is the shipped TVC controller answering every state.
 //!
-//! `secv-bench fleet [--vehicles 1,10,100,1000,10000] [--rounds 3]` measures fleets offline instead (see
+//! `secv-bench fleet [--vehicles 1,10,100,1000,10000] [--rounds 3]` measures fleets offline instead, and
+//! `secv-bench fleet --realtime 250,500,1000 [--seconds 20]` in real time at 1 kHz (see
 //! `secv_tests::fleet_bench`).
 //!
 //! `secv-bench [--seconds 60] [--rt auto|on|off] [--port 17500]`,
@@ -47,10 +48,25 @@ fn main() -> anyhow::Result<()> {
                 .map(|v| v.trim().parse())
                 .collect::<Result<_, _>>()
                 .context("--vehicles: a list of counts, as 1,10,100")?;
-            let out = serde_json::json!({
-                "machine": machine(),
-                "offline": secv_tests::fleet_bench::offline(&sizes, arg(&args, "--rounds", 3))?,
-            });
+            let realtime: Vec<usize> = arg(&args, "--realtime", String::new())
+                .split(',')
+                .filter(|v| !v.trim().is_empty())
+                .map(|v| v.trim().parse())
+                .collect::<Result<_, _>>()
+                .context("--realtime: a list of counts, as 500,1000")?;
+            let seconds: u64 = arg(&args, "--seconds", 20);
+            let out = if realtime.is_empty() {
+                serde_json::json!({
+                    "machine": machine(),
+                    "offline": secv_tests::fleet_bench::offline(&sizes, arg(&args, "--rounds", 3))?,
+                })
+            } else {
+                let rows = realtime
+                    .iter()
+                    .map(|&n| secv_tests::fleet_bench::realtime(n, seconds))
+                    .collect::<anyhow::Result<Vec<_>>>()?;
+                serde_json::json!({ "machine": machine(), "realtime": rows })
+            };
             println!("{}", serde_json::to_string_pretty(&out)?);
             return Ok(());
         }
