@@ -258,3 +258,59 @@ fn the_convoy_passes_the_double_lane_change_untouched_and_damps_the_start() {
     }
     assert_eq!(series.len(), 3);
 }
+
+#[test]
+fn a_vehicle_turned_on_a_ramp_stands_rolled_not_pitched() {
+    // A ramp rising 0.4 m over 4 m (10 %) along x, across the whole width: a vehicle heading +x
+    // stands on it pitched nose up, one heading +y (turned 90 degrees) rolled, its right side
+    // (toward +x) up.
+    let text = format!(
+        "{STRAIGHT}
+[[ground.feature]]
+kind = \"ramp\"
+x_m = 0.0
+length_m = 4.0
+height_m = 0.4
+[[fleet]]
+id = \"along\"
+start = [2.0, 0.0, 0.0]
+external = true
+[[fleet]]
+id = \"across\"
+start = [2.0, 3.0, 90.0]
+external = true
+"
+    );
+    let fleet = Fleet::from_world(&world(&text), StepConfig::SECV_1KHZ, 1).unwrap();
+    let slope = 0.1f64.atan();
+    let along = fleet.sims()[0].vehicle().state();
+    let across = fleet.sims()[1].vehicle().state();
+    // ISO 8855 (x forward, y left, z up): nose up is a negative pitch, left side up a positive
+    // roll, so right side up a negative one.
+    assert!(
+        (along.attitude_rad.y + slope).abs() < 0.01,
+        "pitch {}",
+        along.attitude_rad.y
+    );
+    assert!(
+        along.attitude_rad.x.abs() < 0.005,
+        "roll {}",
+        along.attitude_rad.x
+    );
+    assert!(
+        (across.attitude_rad.x + slope).abs() < 0.01,
+        "roll {}",
+        across.attitude_rad.x
+    );
+    assert!(
+        across.attitude_rad.y.abs() < 0.005,
+        "pitch {}",
+        across.attitude_rad.y
+    );
+    // Both stand where they were put, on all eight tires.
+    for (sim, y) in fleet.sims().iter().zip([0.0, 3.0]) {
+        let s = sim.vehicle().state();
+        assert!((s.position_m.x - 2.0).abs() < 0.01 && (s.position_m.y - y).abs() < 0.01);
+        assert!(sim.vehicle().outputs().fz_n.iter().all(|&f| f > 10.0));
+    }
+}

@@ -709,6 +709,9 @@ struct Shared {
     workers: usize,
     epoch: AtomicU64,
     remaining: AtomicUsize,
+    /// A worker's part panicked (a bug in a vehicle's step): the calling thread panics too
+    /// instead of waiting for it for ever.
+    poisoned: AtomicBool,
     /// Workers that have started (the pool is ready when all have: a thread's start-up
     /// allocates, and that belongs to the fleet's build, not to its first ticks).
     ready: AtomicUsize,
@@ -739,6 +742,7 @@ impl Pool {
             workers,
             epoch: AtomicU64::new(0),
             remaining: AtomicUsize::new(0),
+            poisoned: AtomicBool::new(false),
             ready: AtomicUsize::new(0),
             stop: AtomicBool::new(false),
             job: std::cell::UnsafeCell::new(None),
@@ -800,6 +804,25 @@ impl Pool {
                 std::thread::yield_now();
             }
         }
+        if sh.poisoned.load(Ordering::Acquire) {
+            #[allow(clippy::panic)]
+            {
+                panic!("a fleet worker panicked stepping its vehicles");
+            }
+        }
+    }
+}
+
+/// Counts a worker's part as done when it ends, also when it ends by a panic (marking the
+/// pool poisoned), so that the calling thread never waits for a part that will not finish.
+struct PartDone<'a>(&'a Shared);
+
+impl Drop for PartDone<'_> {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            self.0.poisoned.store(true, Ordering::Release);
+        }
+        self.0.remaining.fetch_sub(1, Ordering::Release);
     }
 }
 
@@ -824,6 +847,7 @@ fn worker(sh: &Shared, k: usize) {
                 std::thread::park();
             }
         }
+        let _done = PartDone(sh);
         // SAFETY: the epoch's acquire above orders this read after the job's write, and the
         // job is not written again until `remaining` reaches zero.
         if let Some(job) = unsafe { *sh.job.get() } {
@@ -831,7 +855,6 @@ fn worker(sh: &Shared, k: usize) {
             // `remaining` is zero, and worker k alone takes part k.
             unsafe { part(&job, k, sh.workers) };
         }
-        sh.remaining.fetch_sub(1, Ordering::Release);
     }
 }
 
