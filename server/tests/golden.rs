@@ -49,22 +49,27 @@ fn hex(bytes: &[u8]) -> String {
         })
 }
 
+/// `secv-server run scenarios/<name> --csv OUT` (a file, or a folder for a fleet).
+fn run_csv(name: &str, out: &Path) {
+    let run = Command::new(env!("CARGO_BIN_EXE_secv-server"))
+        .args(["run", &format!("scenarios/{name}"), "--csv"])
+        .arg(out)
+        .current_dir(repo())
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{name}: {}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+}
+
 /// The digests of the CSVs `secv-server run scenarios/<name> --csv DIR` writes for a fleet, as
 /// `sha256sum` lines named `<name>/<id>.csv`.
 fn fleet_digests(name: &str, dir: &Path) -> String {
     let stem = name.trim_end_matches(".toml");
     let out_dir = dir.join(stem);
-    let out = Command::new(env!("CARGO_BIN_EXE_secv-server"))
-        .args(["run", &format!("scenarios/{name}"), "--csv"])
-        .arg(&out_dir)
-        .current_dir(repo())
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{name}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    run_csv(name, &out_dir);
     let mut files: Vec<PathBuf> = std::fs::read_dir(&out_dir)
         .unwrap()
         .map(|e| e.unwrap().path())
@@ -83,17 +88,7 @@ fn fleet_digests(name: &str, dir: &Path) -> String {
 /// The digest of the CSV of `secv-server run scenarios/<name> --csv F`.
 fn digest(name: &str, dir: &Path) -> String {
     let csv = dir.join(format!("{name}.csv"));
-    let out = Command::new(env!("CARGO_BIN_EXE_secv-server"))
-        .args(["run", &format!("scenarios/{name}"), "--csv"])
-        .arg(&csv)
-        .current_dir(repo())
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{name}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    run_csv(name, &csv);
     let bytes = std::fs::read(&csv).unwrap();
     std::fs::remove_file(&csv).unwrap();
     hex(&bytes)

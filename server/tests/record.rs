@@ -130,8 +130,10 @@ const EXPECTED: [&str; 24] = [
     "loop/lateness_us",
 ];
 
-fn short_dlc(dir: &Path, seconds: f64) -> PathBuf {
-    let text = std::fs::read_to_string(common::scenarios_dir().join("dlc-1kmh.toml"))
+/// A copy in `dir` of the shipped scenario `name`, its vehicle named by its absolute path and
+/// its `duration_s = {from}` made `seconds`.
+fn shortened(name: &str, from: &str, dir: &Path, seconds: f64) -> PathBuf {
+    let text = std::fs::read_to_string(common::scenarios_dir().join(name))
         .unwrap()
         .replace(
             "vehicle = \"vehicles/secv-corrected.toml\"",
@@ -142,10 +144,17 @@ fn short_dlc(dir: &Path, seconds: f64) -> PathBuf {
                     .display()
             ),
         )
-        .replace("duration_s = 100.0", &format!("duration_s = {seconds}"));
-    let p = dir.join("dlc-short.toml");
+        .replace(
+            &format!("duration_s = {from}"),
+            &format!("duration_s = {seconds}"),
+        );
+    let p = dir.join(format!("short-{name}"));
     std::fs::write(&p, text).unwrap();
     p
+}
+
+fn short_dlc(dir: &Path, seconds: f64) -> PathBuf {
+    shortened("dlc-1kmh.toml", "100.0", dir, seconds)
 }
 
 #[test]
@@ -452,20 +461,7 @@ fn sensors_are_recorded_at_their_own_rates_beside_the_truth() {
 fn a_fleet_is_recorded_with_an_entity_per_vehicle() {
     let dir = out_dir("fleet");
     let rrd = dir.join("convoy.rrd");
-    let text = std::fs::read_to_string(common::scenarios_dir().join("convoy-4-dlc-2kmh.toml"))
-        .unwrap()
-        .replace(
-            "vehicle = \"vehicles/secv-corrected.toml\"",
-            &format!(
-                "vehicle = \"{}\"",
-                common::scenarios_dir()
-                    .join("vehicles/secv-corrected.toml")
-                    .display()
-            ),
-        )
-        .replace("duration_s = 70.0", "duration_s = 3.0");
-    let scenario = dir.join("convoy-short.toml");
-    std::fs::write(&scenario, text).unwrap();
+    let scenario = shortened("convoy-4-dlc-2kmh.toml", "70.0", &dir, 3.0);
     let out = bin()
         .arg("run")
         .arg(&scenario)
