@@ -32,7 +32,8 @@ fn daemon_config(dir: &Path) -> PathBuf {
     let dict = dir.join("credentials.txt");
     std::fs::write(
         &dict,
-        "driver:pw-driver\ntvc:pw-tvc\nobserver:pw-observer\noperator:pw-operator\n",
+        "driver:pw-driver\ntvc:pw-tvc\nobserver:pw-observer\noperator:pw-operator\n\
+         platoon-car3:pw-car3\nplatoon-car4:pw-car4\n",
     )
     .unwrap();
     let text = std::fs::read_to_string(ops().join("daemon-usrpwd.json5"))
@@ -55,9 +56,13 @@ fn peer_config(dir: &Path, user: &str, password: &str) -> PathBuf {
 }
 
 fn joined(name: &str, endpoint: &str, zenoh_config: PathBuf) -> Vehicle {
+    joined_to("secv", name, endpoint, zenoh_config)
+}
+
+fn joined_to(vehicle: &str, name: &str, endpoint: &str, zenoh_config: PathBuf) -> Vehicle {
     let mut c = client(name, endpoint, false);
     c.zenoh_config = Some(zenoh_config);
-    let v = Vehicle::connect(&c, "secv").unwrap();
+    let v = Vehicle::connect(&c, vehicle).unwrap();
     v.wait_for_server(Duration::from_secs(10)).unwrap();
     v
 }
@@ -308,4 +313,82 @@ fn only_certified_roles_act_under_the_shipped_mtls_acl() {
         .unwrap();
         f
     });
+}
+
+/// A fleet's per-vehicle grants under the shipped ACL: the controller granted car3 holds a token
+/// and sends a driver command on car4's keys, and nothing acts; car4's own controller drives.
+#[test]
+fn a_controller_granted_car3_is_denied_on_car4() {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("acl-fleet");
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut cfg = ServeConfig::defaults(scenarios_dir().join("straight-2kmh.toml"));
+    cfg.vehicle_id = "car4".into();
+    cfg.clock = ClockMode::Lockstep;
+    cfg.duration_s = Some(60.0);
+    cfg.rt = RtMode::Off;
+    cfg.zenoh_config = Some(daemon_config(&dir));
+    secv_server::serve::log::init();
+    let d = Daemon::start_on(cfg, "tcp/127.0.0.1:17583");
+    let peer = |user: &str, pw: &str| peer_config(&dir, user, pw);
+    let operator = joined_to(
+        "car4",
+        "operator",
+        &d.endpoint,
+        peer("operator", "pw-operator"),
+    );
+    assert_eq!(operator.step(50).unwrap(), 50);
+    let drive = |v: &Vehicle, steer: f64| {
+        v.send_driver(
+            SpeedCmd::TargetMps(0.5),
+            steer,
+            WireSteeringMode::FrontTwoAxle,
+            None,
+        )
+        .unwrap()
+    };
+    // car3's controller, authenticated, on car4: its token and its commands are refused.
+    let car3 = joined_to(
+        "car4",
+        "platoon-car3",
+        &d.endpoint,
+        peer("platoon-car3", "pw-car3"),
+    );
+    std::thread::sleep(Duration::from_millis(200));
+    for _ in 0..5 {
+        drive(&car3, 0.4);
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    assert_eq!(operator.step(50).unwrap(), 100);
+    let s = state_at(&operator, 100);
+    assert_eq!(
+        s.watchdog,
+        Watchdog::Idle,
+        "car3's controller acted on car4"
+    );
+    assert!(
+        s.steering_wheel_rad.abs() < 0.1,
+        "car3's steering was taken: {}",
+        s.steering_wheel_rad
+    );
+    // car4's controller drives car4.
+    let car4 = joined_to(
+        "car4",
+        "platoon-car4",
+        &d.endpoint,
+        peer("platoon-car4", "pw-car4"),
+    );
+    std::thread::sleep(Duration::from_millis(200));
+    drive(&car4, 0.25);
+    std::thread::sleep(Duration::from_millis(300));
+    assert_eq!(operator.step(10).unwrap(), 110);
+    let s = state_at(&operator, 110);
+    assert!(
+        s.watchdog == Watchdog::Fed && (s.steering_wheel_rad - 0.25).abs() < 1e-9,
+        "car4's own controller did not act: {:?} {}",
+        s.watchdog,
+        s.steering_wheel_rad
+    );
+    drop(car3);
+    drop(car4);
+    d.stop().unwrap();
 }
