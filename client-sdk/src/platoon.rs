@@ -292,3 +292,158 @@ impl Follower {
         self.gear_ratio * (curvature * self.lever_m).atan()
     }
 }
+
+/// A platoon to run over Zenoh: a leader (driven by the daemon's built-in driver) and its
+/// followers in column order, each commanded by a [`Follower`] under the controller name
+/// `platoon-<id>`.
+#[derive(Debug, Clone)]
+pub struct PlatoonRun {
+    /// The daemon's endpoint.
+    pub connect: String,
+    /// A Zenoh configuration file (the shipped `peer-*.json5` of each follower's user).
+    pub zenoh_config: Option<std::path::PathBuf>,
+    /// The leader's id.
+    pub leader: String,
+    /// The followers' ids, front to back.
+    pub followers: Vec<String>,
+    /// The followers' gains.
+    pub gains: PlatoonGains,
+    /// Stop once the leader's state reaches this tick (`None`: when states stop coming).
+    pub until_tick: Option<u64>,
+    /// How long to wait for the daemon, and for a state, before giving up.
+    pub timeout: std::time::Duration,
+}
+
+/// What a platoon's run measured, per follower.
+#[derive(Debug, Clone, Default)]
+pub struct PlatoonResult {
+    /// The largest spacing error, m.
+    pub peak_spacing_error_m: Vec<f64>,
+    /// The least bumper-to-bumper distance, m.
+    pub min_distance_m: Vec<f64>,
+    /// How far each came along x, m.
+    pub driven_m: Vec<f64>,
+    /// Commands sent, over every follower.
+    pub commands: u64,
+    /// The leader's last tick seen.
+    pub last_tick: u64,
+}
+
+/// Runs the platoon in real time: every follower answers each new state of its own at the
+/// daemon's state rate with a driver command, from the latest states of itself, its
+/// predecessor and the leader (all subscribed on one session).
+pub fn run_platoon(run: &PlatoonRun) -> crate::Result<PlatoonResult> {
+    use std::sync::{Arc, Mutex};
+    use std::time::Instant;
+
+    use secv_schemas::keys::VehicleId;
+    use secv_schemas::vehicle::VehicleFile;
+    use secv_schemas::wire::{self, SpeedCmd, WireSteeringMode};
+    use zenoh::Wait;
+
+    let config = |name: &str| {
+        let mut c = crate::Config::new(name);
+        c.connect = run.connect.clone();
+        c.zenoh_config = run.zenoh_config.clone();
+        c
+    };
+    let mut vehicles = Vec::new();
+    let mut followers = Vec::new();
+    for id in &run.followers {
+        let v = crate::Vehicle::connect(&config(&format!("platoon-{id}")), id)?;
+        v.wait_for_server(run.timeout)?;
+        let params = v.params()?;
+        let file = VehicleFile::parse(std::path::Path::new("vehicle.toml"), &params.vehicle_toml)
+            .map_err(|e| crate::Error::Refused(format!("{id}'s vehicle file: {e}")))?;
+        followers.push(Follower::new(
+            run.gains,
+            &params.summary,
+            file.body.length_mm / 1000.0,
+        ));
+        vehicles.push(v);
+    }
+    // Every vehicle's latest state: the leader first, then the followers.
+    let ids: Vec<&String> = std::iter::once(&run.leader).chain(&run.followers).collect();
+    let latest: Arc<Mutex<Vec<Option<StateMsg>>>> = Arc::new(Mutex::new(vec![None; ids.len()]));
+    let watch = zenoh::open(config("platoon-watch").zenoh()?)
+        .wait()
+        .map_err(crate::zerr)?;
+    let mut subs = Vec::new();
+    for (k, id) in ids.iter().enumerate() {
+        let latest = latest.clone();
+        let key = VehicleId::new(id)?.state();
+        subs.push(
+            watch
+                .declare_subscriber(key)
+                .callback(move |sample| {
+                    if let Ok(m) = wire::decode::<StateMsg>(&sample.payload().to_bytes()) {
+                        let mut l = latest.lock().unwrap_or_else(|p| p.into_inner());
+                        l[k] = Some(m);
+                    }
+                })
+                .wait()
+                .map_err(crate::zerr)?,
+        );
+    }
+    let n = run.followers.len();
+    let mut out = PlatoonResult {
+        peak_spacing_error_m: vec![0.0; n],
+        min_distance_m: vec![f64::INFINITY; n],
+        driven_m: vec![0.0; n],
+        ..PlatoonResult::default()
+    };
+    let mut answered: Vec<Option<u64>> = vec![None; n];
+    let mut start_x: Vec<Option<f64>> = vec![None; n];
+    let mut last_new = Instant::now();
+    loop {
+        let states = latest.lock().unwrap_or_else(|p| p.into_inner()).clone();
+        let Some(leader) = states[0] else {
+            if last_new.elapsed() > run.timeout {
+                return Err(crate::Error::Timeout("the leader's state"));
+            }
+            std::thread::sleep(std::time::Duration::from_millis(1));
+            continue;
+        };
+        out.last_tick = leader.tick;
+        if run.until_tick.is_some_and(|t| leader.tick >= t) {
+            break;
+        }
+        let mut any = false;
+        for i in 0..n {
+            let (Some(own), Some(pred)) = (states[i + 1], states[i]) else {
+                continue;
+            };
+            let dt = match answered[i] {
+                Some(t) if own.tick <= t => continue,
+                Some(t) => (own.tick - t) as f64 * 1e-3,
+                None => 1e-3,
+            };
+            answered[i] = Some(own.tick);
+            any = true;
+            let c = followers[i].update(&own, &pred, &leader, dt);
+            out.peak_spacing_error_m[i] = out.peak_spacing_error_m[i].max(c.spacing_error_m.abs());
+            out.min_distance_m[i] = out.min_distance_m[i].min(c.distance_m);
+            let x0 = *start_x[i].get_or_insert(own.position_m[0]);
+            out.driven_m[i] = own.position_m[0] - x0;
+            vehicles[i].send_driver(
+                SpeedCmd::TargetMps(c.speed_mps),
+                c.steering_wheel_rad,
+                WireSteeringMode::FrontTwoAxle,
+                None,
+            )?;
+            out.commands += 1;
+        }
+        if any {
+            last_new = Instant::now();
+        } else if last_new.elapsed() > run.timeout {
+            break;
+        } else {
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        }
+    }
+    drop(subs);
+    for v in vehicles {
+        v.close()?;
+    }
+    Ok(out)
+}

@@ -20,6 +20,9 @@ use std::fmt;
 /// Root of every key.
 pub const ROOT: &str = "secv";
 
+/// The key segment of a fleet's own keys, `secv/fleet/…`: not a vehicle id.
+pub const FLEET: &str = "fleet";
+
 /// A vehicle id: non-empty, of ASCII letters, digits, `-` and `_` (no key-expression syntax).
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
 pub struct VehicleId(String);
@@ -46,6 +49,9 @@ impl VehicleId {
     /// Checks and wraps an id.
     pub fn new(id: &str) -> Result<Self, BadName> {
         check_name(id)?;
+        if id == FLEET {
+            return Err(BadName(id.to_string()));
+        }
         Ok(VehicleId(id.to_string()))
     }
 
@@ -56,6 +62,12 @@ impl VehicleId {
 
     fn key(&self, rest: &str) -> String {
         format!("{ROOT}/{}/{rest}", self.0)
+    }
+
+    /// `secv/fleet/poses`: every vehicle of a served fleet, its pose and velocity, in one
+    /// message (`fleet` is refused as a vehicle id so that no vehicle's keys meet it).
+    pub fn fleet_poses() -> String {
+        format!("{ROOT}/{FLEET}/poses")
     }
 
     /// `secv/<id>/state`.

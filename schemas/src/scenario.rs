@@ -961,6 +961,13 @@ impl ScenarioFile {
         let mut ids = std::collections::HashSet::new();
         for (i, e) in self.fleet.iter().enumerate() {
             let key = |k: &str| format!("fleet[{i}].{k}");
+            if e.id == crate::keys::FLEET {
+                return Err(LoadError::invalid(
+                    &self.path,
+                    key("id"),
+                    "`fleet` names the fleet's own keys (secv/fleet/...), not a vehicle",
+                ));
+            }
             if let Err(bad) = crate::keys::VehicleId::new(&e.id) {
                 return Err(LoadError::invalid(&self.path, key("id"), bad.to_string()));
             }

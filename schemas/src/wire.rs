@@ -97,6 +97,34 @@ pub enum Watchdog {
     Tripped,
 }
 
+/// One vehicle in [`FleetPosesMsg`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FleetPose {
+    /// The vehicle's id.
+    pub id: String,
+    /// Sprung-mass centre in the world, m.
+    pub position_m: [f64; 3],
+    /// Yaw, rad.
+    pub yaw_rad: f64,
+    /// Velocity in the body frame, m/s.
+    pub velocity_mps: [f64; 3],
+    /// Yaw rate, rad/s.
+    pub yaw_rate_radps: f64,
+}
+
+/// `secv/fleet/poses`: every vehicle of a served fleet, for observers of many (10 Hz).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FleetPosesMsg {
+    /// Schema version.
+    pub schema: u16,
+    /// The latest tick among the poses.
+    pub tick: u64,
+    /// Its simulated time, ns.
+    pub sim_time_ns: u64,
+    /// The vehicles, in the fleet's order.
+    pub poses: Vec<FleetPose>,
+}
+
 /// `secv/<id>/state`: the full vehicle state of one tick.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct StateMsg {

@@ -174,6 +174,10 @@ struct ServeArgs {
     /// leaves lockstep, ms.
     #[arg(long, default_value_t = 1000.0)]
     lockstep_silence_ms: f64,
+    /// A fleet's state rate per vehicle, Hz (default 100; a single vehicle publishes every
+    /// tick).
+    #[arg(long)]
+    state_hz: Option<f64>,
 }
 
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
@@ -277,6 +281,7 @@ fn main() -> ExitCode {
             watchdog_ms: 100.0,
             spin_us: 0,
             lockstep_silence_ms: 1000.0,
+            state_hz: None,
         }),
     };
     match result {
@@ -366,7 +371,32 @@ fn serve(a: ServeArgs) -> anyhow::Result<ExitCode> {
         spin_us: a.spin_us,
         lockstep_silence_ms: a.lockstep_silence_ms,
         insecure: a.insecure,
+        state_hz: a.state_hz,
     };
+    let fleet = match &cfg.scenario {
+        Some(p) => !secv_schemas::scenario::ScenarioFile::load(p)?
+            .fleet
+            .is_empty(),
+        None => false,
+    };
+    if fleet {
+        let s = secv_server::serve::serve_fleet(&cfg)?;
+        tracing::info!(
+            ticks = s.ticks,
+            vehicles = s.vehicles,
+            lateness_p50_us = s.lateness.p50_ns as f64 / 1e3,
+            lateness_p99_us = s.lateness.p99_ns as f64 / 1e3,
+            overruns = s.overruns,
+            states_published = s.states_published,
+            states_dropped = s.states_dropped,
+            rejected = s.rejected,
+            "fleet stopped"
+        );
+        return Ok(ExitCode::SUCCESS);
+    }
+    if cfg.state_hz.is_some() {
+        anyhow::bail!("--state-hz: a single vehicle publishes every tick; it sets a fleet's rate");
+    }
     let _ = serve_daemon(&cfg)?;
     Ok(ExitCode::SUCCESS)
 }

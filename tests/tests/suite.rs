@@ -9,6 +9,7 @@ mod acl;
 mod attack;
 mod control_offline;
 mod controllers;
+mod fleet;
 mod hostile;
 mod laws;
 mod scenarios;

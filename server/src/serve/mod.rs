@@ -25,6 +25,7 @@
 pub use crate::sim::check;
 pub mod clock;
 pub mod confine;
+pub mod fleet;
 pub mod front;
 pub mod log;
 pub mod rt;
@@ -84,6 +85,9 @@ pub struct ServeConfig {
     pub lockstep_silence_ms: f64,
     /// Listen beyond loopback without authentication.
     pub insecure: bool,
+    /// A fleet's state rate per vehicle, Hz (`None`: [`fleet::FLEET_STATE_HZ`]); a single
+    /// vehicle publishes every tick.
+    pub state_hz: Option<f64>,
 }
 
 impl ServeConfig {
@@ -104,6 +108,7 @@ impl ServeConfig {
             spin_us: 0,
             lockstep_silence_ms: 1000.0,
             insecure: false,
+            state_hz: None,
         }
     }
 
@@ -240,6 +245,27 @@ impl Stopper {
             let _ = self.tx.try_send(Exit::Stop(why));
         }
     }
+
+    /// Whether a stop was asked for.
+    pub fn stopped(&self) -> bool {
+        self.asked.load(Ordering::SeqCst)
+    }
+
+    /// A stopper of a loop that polls [`Stopper::stopped`] (a fleet's) rather than a
+    /// supervisor that waits for it.
+    pub fn polled() -> Stopper {
+        supervision().0
+    }
+}
+
+/// `secv-server serve` of a fleet scenario (`fleet::serve_fleet`), stopped by SIGINT or
+/// SIGTERM.
+pub fn serve_fleet(cfg: &ServeConfig) -> anyhow::Result<fleet::FleetServeSummary> {
+    let stopper = Stopper::polled();
+    let on_signal = stopper.clone();
+    rt::on_stop_signal(move || on_signal.stop("SIGINT or SIGTERM"))
+        .context("installing the stop signals")?;
+    fleet::serve_fleet(cfg, &stopper)
 }
 
 fn supervision() -> (Stopper, mpsc::Receiver<Exit>) {

@@ -304,6 +304,20 @@ impl Queues {
             tape: taping.then(|| Arc::new(ArrayQueue::new(16_384))),
         }
     }
+
+    /// The queues of one vehicle of a served fleet: a thousand vehicles' rings must fit, so
+    /// 64 commands and 8 states (80 ms at the fleet's 100 Hz) each, and no recorder or tape.
+    pub fn for_fleet() -> Self {
+        Queues {
+            inbox: Arc::new(ArrayQueue::new(64)),
+            states: Arc::new(ArrayQueue::new(8)),
+            sensors: Arc::new(ArrayQueue::new(1)),
+            record: None,
+            events: Arc::new(ArrayQueue::new(16)),
+            graveyard: Arc::new(ArrayQueue::new(1)),
+            tape: None,
+        }
+    }
 }
 
 /// The tick's own state.

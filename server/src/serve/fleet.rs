@@ -1,0 +1,351 @@
+//! `secv-server serve` of a fleet scenario: every vehicle of one world on the network, each in
+//! its own key space `secv/<id>/…`.
+//!
+//! Each vehicle has the single daemon's command front ([`Front`]: the sender from the key, the
+//! session and sequence checks, the rate limit, the controllers' slots by liveliness token)
+//! and its own arbiter and watchdog (its `Sim`'s); its `alive/server` token; its state at
+//! `--state-hz` on `secv/<id>/state`; and `secv/fleet/poses` carries every vehicle's pose and
+//! velocity in one message at [`POSES_HZ`]. One tick thread steps the fleet at the fixed rate
+//! on the fleet's workers (under SCHED_FIFO when granted); one publisher thread encodes and
+//! puts the states; nothing the tick touches is allocated after the loop starts.
+//!
+//! Each vehicle answers `srv/params` (its vehicle file and summary, as the single daemon's).
+//! Not built yet, and refused by name: lockstep, the other services (`srv/info`, `reset`,
+//! `scenario`, `step`), recordings, the tape and sensors of a fleet.
+
+use std::sync::atomic::Ordering;
+use std::sync::{Arc, Mutex, mpsc};
+use std::time::Duration;
+
+use anyhow::{Context, anyhow};
+use secv_schemas::SCHEMA_VERSION;
+use secv_schemas::keys::{Service, VehicleId};
+use secv_schemas::wire::{self, ClockMode, FleetPose, FleetPosesMsg, ParamsReply, StateMsg};
+use zenoh::Wait;
+use zenoh::qos::{CongestionControl, Priority};
+
+use super::clock::{Histogram, Schedule};
+use super::front::{self, Front, Registry, zerr};
+use super::rt::{self, RtMode};
+use super::tick::{Inbound, Queues, Shared};
+use super::{ServeConfig, Stopper};
+use crate::sim::StepConfig;
+use crate::sim::check::Limits;
+use crate::sim::fleet::{Fleet, fleet_world_of};
+
+/// Rate of `secv/fleet/poses`, Hz.
+pub const POSES_HZ: f64 = 10.0;
+
+/// Default state rate of a fleet's vehicles, Hz: a fleet of a thousand at 1 kHz would be a
+/// million messages a second.
+pub const FLEET_STATE_HZ: f64 = 100.0;
+
+/// What a fleet's run did.
+#[derive(Debug, Clone, Copy)]
+pub struct FleetServeSummary {
+    /// Ticks run.
+    pub ticks: u64,
+    /// Vehicles.
+    pub vehicles: usize,
+    /// The tick's start lateness.
+    pub lateness: super::clock::Percentiles,
+    /// Ticks that started more than a period late.
+    pub overruns: u64,
+    /// States published, over every vehicle.
+    pub states_published: u64,
+    /// States the publisher's rings had no room for.
+    pub states_dropped: u64,
+    /// Commands refused (decode, range, name, session, rate), over every vehicle.
+    pub rejected: u64,
+}
+
+/// Serves the fleet of `cfg.scenario` until `stopper` says stop or `cfg.duration_s` runs out.
+pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<FleetServeSummary> {
+    let path = cfg
+        .scenario
+        .as_ref()
+        .ok_or_else(|| anyhow!("a fleet is served from its scenario file"))?;
+    for (what, given) in [
+        ("--clock lockstep", cfg.clock == ClockMode::Lockstep),
+        (
+            "--record / --rerun-connect / --csv / --tape",
+            cfg.record.any(),
+        ),
+        ("--sensors", cfg.record.sensors.is_some()),
+    ] {
+        if given {
+            anyhow::bail!(
+                "{what}: not built for a fleet yet ({} has [[fleet]]); a fleet serves in real time",
+                path.display()
+            );
+        }
+    }
+    if (cfg.rate_hz - StepConfig::SECV_1KHZ.rate_hz).abs() > 1e-9 {
+        anyhow::bail!("--rate-hz: a fleet runs at 1000 Hz");
+    }
+    let state_hz = cfg.state_hz.unwrap_or(FLEET_STATE_HZ);
+    if !(state_hz.is_finite() && state_hz > 0.0 && state_hz <= cfg.rate_hz) {
+        anyhow::bail!("--state-hz {state_hz}: must lie in (0, {}]", cfg.rate_hz);
+    }
+    let state_every = (cfg.rate_hz / state_hz).round().max(1.0) as u64;
+    let workers = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let world = fleet_world_of(path)?;
+    let mut fleet = Fleet::from_world(&world, StepConfig::SECV_1KHZ, workers)?;
+    // Each vehicle's file, for its `srv/params`.
+    let (scenario, _, _) = crate::sim::world::parse_world(&world.world)?;
+    let vehicle_toml = |i: usize| -> &str {
+        let named = scenario.fleet.get(i).and_then(|e| e.file.as_ref());
+        named
+            .and_then(|f| {
+                let name = f.display().to_string();
+                world.vehicles.iter().find(|(n, _)| *n == name)
+            })
+            .map_or(&world.world.vehicle_toml, |(_, w)| &w.vehicle_toml)
+    };
+    let n = fleet.ids().len();
+    let (zconfig, access) =
+        front::server_config(&cfg.listen, cfg.zenoh_config.as_deref(), cfg.insecure)?;
+    let session = zenoh::open(zconfig).wait().map_err(zerr)?;
+    let period_ns = (1e9 / cfg.rate_hz).round() as u64;
+    // One set of counters for the whole fleet (each vehicle's would be two histograms each).
+    let shared = Arc::new(Shared::new(period_ns));
+    let mut fronts = Vec::with_capacity(n);
+    let mut keep = Vec::new();
+    let mut tokens = Vec::new();
+    let mut event_rx = Vec::with_capacity(n);
+    let mut queryables = Vec::with_capacity(n);
+    for (i, (id, sim)) in fleet.ids().iter().zip(fleet.sims()).enumerate() {
+        let v = sim.vehicle();
+        let params = wire::encode(&ParamsReply {
+            schema: SCHEMA_VERSION,
+            name: super::vehicle_name(vehicle_toml(i)),
+            vehicle_toml: vehicle_toml(i).to_string(),
+            summary: super::vehicle_summary(v.params(), v.mu(), cfg.rate_hz),
+        });
+        queryables.push(
+            session
+                .declare_queryable(id.srv(Service::Params))
+                .callback(move |q| {
+                    if let Err(e) = q.reply(q.key_expr().clone(), params.clone()).wait() {
+                        tracing::warn!("srv/params: {e}");
+                    }
+                })
+                .wait()
+                .map_err(zerr)?,
+        );
+        let (tx, rx) = mpsc::sync_channel(front::EVENT_QUEUE);
+        let f = Arc::new(Front {
+            id: id.clone(),
+            queues: Queues::for_fleet(),
+            shared: shared.clone(),
+            registry: Registry::new(),
+            limits: Mutex::new(Limits::of(sim.vehicle().params())),
+            events: tx,
+            tick_thread: Mutex::new(None),
+        });
+        keep.push(front::declare_inputs(&session, &f)?);
+        tokens.push(
+            session
+                .liveliness()
+                .declare_token(id.alive_server())
+                .wait()
+                .map_err(zerr)?,
+        );
+        event_rx.push((id.clone(), rx));
+        fronts.push(f);
+    }
+    tracing::info!(vehicles = n, listen = %cfg.listen, state_hz, workers, "serving a fleet");
+    if access == front::Access::LocalOpen {
+        tracing::warn!("access: {access}");
+    } else {
+        tracing::info!("access: {access}");
+    }
+    let ticks_max = cfg
+        .duration_s
+        .map(|d| (d * cfg.rate_hz).round() as u64)
+        .unwrap_or(u64::MAX);
+    let states_published = std::sync::atomic::AtomicU64::new(0);
+    let lateness = Histogram::new(period_ns);
+    let mut overruns = 0u64;
+    let mut states_dropped = 0u64;
+    let ticks = std::thread::scope(|scope| -> anyhow::Result<u64> {
+        let publisher = scope.spawn(|| publish(&session, &fronts, &shared, &states_published));
+        let (session_ref, shared_ref) = (&session, &shared);
+        let events = scope.spawn(move || events_loop(session_ref, event_rx, shared_ref));
+        // The tick, on this thread.
+        let rt_on = match cfg.rt {
+            RtMode::Off => false,
+            mode => match rt::make_realtime() {
+                Ok(_) => fleet.make_workers_realtime(rt::FIFO_PRIORITY).is_ok(),
+                Err(e) if mode == RtMode::On => return Err(anyhow!("--rt on: {e}")),
+                Err(e) => {
+                    tracing::warn!("real-time scheduling refused ({e}): running without it");
+                    false
+                }
+            },
+        };
+        tracing::info!(rt = rt_on, "fleet tick starts");
+        let mut schedule = Schedule::new(period_ns);
+        while fleet.tick() < ticks_max && !stopper.stopped() {
+            let start = schedule.wait(cfg.spin_us * 1000);
+            lateness.record(start.late_ns);
+            overruns += u64::from(start.overrun);
+            for (i, f) in fronts.iter().enumerate() {
+                while let Some(msg) = f.queues.inbox.pop() {
+                    let Some(sim) = fleet.sim_mut(i) else { break };
+                    match msg {
+                        Inbound::Command { slot, cmd, .. } => {
+                            let _ = sim.accept(usize::from(slot), &cmd);
+                        }
+                        Inbound::Leave { slot } => {
+                            let _ = sim.release(usize::from(slot));
+                        }
+                        // (Joins take effect through the registry; lockstep, steps and swaps are
+                        // not served for a fleet.)
+                        Inbound::Join { .. } | Inbound::Step(_) | Inbound::Swap(_) => {}
+                    }
+                }
+            }
+            fleet.step();
+            shared.tick.store(fleet.tick(), Ordering::Relaxed);
+            if fleet.tick().is_multiple_of(state_every) {
+                for (f, sim) in fronts.iter().zip(fleet.sims()) {
+                    if f.queues.states.push(sim.state_msg()).is_err() {
+                        states_dropped += 1;
+                    }
+                }
+            }
+        }
+        shared.finished.store(true, Ordering::SeqCst);
+        publisher
+            .join()
+            .map_err(|_| anyhow!("the fleet's publisher panicked"))??;
+        events
+            .join()
+            .map_err(|_| anyhow!("the fleet's event thread panicked"))??;
+        Ok(fleet.tick())
+    })?;
+    drop(tokens);
+    drop(queryables);
+    drop(keep);
+    session.close().wait().map_err(zerr)?;
+    Ok(FleetServeSummary {
+        ticks,
+        vehicles: n,
+        lateness: lateness.percentiles(),
+        overruns,
+        states_published: states_published.load(Ordering::Relaxed),
+        states_dropped,
+        rejected: shared
+            .rejected
+            .iter()
+            .map(|r| r.load(Ordering::Relaxed))
+            .sum(),
+    })
+}
+
+/// Puts every vehicle's states as the tick hands them over, and `secv/fleet/poses` at
+/// [`POSES_HZ`] from the latest of each, until the tick has finished.
+fn publish(
+    session: &zenoh::Session,
+    fronts: &[Arc<Front>],
+    shared: &Shared,
+    published: &std::sync::atomic::AtomicU64,
+) -> anyhow::Result<()> {
+    let declare = |key: String| {
+        session
+            .declare_publisher(key)
+            .congestion_control(CongestionControl::Drop)
+            .priority(Priority::DataHigh)
+            .wait()
+            .map_err(zerr)
+    };
+    let publishers = fronts
+        .iter()
+        .map(|f| declare(f.id.state()))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let poses_pub = declare(VehicleId::fleet_poses())?;
+    let mut last: Vec<Option<StateMsg>> = vec![None; fronts.len()];
+    let mut poses = FleetPosesMsg {
+        schema: SCHEMA_VERSION,
+        tick: 0,
+        sim_time_ns: 0,
+        poses: Vec::with_capacity(fronts.len()),
+    };
+    let poses_every_ns = (1e9 / POSES_HZ) as u64;
+    let mut next_poses = super::clock::now_ns();
+    loop {
+        let mut any = false;
+        for (i, f) in fronts.iter().enumerate() {
+            while let Some(m) = f.queues.states.pop() {
+                any = true;
+                if let Err(e) = publishers[i].put(wire::encode(&m)).wait() {
+                    tracing::warn!("publish failed: {e}");
+                }
+                published.fetch_add(1, Ordering::Relaxed);
+                last[i] = Some(m);
+            }
+        }
+        let now = super::clock::now_ns();
+        if now >= next_poses && last.iter().all(Option::is_some) {
+            next_poses = now + poses_every_ns;
+            poses.poses.clear();
+            for (f, m) in fronts.iter().zip(last.iter().flatten()) {
+                poses.tick = poses.tick.max(m.tick);
+                poses.sim_time_ns = poses.sim_time_ns.max(m.sim_time_ns);
+                poses.poses.push(FleetPose {
+                    id: f.id.as_str().to_string(),
+                    position_m: m.position_m,
+                    yaw_rad: m.attitude_rad[2],
+                    velocity_mps: m.velocity_mps,
+                    yaw_rate_radps: m.rate_radps[2],
+                });
+            }
+            if let Err(e) = poses_pub.put(wire::encode(&poses)).wait() {
+                tracing::warn!("publish failed: {e}");
+            }
+        }
+        if !any {
+            if shared.finished.load(Ordering::SeqCst)
+                && fronts.iter().all(|f| f.queues.states.is_empty())
+            {
+                return Ok(());
+            }
+            std::thread::park_timeout(Duration::from_millis(1));
+        }
+    }
+}
+
+/// Publishes each vehicle's events (controllers joining and leaving) on `secv/<id>/event`.
+fn events_loop(
+    session: &zenoh::Session,
+    rx: Vec<(VehicleId, mpsc::Receiver<secv_schemas::wire::EventKind>)>,
+    shared: &Shared,
+) -> anyhow::Result<()> {
+    let publishers = rx
+        .iter()
+        .map(|(id, _)| session.declare_publisher(id.event()).wait().map_err(zerr))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    while !shared.finished.load(Ordering::SeqCst) {
+        let mut any = false;
+        for ((id, r), p) in rx.iter().zip(&publishers) {
+            while let Ok(kind) = r.try_recv() {
+                any = true;
+                tracing::info!(vehicle = %id.as_str(), ?kind, "event");
+                let msg = secv_schemas::wire::EventMsg {
+                    schema: SCHEMA_VERSION,
+                    tick: shared.tick.load(Ordering::Relaxed),
+                    kind,
+                };
+                p.put(wire::encode(&msg))
+                    .wait()
+                    .map_err(zerr)
+                    .context("an event")?;
+            }
+        }
+        if !any {
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+    Ok(())
+}
