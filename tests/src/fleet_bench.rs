@@ -214,3 +214,112 @@ fn cpu_ns() -> u64 {
     unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
+
+/// The fleet daemon in real time: `secv-server serve` of a fleet of `n` (in this process, on
+/// `port`), every vehicle's state at `state_hz`, and a subscriber in another process (`me
+/// fleet-sub`) to `secv/*/state` counting what it receives per vehicle for `seconds`.
+pub fn served(
+    n: usize,
+    seconds: u64,
+    state_hz: f64,
+    port: u16,
+    me: &std::path::Path,
+) -> anyhow::Result<serde_json::Value> {
+    use secv_server::serve::{ServeConfig, Stopper};
+    let dir = std::env::temp_dir().join(format!("secv-bench-fleet-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let file = dir.join(format!("fleet-{n}.toml"));
+    let vehicle = crate::scenarios_dir().join("vehicles/secv-corrected.toml");
+    let text = fleet_text(n)?.replace(
+        "vehicle = \"vehicles/secv-corrected.toml\"",
+        &format!("vehicle = \"{}\"", vehicle.display()),
+    );
+    std::fs::write(&file, text)?;
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let mut cfg = ServeConfig::defaults(file.clone());
+    cfg.listen = endpoint.clone();
+    cfg.state_hz = Some(state_hz);
+    // The subscriber's warm-up (connecting, declaring) and the span it counts.
+    cfg.duration_s = Some(seconds as f64 + 4.0);
+    let stopper = Stopper::polled();
+    let stop = stopper.clone();
+    let daemon = std::thread::spawn(move || secv_server::serve::fleet::serve_fleet(&cfg, &stop));
+    let out = std::process::Command::new(me)
+        .args([
+            "fleet-sub",
+            "--endpoint",
+            &endpoint,
+            "--seconds",
+            &seconds.to_string(),
+        ])
+        .output()?;
+    stopper.stop("the bench is done");
+    let summary = daemon
+        .join()
+        .map_err(|_| anyhow::anyhow!("the fleet daemon panicked"))??;
+    let _ = std::fs::remove_dir_all(&dir);
+    anyhow::ensure!(
+        out.status.success(),
+        "fleet-sub: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let sub: serde_json::Value = serde_json::from_slice(&out.stdout)?;
+    let expected = n as f64 * seconds as f64 * state_hz;
+    let received = sub["states"].as_f64().unwrap_or(0.0);
+    Ok(serde_json::json!({
+        "vehicles": n, "seconds": seconds, "state_hz": state_hz,
+        "lateness_p50_ns": summary.lateness.p50_ns, "lateness_p99_ns": summary.lateness.p99_ns,
+        "lateness_max_ns": summary.lateness.max_ns, "overruns": summary.overruns,
+        "ticks": summary.ticks,
+        "states_published": summary.states_published, "states_dropped": summary.states_dropped,
+        "subscriber": sub,
+        "received_share": received / expected,
+        "holds": summary.lateness.p99_ns < 1_000_000 && received >= 0.999 * expected,
+    }))
+}
+
+/// `secv-bench fleet-sub`: subscribes to every vehicle's state on `endpoint`, waits for the first,
+/// then counts for `seconds`: the states, the vehicles heard, the fewest and most of one.
+pub fn subscriber(endpoint: &str, seconds: u64) -> anyhow::Result<serde_json::Value> {
+    use std::collections::HashMap;
+    use std::sync::{Arc, Mutex};
+    use zenoh::Wait;
+    let c = crate::client("bench-sub", endpoint, false);
+    let session = zenoh::open(c.zenoh()?)
+        .wait()
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let counts: Arc<Mutex<HashMap<String, u64>>> = Arc::default();
+    let counting = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let (c2, on) = (counts.clone(), counting.clone());
+    let _sub = session
+        .declare_subscriber("secv/*/state")
+        .callback(move |s| {
+            if on.load(std::sync::atomic::Ordering::Relaxed) {
+                let id = s
+                    .key_expr()
+                    .as_str()
+                    .split('/')
+                    .nth(1)
+                    .unwrap_or("")
+                    .to_string();
+                *c2.lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .entry(id)
+                    .or_default() += 1;
+            }
+        })
+        .wait()
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    // Connected and declared: a second for the declaration to reach the daemon, then count.
+    std::thread::sleep(std::time::Duration::from_secs(2));
+    counting.store(true, std::sync::atomic::Ordering::Relaxed);
+    std::thread::sleep(std::time::Duration::from_secs(seconds));
+    counting.store(false, std::sync::atomic::Ordering::Relaxed);
+    let c = counts.lock().unwrap_or_else(|p| p.into_inner()).clone();
+    let total: u64 = c.values().sum();
+    Ok(serde_json::json!({
+        "states": total, "vehicles_heard": c.len(),
+        "fewest": c.values().min().copied().unwrap_or(0),
+        "most": c.values().max().copied().unwrap_or(0),
+    }))
+}

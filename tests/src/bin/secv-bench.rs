@@ -17,7 +17,9 @@
 //! The client of (2) is the shipped TVC controller answering every state.
 //!
 //! `secv-bench fleet [--vehicles 1,10,100,1000,10000] [--rounds 3]` measures fleets offline instead, and
-//! `secv-bench fleet --realtime 250,500,1000 [--seconds 20]` in real time at 1 kHz (see
+//! `secv-bench fleet --realtime 250,500,1000 [--seconds 20]` in real time at 1 kHz, and
+//! `secv-bench fleet --serve 250,500,1000 [--seconds 60] [--state-hz 100]` the fleet daemon with a
+//! subscriber in another process counting every vehicle's states (see
 //! `secv_tests::fleet_bench`).
 //!
 //! `secv-bench [--seconds 60] [--rt auto|on|off] [--port 17500]`,
@@ -42,6 +44,33 @@ fn main() -> anyhow::Result<()> {
     match args.get(1).map(String::as_str) {
         Some("client") => return client(&args),
         Some("pong") => return pong(&args),
+        Some("fleet-sub") => {
+            let endpoint: String = arg(&args, "--endpoint", "tcp/127.0.0.1:17520".to_string());
+            let out = secv_tests::fleet_bench::subscriber(&endpoint, arg(&args, "--seconds", 60))?;
+            println!("{}", serde_json::to_string(&out)?);
+            return Ok(());
+        }
+        Some("fleet") if args.iter().any(|a| a == "--serve") => {
+            let sizes: Vec<usize> = arg(&args, "--serve", "250,500,1000".to_string())
+                .split(',')
+                .map(|v| v.trim().parse())
+                .collect::<Result<_, _>>()
+                .context("--serve: a list of counts, as 250,500")?;
+            let me = std::env::current_exe()?;
+            let mut rows = Vec::new();
+            for (k, &n) in sizes.iter().enumerate() {
+                rows.push(secv_tests::fleet_bench::served(
+                    n,
+                    arg(&args, "--seconds", 60),
+                    arg(&args, "--state-hz", 100.0),
+                    arg(&args, "--port", 17520u16) + k as u16,
+                    &me,
+                )?);
+            }
+            let out = serde_json::json!({ "machine": machine(), "served": rows });
+            println!("{}", serde_json::to_string_pretty(&out)?);
+            return Ok(());
+        }
         Some("fleet") => {
             let sizes: Vec<usize> = arg(&args, "--vehicles", "1,10,100,1000,10000".to_string())
                 .split(',')
