@@ -451,6 +451,11 @@ pub enum EventKind {
         /// The error.
         error: String,
     },
+    /// A fleet's vehicle started to touch another (on both vehicles' `event` keys).
+    Collision {
+        /// The other vehicle's id.
+        with: String,
+    },
 }
 
 /// `secv/<id>/event`.

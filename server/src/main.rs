@@ -389,6 +389,7 @@ fn serve(a: ServeArgs) -> anyhow::Result<ExitCode> {
             overruns = s.overruns,
             states_published = s.states_published,
             states_dropped = s.states_dropped,
+            collisions = s.collisions,
             rejected = s.rejected,
             "fleet stopped"
         );

@@ -137,3 +137,63 @@ fn the_platoon_follows_its_leader_over_zenoh() {
         );
     }
 }
+
+#[test]
+fn a_served_fleets_collision_is_an_event_on_both_vehicles() {
+    let _rt = secv_tests::REALTIME
+        .lock()
+        .unwrap_or_else(|p| p.into_inner());
+    let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("fleet-collision");
+    std::fs::create_dir_all(&dir).unwrap();
+    // A vehicle driven at 4 km/h into one that stands braked 1.5 m ahead of it.
+    let vehicle = scenarios_dir().join("vehicles/secv-corrected.toml");
+    let text = format!(
+        "vehicle = \"{}\"\nduration_s = 30.0\n[road]\nmu = 0.8\n[maneuver]\nkind = \"straight\"\n\
+         length_m = 30.0\n[driver]\nspeed_kmh = 4.0\n[[fleet]]\nid = \"hitter\"\n[[fleet]]\n\
+         id = \"standing\"\nstart = [1.5, 0.0, 0.0]\nexternal = true\n",
+        vehicle.display()
+    );
+    let file = dir.join("rear-end.toml");
+    std::fs::write(&file, text).unwrap();
+    let endpoint = "tcp/127.0.0.1:17587";
+    let mut cfg = ServeConfig::defaults(file);
+    cfg.listen = endpoint.into();
+    cfg.rt = RtMode::Off;
+    cfg.duration_s = Some(30.0);
+    let watch = zenoh::open(client("observer", endpoint, false).zenoh().unwrap())
+        .wait()
+        .unwrap();
+    let stopper = Stopper::polled();
+    let stop = stopper.clone();
+    let daemon = std::thread::spawn(move || secv_server::serve::fleet::serve_fleet(&cfg, &stop));
+    let events = |id: &str| {
+        watch
+            .declare_subscriber(VehicleId::new(id).unwrap().event())
+            .wait()
+            .unwrap()
+    };
+    let (hitter, standing) = (events("hitter"), events("standing"));
+    let collision = |sub: &zenoh::pubsub::Subscriber<
+        zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>,
+    >| {
+        loop {
+            // (A guard against a hang: the collision comes some 1.7 s of simulated time in.)
+            let s = sub.recv_timeout(Duration::from_secs(10)).unwrap().unwrap();
+            let m: secv_schemas::wire::EventMsg = wire::decode(&s.payload().to_bytes()).unwrap();
+            if let secv_schemas::wire::EventKind::Collision { with } = m.kind {
+                return (with, m.tick);
+            }
+        }
+    };
+    let (a, ta) = collision(&hitter);
+    let (b, tb) = collision(&standing);
+    stopper.stop("the test is done");
+    let summary = daemon.join().unwrap().unwrap();
+    assert_eq!((a.as_str(), b.as_str()), ("standing", "hitter"));
+    assert_eq!(ta, tb);
+    assert!(
+        ta > 500,
+        "collided at tick {ta}, before the hitter reached it"
+    );
+    assert_eq!(summary.collisions, 1);
+}

@@ -807,6 +807,7 @@ fn describe(k: &EventKind) -> (&'static str, String) {
         ),
         EventKind::Reset => ("INFO", "reset / new scenario".into()),
         EventKind::RecorderFailed { error } => ("ERROR", format!("recording failed: {error}")),
+        EventKind::Collision { with } => ("WARN", format!("collision with {with}")),
     }
 }
 

@@ -33,6 +33,9 @@ use crate::sim::StepConfig;
 use crate::sim::check::Limits;
 use crate::sim::fleet::{Fleet, fleet_world_of};
 
+/// Collisions waiting for the event thread.
+const COLLISION_QUEUE: usize = 256;
+
 /// Rate of `secv/fleet/poses`, Hz.
 pub const POSES_HZ: f64 = 10.0;
 
@@ -55,6 +58,10 @@ pub struct FleetServeSummary {
     pub states_published: u64,
     /// States the publisher's rings had no room for.
     pub states_dropped: u64,
+    /// Pairs of bodies that started to touch.
+    pub collisions: u64,
+    /// Collisions the event thread's queue had no room for (they are not published).
+    pub collisions_dropped: u64,
     /// Commands refused (decode, range, name, session, rate), over every vehicle.
     pub rejected: u64,
 }
@@ -165,13 +172,18 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
         .map(|d| (d * cfg.rate_hz).round() as u64)
         .unwrap_or(u64::MAX);
     let states_published = std::sync::atomic::AtomicU64::new(0);
+    // Collisions the tick saw, as (vehicle, vehicle, tick), for the event thread to publish.
+    let collisions: crossbeam_queue::ArrayQueue<(u32, u32, u64)> =
+        crossbeam_queue::ArrayQueue::new(COLLISION_QUEUE);
+    let mut collisions_dropped = 0u64;
     let lateness = Histogram::new(period_ns);
     let mut overruns = 0u64;
     let mut states_dropped = 0u64;
-    let ticks = std::thread::scope(|scope| -> anyhow::Result<u64> {
+    let (ticks, fleet_collisions) = std::thread::scope(|scope| -> anyhow::Result<(u64, u64)> {
         let publisher = scope.spawn(|| publish(&session, &fronts, &shared, &states_published));
-        let (session_ref, shared_ref) = (&session, &shared);
-        let events = scope.spawn(move || events_loop(session_ref, event_rx, shared_ref));
+        let (session_ref, shared_ref, collisions_ref) = (&session, &shared, &collisions);
+        let events =
+            scope.spawn(move || events_loop(session_ref, event_rx, collisions_ref, shared_ref));
         // The tick, on this thread.
         let rt_on = match cfg.rt {
             RtMode::Off => false,
@@ -208,6 +220,11 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
             }
             fleet.step();
             shared.tick.store(fleet.tick(), Ordering::Relaxed);
+            for c in fleet.collisions() {
+                if collisions.push((c.a, c.b, fleet.tick())).is_err() {
+                    collisions_dropped += 1;
+                }
+            }
             if fleet.tick().is_multiple_of(state_every) {
                 for (f, sim) in fronts.iter().zip(fleet.sims()) {
                     if f.queues.states.push(sim.state_msg()).is_err() {
@@ -223,7 +240,7 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
         events
             .join()
             .map_err(|_| anyhow!("the fleet's event thread panicked"))??;
-        Ok(fleet.tick())
+        Ok((fleet.tick(), fleet.collisions_total()))
     })?;
     drop(tokens);
     drop(queryables);
@@ -236,6 +253,8 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
         overruns,
         states_published: states_published.load(Ordering::Relaxed),
         states_dropped,
+        collisions: fleet_collisions,
+        collisions_dropped,
         rejected: shared
             .rejected
             .iter()
@@ -316,36 +335,57 @@ fn publish(
     }
 }
 
-/// Publishes each vehicle's events (controllers joining and leaving) on `secv/<id>/event`.
+/// Publishes each vehicle's events on `secv/<id>/event`: controllers joining and leaving, and
+/// each collision on both vehicles' keys.
 fn events_loop(
     session: &zenoh::Session,
     rx: Vec<(VehicleId, mpsc::Receiver<secv_schemas::wire::EventKind>)>,
+    collisions: &crossbeam_queue::ArrayQueue<(u32, u32, u64)>,
     shared: &Shared,
 ) -> anyhow::Result<()> {
+    use secv_schemas::wire::{EventKind, EventMsg};
     let publishers = rx
         .iter()
         .map(|(id, _)| session.declare_publisher(id.event()).wait().map_err(zerr))
         .collect::<anyhow::Result<Vec<_>>>()?;
-    while !shared.finished.load(Ordering::SeqCst) {
+    let put = |i: usize, tick: u64, kind: EventKind| -> anyhow::Result<()> {
+        let msg = EventMsg {
+            schema: SCHEMA_VERSION,
+            tick,
+            kind,
+        };
+        publishers[i]
+            .put(wire::encode(&msg))
+            .wait()
+            .map_err(zerr)
+            .context("an event")
+    };
+    loop {
+        // (Read before the queues are drained: a collision of the last tick goes out too.)
+        let finished = shared.finished.load(Ordering::SeqCst);
         let mut any = false;
-        for ((id, r), p) in rx.iter().zip(&publishers) {
+        while let Some((a, b, tick)) = collisions.pop() {
+            any = true;
+            let (a, b) = (a as usize, b as usize);
+            let id = |i: usize| rx.get(i).map_or("?", |(v, _)| v.as_str()).to_string();
+            tracing::info!(a = %id(a), b = %id(b), tick, "collision");
+            if a < rx.len() && b < rx.len() {
+                put(a, tick, EventKind::Collision { with: id(b) })?;
+                put(b, tick, EventKind::Collision { with: id(a) })?;
+            }
+        }
+        for (i, (id, r)) in rx.iter().enumerate() {
             while let Ok(kind) = r.try_recv() {
                 any = true;
                 tracing::info!(vehicle = %id.as_str(), ?kind, "event");
-                let msg = secv_schemas::wire::EventMsg {
-                    schema: SCHEMA_VERSION,
-                    tick: shared.tick.load(Ordering::Relaxed),
-                    kind,
-                };
-                p.put(wire::encode(&msg))
-                    .wait()
-                    .map_err(zerr)
-                    .context("an event")?;
+                put(i, shared.tick.load(Ordering::Relaxed), kind)?;
             }
+        }
+        if finished {
+            return Ok(());
         }
         if !any {
             std::thread::sleep(Duration::from_millis(10));
         }
     }
-    Ok(())
 }
