@@ -94,35 +94,107 @@ fn the_platoon_follows_its_leader_over_zenoh() {
     let _rt = secv_tests::REALTIME
         .lock()
         .unwrap_or_else(|p| p.into_inner());
+    let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("fleet-platoon");
+    std::fs::create_dir_all(&dir).unwrap();
+    // The convoy's layout on a straight, its leader external too: it stands braked until this
+    // test drives it, once every follower is under its controller's commands, so that the
+    // platoon starts as the in-process report's does however long joining takes.
+    let vehicle = scenarios_dir().join("vehicles/secv-corrected.toml");
+    let mut text = format!(
+        "vehicle = \"{}\"\nduration_s = 30.0\n[road]\nmu = 0.8\n[maneuver]\nkind = \"straight\"\n\
+         length_m = 30.0\n[driver]\nspeed_kmh = 2.0\n",
+        vehicle.display()
+    );
+    for (id, x) in [("lead", 0.0), ("f1", -1.1), ("f2", -2.2), ("f3", -3.3)] {
+        text.push_str(&format!(
+            "[[fleet]]\nid = \"{id}\"\nstart = [{x}, 0.0, 0.0]\nexternal = true\n"
+        ));
+    }
+    let file = dir.join("platoon.toml");
+    std::fs::write(&file, text).unwrap();
     let endpoint = "tcp/127.0.0.1:17586";
-    let mut cfg = ServeConfig::defaults(scenarios_dir().join("convoy-4-dlc-2kmh.toml"));
+    let mut cfg = ServeConfig::defaults(file);
     cfg.listen = endpoint.into();
     cfg.rt = RtMode::Off;
     cfg.duration_s = Some(30.0);
     let stopper = Stopper::polled();
     let stop = stopper.clone();
     let daemon = std::thread::spawn(move || secv_server::serve::fleet::serve_fleet(&cfg, &stop));
-    let run = secv_client::platoon::PlatoonRun {
-        connect: endpoint.into(),
-        zenoh_config: None,
-        leader: "lead".into(),
-        followers: vec!["f1".into(), "f2".into(), "f3".into()],
-        gains: secv_client::platoon::PlatoonGains::default(),
-        // 5 s of the leader's run: its speed ramp, passed down the column.
-        until_tick: Some(5000),
-        timeout: Duration::from_secs(10),
-    };
-    let r = secv_client::platoon::run_platoon(&run).unwrap();
+    let lead = Vehicle::connect(&client("driver-lead", endpoint, false), "lead").unwrap();
+    lead.wait_for_server(Duration::from_secs(10)).unwrap();
+    let watch = zenoh::open(client("observer", endpoint, false).zenoh().unwrap())
+        .wait()
+        .unwrap();
+    let followers: Vec<_> = ["f1", "f2", "f3"]
+        .iter()
+        .map(|id| {
+            watch
+                .declare_subscriber(VehicleId::new(id).unwrap().state())
+                .wait()
+                .unwrap()
+        })
+        .collect();
+    // The leader runs until tick 8000.
+    const UNTIL: u64 = 8000;
+    let platoon = std::thread::spawn(move || {
+        secv_client::platoon::run_platoon(&secv_client::platoon::PlatoonRun {
+            connect: endpoint.into(),
+            zenoh_config: None,
+            leader: "lead".into(),
+            followers: vec!["f1".into(), "f2".into(), "f3".into()],
+            gains: secv_client::platoon::PlatoonGains::default(),
+            until_tick: Some(UNTIL),
+            timeout: Duration::from_secs(10),
+        })
+    });
+    // Every follower under its controller's commands (its watchdog fed) before the leader
+    // moves.
+    for f in &followers {
+        loop {
+            // (A guard against a hang, not a timing window.)
+            let s = f.recv_timeout(Duration::from_secs(20)).unwrap().unwrap();
+            let m: StateMsg = wire::decode(&s.payload().to_bytes()).unwrap();
+            if m.watchdog == secv_schemas::wire::Watchdog::Fed {
+                break;
+            }
+        }
+    }
+    // The leader's target speed ramps to 0.5 m/s at the built-in driver's 0.5 m/s² (a step
+    // would be another test: the followers' gap opens by decimetres behind it).
+    let mut tick = 0;
+    let mut started: Option<u64> = None;
+    while tick < UNTIL {
+        let since_s = started.map_or(0.0, |t0| (tick - t0) as f64 / 1000.0);
+        let target = (0.5 * since_s).min(0.5);
+        lead.send_driver(
+            SpeedCmd::TargetMps(target),
+            0.0,
+            WireSteeringMode::FrontTwoAxle,
+            None,
+        )
+        .unwrap();
+        std::thread::sleep(Duration::from_millis(20));
+        while let Some(s) = lead.try_state().unwrap() {
+            tick = s.tick;
+            started.get_or_insert(s.tick);
+        }
+    }
+    let r = platoon.join().unwrap().unwrap();
     stopper.stop("the test is done");
     daemon.join().unwrap().unwrap();
-    assert!(r.last_tick >= 5000);
-    assert!(r.commands > 3 * 300, "{} commands", r.commands);
-    // The leader's built-in driver starts with the daemon, before the followers have joined
-    // (by as long as connecting takes: 0.3-2 s seen), so a follower may start behind and catch
-    // up: the bounds hold for any start. (The figures of a start at tick 0 are the convoy
-    // report's, in process.)
+    let driven_s = (UNTIL - started.unwrap()) as f64 / 1000.0;
+    assert!(r.last_tick >= UNTIL);
+    assert!(r.commands > 3 * 200, "{} commands", r.commands);
     for k in 0..3 {
-        assert!(r.driven_m[k] > 0.3, "f{}: {} m", k + 1, r.driven_m[k]);
+        // Each came along behind the leader (for however long it drove: at least the 0.25 m
+        // the first second of its speed ramp gives), never closer than most of its standstill distance,
+        // its spacing error within centimetres (the report's straight start: 18-20 mm).
+        assert!(
+            r.driven_m[k] > 0.2,
+            "f{}: {} m in {driven_s} s",
+            k + 1,
+            r.driven_m[k]
+        );
         assert!(
             r.min_distance_m[k] > 0.2,
             "f{}: {} m",
@@ -130,7 +202,7 @@ fn the_platoon_follows_its_leader_over_zenoh() {
             r.min_distance_m[k]
         );
         assert!(
-            r.peak_spacing_error_m[k] < 0.5,
+            r.peak_spacing_error_m[k] < 0.1,
             "f{}: {} m",
             k + 1,
             r.peak_spacing_error_m[k]
