@@ -389,6 +389,13 @@ pub struct PatchSection {
 }
 
 impl GroundSection {
+    /// Whether it has heights above its plane (features, a road profile or a height map), as
+    /// the model's `Ground::has_heights` says of the ground built from it: a slope alone is the
+    /// frame, and friction patches have no height.
+    pub fn has_heights(&self) -> bool {
+        !self.feature.is_empty() || self.roughness.is_some() || self.heightmap.is_some()
+    }
+
     /// Whether it is the flat plane.
     pub fn is_flat(&self) -> bool {
         self.grade_pct == 0.0

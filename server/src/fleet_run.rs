@@ -34,7 +34,7 @@ pub struct FleetSummary {
     pub wall_s: f64,
     /// Wall time of the fleet's build, s.
     pub build_s: f64,
-    /// Pairs of bodies that started to touch, and the first few as (t_s, id, id).
+    /// Pairs of bodies that started to touch.
     pub collisions: u64,
     /// The first collisions, as (time, one id, the other).
     pub first_collisions: Vec<(f64, String, String)>,

@@ -154,28 +154,50 @@ fn set_key(text: &str, key: &str, value: &toml::Value, file: &str) -> PyResult<S
     toml::to_string(&doc).map_err(|e| value_error(format!("{file}: {e}")))
 }
 
+/// What a scenario argument names: TOML text, a file, or a shipped scenario.
+enum ScenarioArg<'a> {
+    Text(&'a str),
+    File(&'a Path),
+    Shipped(&'a str),
+}
+
+/// Which a scenario argument is; neither a file nor a shipped scenario's name raises
+/// `FileNotFoundError` naming it.
+fn scenario_arg(scenario: &str) -> PyResult<ScenarioArg<'_>> {
+    let path = Path::new(scenario);
+    let name = scenario.strip_suffix(".toml").unwrap_or(scenario);
+    if scenario.contains('\n') {
+        Ok(ScenarioArg::Text(scenario))
+    } else if path.is_file() {
+        Ok(ScenarioArg::File(path))
+    } else if shipped::names().contains(&name) {
+        Ok(ScenarioArg::Shipped(name))
+    } else {
+        Err(pyo3::exceptions::PyFileNotFoundError::new_err(format!(
+            "{scenario}: no such file, and no shipped scenario of that name (secv.scenarios() \
+             lists them)"
+        )))
+    }
+}
+
+/// The world of scenario text, read as if it were `scenario.toml` in the working folder.
+fn text_world(text: &str) -> anyhow::Result<secv_schemas::tape::TapeWorld> {
+    let here = std::env::current_dir()
+        .unwrap_or_default()
+        .join("scenario.toml");
+    secv_sim::world::world_of_text(&here, text.to_string())
+}
+
 /// A scenario given as the name of a shipped one (`"dlc-1kmh"`), a path to a file, or TOML text
 /// (relative vehicle paths then resolve against the current folder), with `set` applied to its
 /// files' texts first (errors then name the key as a file with that value would). A name that is
 /// neither a shipped scenario nor a file raises `FileNotFoundError` naming it; a file that does
 /// not load, `ValueError` naming the key.
 fn load_sim_set(scenario: &str, set: Option<Overrides>) -> PyResult<RustSim> {
-    let path = Path::new(scenario);
-    let name = scenario.strip_suffix(".toml").unwrap_or(scenario);
-    let world = if scenario.contains('\n') {
-        let here = std::env::current_dir()
-            .unwrap_or_default()
-            .join("scenario.toml");
-        secv_sim::world::world_of_text(&here, scenario.to_string())
-    } else if path.is_file() {
-        secv_sim::world::world_of(path)
-    } else if shipped::names().contains(&name) {
-        shipped_world(name)
-    } else {
-        return Err(pyo3::exceptions::PyFileNotFoundError::new_err(format!(
-            "{scenario}: no such file, and no shipped scenario of that name (secv.scenarios() \
-             lists them)"
-        )));
+    let world = match scenario_arg(scenario)? {
+        ScenarioArg::Text(t) => text_world(t),
+        ScenarioArg::File(p) => secv_sim::world::world_of(p),
+        ScenarioArg::Shipped(name) => shipped_world(name),
     }
     .map_err(|e| value_error(format!("{e:#}")))?;
     let mut world = world;
@@ -552,34 +574,19 @@ impl Sim {
     }
 }
 
-/// A fleet's world from a scenario argument: a shipped scenario's name, a path, or TOML text.
+/// A fleet's world from a scenario argument: a shipped scenario's name, a path (its fleet's
+/// vehicle files read beside it), or TOML text.
 fn load_fleet_world(scenario: &str) -> PyResult<secv_sim::fleet::FleetWorld> {
-    let path = Path::new(scenario);
-    let name = scenario.strip_suffix(".toml").unwrap_or(scenario);
-    let world = if scenario.contains('\n') {
-        let here = std::env::current_dir()
-            .unwrap_or_default()
-            .join("scenario.toml");
-        secv_sim::world::world_of_text(&here, scenario.to_string()).map(|world| {
-            secv_sim::fleet::FleetWorld {
-                world,
-                vehicles: Vec::new(),
-            }
-        })
-    } else if path.is_file() {
-        secv_sim::fleet::fleet_world_of(path)
-    } else if shipped::names().contains(&name) {
-        shipped_world(name).map(|world| secv_sim::fleet::FleetWorld {
-            world,
-            vehicles: Vec::new(),
-        })
-    } else {
-        return Err(pyo3::exceptions::PyFileNotFoundError::new_err(format!(
-            "{scenario}: no such file, and no shipped scenario of that name (secv.scenarios() \
-             lists them)"
-        )));
+    let alone = |world| secv_sim::fleet::FleetWorld {
+        world,
+        vehicles: Vec::new(),
     };
-    world.map_err(|e| value_error(format!("{e:#}")))
+    match scenario_arg(scenario)? {
+        ScenarioArg::Text(t) => text_world(t).map(alone),
+        ScenarioArg::File(p) => secv_sim::fleet::fleet_world_of(p),
+        ScenarioArg::Shipped(name) => shipped_world(name).map(alone),
+    }
+    .map_err(|e| value_error(format!("{e:#}")))
 }
 
 /// Many vehicles in one world (a scenario's `[[fleet]]`), stepped on `workers` threads.

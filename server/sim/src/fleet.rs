@@ -138,9 +138,7 @@ impl Fleet {
         // Vehicles of one file and one manoeuvre on a ground without heights are copies of one
         // simulation built at the origin, placed: a column of a thousand builds one path.
         let mut templates: Vec<(usize, Sim)> = Vec::new();
-        let heights = !scenario.fleet.is_empty()
-            && !scenario.ground.is_flat()
-            && crate::ground::ground_of(&scenario.ground, 1.0, 0.1).has_heights();
+        let heights = scenario.ground.has_heights();
         for (i, e) in scenario.fleet.iter().enumerate() {
             ids.push(VehicleId::new(&e.id).map_err(anyhow::Error::msg)?);
             let start = Pose {

@@ -22,7 +22,6 @@ use secv_schemas::SCHEMA_VERSION;
 use secv_schemas::keys::{Service, VehicleId};
 use secv_schemas::wire::{self, ClockMode, FleetPose, FleetPosesMsg, ParamsReply, StateMsg};
 use zenoh::Wait;
-use zenoh::qos::{CongestionControl, Priority};
 
 use super::clock::{Histogram, Schedule};
 use super::front::{self, Front, Registry, zerr};
@@ -271,14 +270,7 @@ fn publish(
     shared: &Shared,
     published: &std::sync::atomic::AtomicU64,
 ) -> anyhow::Result<()> {
-    let declare = |key: String| {
-        session
-            .declare_publisher(key)
-            .congestion_control(CongestionControl::Drop)
-            .priority(Priority::DataHigh)
-            .wait()
-            .map_err(zerr)
-    };
+    let declare = |key: String| front::state_publisher(session, key);
     let publishers = fronts
         .iter()
         .map(|f| declare(f.id.state()))

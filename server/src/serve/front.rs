@@ -449,6 +449,20 @@ pub fn server_config(
     Ok((c, access))
 }
 
+/// A publisher of the daemon's output (states, sensors, a fleet's poses): dropped under
+/// congestion, a stale state being worth less than the next.
+pub fn state_publisher(
+    session: &zenoh::Session,
+    key: String,
+) -> anyhow::Result<zenoh::pubsub::Publisher<'_>> {
+    session
+        .declare_publisher(key)
+        .congestion_control(CongestionControl::Drop)
+        .priority(Priority::DataHigh)
+        .wait()
+        .map_err(zerr)
+}
+
 /// Publishes states from the ring, and the sensors' measurements from theirs (each on its own
 /// `sensor/<name>` key, as the tick published them), until the tick has finished and the rings
 /// are empty.
@@ -458,14 +472,7 @@ pub fn publisher_loop(
     queues: &Queues,
     shared: &Shared,
 ) -> anyhow::Result<()> {
-    let declare = |key: String| {
-        session
-            .declare_publisher(key)
-            .congestion_control(CongestionControl::Drop)
-            .priority(Priority::DataHigh)
-            .wait()
-            .map_err(zerr)
-    };
+    let declare = |key: String| state_publisher(session, key);
     let publisher = declare(id.state())?;
     let sensor = |name: &str| declare(id.sensor(name));
     let (imu, gps, encoders, pots, currents) = (
