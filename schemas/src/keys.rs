@@ -70,6 +70,12 @@ impl VehicleId {
         format!("{ROOT}/{FLEET}/poses")
     }
 
+    /// `secv/fleet/states`: every vehicle of a served fleet, its whole state, in one message
+    /// per state period.
+    pub fn fleet_states() -> String {
+        format!("{ROOT}/{FLEET}/states")
+    }
+
     /// `secv/<id>/state`.
     pub fn state(&self) -> String {
         self.key("state")

@@ -31,5 +31,6 @@ pub use error::{LoadError, Problem};
 /// 3: commands name their sender by key (`cmd/<controller>/…`), carry the session nonce of its
 /// token and a sequence number; diag counts denials. 4: a tape's world carries the bytes of the
 /// height map its scenario's ground names. 5: each wheel's state carries the ground's height
-/// and friction under it; a tape's world carries the sensors' preset; sensor messages.
-pub const SCHEMA_VERSION: u16 = 5;
+/// and friction under it; a tape's world carries the sensors' preset; sensor messages. 6:
+/// `srv/info` lists the vehicles served; a fleet's states in one message.
+pub const SCHEMA_VERSION: u16 = 6;

@@ -35,6 +35,12 @@ pub fn encode<T: Serialize>(msg: &T) -> Vec<u8> {
     postcard::to_allocvec(msg).unwrap_or_default()
 }
 
+/// Encodes a message into a buffer made with room for `capacity` bytes (a large message's last
+/// size: grown from nothing by doubling, a megabyte is copied over again many times).
+pub fn encode_sized<T: Serialize>(msg: &T, capacity: usize) -> Vec<u8> {
+    postcard::to_extend(msg, Vec::with_capacity(capacity)).unwrap_or_default()
+}
+
 /// Decodes a message, checking the schema version first.
 pub fn decode<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, WireError> {
     let (version, _) =
@@ -123,6 +129,23 @@ pub struct FleetPosesMsg {
     pub sim_time_ns: u64,
     /// The vehicles, in the fleet's order.
     pub poses: Vec<FleetPose>,
+}
+
+/// `secv/fleet/states`: every vehicle's full state of one tick in one message, at the fleet's
+/// `--state-hz`, for observers of many (a wildcard subscriber to `secv/*/state` of a large
+/// fleet pays for each vehicle's message apart; this is one).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FleetStatesMsg {
+    /// Schema version.
+    pub schema: u16,
+    /// The tick of every state.
+    pub tick: u64,
+    /// Its simulated time, ns.
+    pub sim_time_ns: u64,
+    /// The vehicles' ids, in the fleet's order.
+    pub ids: Vec<String>,
+    /// Their states, in the same order.
+    pub states: Vec<StateMsg>,
 }
 
 /// `secv/<id>/state`: the full vehicle state of one tick.
@@ -496,6 +519,9 @@ pub struct InfoReply {
     pub ground: String,
     /// Current tick.
     pub tick: u64,
+    /// Every vehicle this daemon serves, in its fleet's order (one for a single vehicle): each
+    /// answers on its own `secv/<id>/…`.
+    pub vehicles: Vec<String>,
 }
 
 /// Reply of `srv/params`: the vehicle file in force, as TOML text, its name, and the figures a

@@ -388,6 +388,7 @@ fn serve(a: ServeArgs) -> anyhow::Result<ExitCode> {
             lateness_p99_us = s.lateness.p99_ns as f64 / 1e3,
             overruns = s.overruns,
             states_published = s.states_published,
+            vehicle_states_put = s.vehicle_states_put,
             states_dropped = s.states_dropped,
             collisions = s.collisions,
             rejected = s.rejected,

@@ -165,6 +165,8 @@ pub fn realtime(n: usize, seconds: u64) -> anyhow::Result<serde_json::Value> {
     const PERIOD_NS: u64 = 1_000_000;
     let world = fleet_world(n)?;
     let mut fleet = Fleet::from_world(&world, StepConfig::SECV_1KHZ, 2)?;
+    // As the daemon sets them (serve/fleet.rs): a worker parks between ticks.
+    fleet.set_worker_spins(0);
     let rt = secv_server::serve::rt::make_realtime().is_ok()
         && fleet
             .make_workers_realtime(secv_server::serve::rt::FIFO_PRIORITY)
@@ -217,12 +219,14 @@ fn cpu_ns() -> u64 {
 
 /// The fleet daemon in real time: `secv-server serve` of a fleet of `n` (in this process, on
 /// `port`), every vehicle's state at `state_hz`, and a subscriber in another process (`me
-/// fleet-sub`) to `secv/*/state` counting what it receives per vehicle for `seconds`.
+/// fleet-sub`) counting what it receives per vehicle for `seconds`, on `secv/fleet/states` or
+/// on every vehicle's own key (`listen`).
 pub fn served(
     n: usize,
     seconds: u64,
     state_hz: f64,
     port: u16,
+    listen: Listen,
     me: &std::path::Path,
 ) -> anyhow::Result<serde_json::Value> {
     use secv_server::serve::{ServeConfig, Stopper};
@@ -243,6 +247,7 @@ pub fn served(
     cfg.duration_s = Some(seconds as f64 + 4.0);
     let stopper = Stopper::polled();
     let stop = stopper.clone();
+    let cpu0 = cpu_ns();
     let daemon = std::thread::spawn(move || secv_server::serve::fleet::serve_fleet(&cfg, &stop));
     let out = std::process::Command::new(me)
         .args([
@@ -251,12 +256,16 @@ pub fn served(
             &endpoint,
             "--seconds",
             &seconds.to_string(),
+            "--listen",
+            listen.name(),
         ])
         .output()?;
     stopper.stop("the bench is done");
     let summary = daemon
         .join()
         .map_err(|_| anyhow::anyhow!("the fleet daemon panicked"))??;
+    // The daemon's whole process: the tick, its workers, the publisher and Zenoh's threads.
+    let cpu = cpu_ns() - cpu0;
     let _ = std::fs::remove_dir_all(&dir);
     anyhow::ensure!(
         out.status.success(),
@@ -271,6 +280,7 @@ pub fn served(
         "lateness_p50_ns": summary.lateness.p50_ns, "lateness_p99_ns": summary.lateness.p99_ns,
         "lateness_max_ns": summary.lateness.max_ns, "overruns": summary.overruns,
         "ticks": summary.ticks,
+        "daemon_cpu_ns_per_vehicle_tick": cpu as f64 / (n as f64 * summary.ticks.max(1) as f64),
         "states_published": summary.states_published, "states_dropped": summary.states_dropped,
         "subscriber": sub,
         "received_share": received / expected,
@@ -278,10 +288,46 @@ pub fn served(
     }))
 }
 
-/// `secv-bench fleet-sub`: subscribes to every vehicle's state on `endpoint`, waits for the first,
-/// then counts for `seconds`: the states, the vehicles heard, the fewest and most of one.
-pub fn subscriber(endpoint: &str, seconds: u64) -> anyhow::Result<serde_json::Value> {
+/// What the bench's subscriber listens to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Listen {
+    /// `secv/fleet/states`: every vehicle's state in one message per period.
+    FleetKey,
+    /// `secv/*/state`: each vehicle's own messages.
+    EachVehicle,
+}
+
+impl Listen {
+    /// As the command line names it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Listen::FleetKey => "fleet",
+            Listen::EachVehicle => "each",
+        }
+    }
+
+    /// From the command line's name.
+    pub fn of(name: &str) -> anyhow::Result<Listen> {
+        match name {
+            "fleet" => Ok(Listen::FleetKey),
+            "each" => Ok(Listen::EachVehicle),
+            other => {
+                anyhow::bail!("--listen {other}: fleet (secv/fleet/states) or each (secv/*/state)")
+            }
+        }
+    }
+}
+
+/// `secv-bench fleet-sub`: subscribes to the states of every vehicle on `endpoint` (`listen`
+/// says how), waits for the first, then counts for `seconds`: the states, the vehicles heard,
+/// the fewest and most of one, and on the fleet key the batches that failed to decode.
+pub fn subscriber(
+    endpoint: &str,
+    seconds: u64,
+    listen: Listen,
+) -> anyhow::Result<serde_json::Value> {
     use std::collections::HashMap;
+    use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
     use std::sync::{Arc, Mutex};
     use zenoh::Wait;
     let c = crate::client("bench-sub", endpoint, false);
@@ -289,37 +335,85 @@ pub fn subscriber(endpoint: &str, seconds: u64) -> anyhow::Result<serde_json::Va
         .wait()
         .map_err(|e| anyhow::anyhow!("{e}"))?;
     let counts: Arc<Mutex<HashMap<String, u64>>> = Arc::default();
-    let counting = Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let (c2, on) = (counts.clone(), counting.clone());
+    let undecoded = Arc::new(AtomicU64::new(0));
+    let counting = Arc::new(AtomicBool::new(false));
+    let heard = Arc::new(AtomicBool::new(false));
+    let (c2, on, bad, first) = (
+        counts.clone(),
+        counting.clone(),
+        undecoded.clone(),
+        heard.clone(),
+    );
+    let key = match listen {
+        Listen::FleetKey => secv_schemas::keys::VehicleId::fleet_states(),
+        Listen::EachVehicle => "secv/*/state".to_string(),
+    };
     let _sub = session
-        .declare_subscriber("secv/*/state")
+        .declare_subscriber(key)
         .callback(move |s| {
-            if on.load(std::sync::atomic::Ordering::Relaxed) {
-                let id = s
-                    .key_expr()
-                    .as_str()
-                    .split('/')
-                    .nth(1)
-                    .unwrap_or("")
-                    .to_string();
-                *c2.lock()
-                    .unwrap_or_else(|p| p.into_inner())
-                    .entry(id)
-                    .or_default() += 1;
+            first.store(true, Ordering::Relaxed);
+            if !on.load(Ordering::Relaxed) {
+                return;
+            }
+            let mut counts = c2.lock().unwrap_or_else(|p| p.into_inner());
+            match listen {
+                Listen::FleetKey => {
+                    match secv_schemas::wire::decode::<secv_schemas::wire::FleetStatesMsg>(
+                        &s.payload().to_bytes(),
+                    ) {
+                        Ok(m) if m.ids.len() == m.states.len() => {
+                            for id in &m.ids {
+                                if let Some(n) = counts.get_mut(id.as_str()) {
+                                    *n += 1;
+                                } else {
+                                    counts.insert(id.clone(), 1);
+                                }
+                            }
+                        }
+                        _ => {
+                            bad.fetch_add(1, Ordering::Relaxed);
+                        }
+                    }
+                }
+                Listen::EachVehicle => {
+                    let id = s.key_expr().as_str().split('/').nth(1).unwrap_or("");
+                    if let Some(n) = counts.get_mut(id) {
+                        *n += 1;
+                    } else {
+                        counts.insert(id.to_string(), 1);
+                    }
+                }
             }
         })
         .wait()
         .map_err(|e| anyhow::anyhow!("{e}"))?;
-    // Connected and declared: a second for the declaration to reach the daemon, then count.
-    std::thread::sleep(std::time::Duration::from_secs(2));
-    counting.store(true, std::sync::atomic::Ordering::Relaxed);
+    // The first state heard (a daemon of a thousand vehicles takes seconds to declare them),
+    // a second more, then count.
+    let give_up = std::time::Instant::now() + std::time::Duration::from_secs(120);
+    while !heard.load(Ordering::Relaxed) {
+        anyhow::ensure!(
+            std::time::Instant::now() < give_up,
+            "no state heard in 120 s"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    std::thread::sleep(std::time::Duration::from_secs(1));
+    counting.store(true, Ordering::Relaxed);
     std::thread::sleep(std::time::Duration::from_secs(seconds));
-    counting.store(false, std::sync::atomic::Ordering::Relaxed);
+    counting.store(false, Ordering::Relaxed);
     let c = counts.lock().unwrap_or_else(|p| p.into_inner()).clone();
     let total: u64 = c.values().sum();
     Ok(serde_json::json!({
-        "states": total, "vehicles_heard": c.len(),
+        "listen": key_name(listen), "states": total, "vehicles_heard": c.len(),
         "fewest": c.values().min().copied().unwrap_or(0),
         "most": c.values().max().copied().unwrap_or(0),
+        "undecoded": undecoded.load(Ordering::Relaxed),
     }))
+}
+
+fn key_name(listen: Listen) -> String {
+    match listen {
+        Listen::FleetKey => secv_schemas::keys::VehicleId::fleet_states(),
+        Listen::EachVehicle => "secv/*/state".to_string(),
+    }
 }

@@ -7,7 +7,9 @@ use std::time::Duration;
 
 use secv_client::Vehicle;
 use secv_schemas::keys::VehicleId;
-use secv_schemas::wire::{self, FleetPosesMsg, SpeedCmd, StateMsg, WireSteeringMode};
+use secv_schemas::wire::{
+    self, FleetPosesMsg, FleetStatesMsg, SpeedCmd, StateMsg, WireSteeringMode,
+};
 use secv_server::serve::rt::RtMode;
 use secv_server::serve::{ServeConfig, Stopper};
 use secv_tests::{client, scenarios_dir};
@@ -29,6 +31,11 @@ fn a_served_fleet_gives_each_vehicle_its_own_keys() {
 
     let f1 = Vehicle::connect(&client("platoon-f1", endpoint, false), "f1").unwrap();
     f1.wait_for_server(Duration::from_secs(10)).unwrap();
+    // Each vehicle's `srv/info` names it and lists the fleet.
+    let info = f1.info().unwrap();
+    assert_eq!(info.vehicle_id, "f1");
+    assert_eq!(info.vehicles, ["lead", "f1", "f2", "f3"]);
+    assert_eq!(info.rate_hz, 1000.0);
     let watch = zenoh::open(client("observer", endpoint, false).zenoh().unwrap())
         .wait()
         .unwrap();
@@ -38,6 +45,10 @@ fn a_served_fleet_gives_each_vehicle_its_own_keys() {
         .unwrap();
     let poses = watch
         .declare_subscriber(VehicleId::fleet_poses())
+        .wait()
+        .unwrap();
+    let batches = watch
+        .declare_subscriber(VehicleId::fleet_states())
         .wait()
         .unwrap();
     let first = f1.recv_state(Duration::from_secs(5)).unwrap();
@@ -77,6 +88,24 @@ fn a_served_fleet_gives_each_vehicle_its_own_keys() {
     );
     let x2 = f2.last().unwrap().position_m[0];
     assert!((x2 - (-2.2)).abs() < 0.01, "f2 stands at -2.2 m: {x2}");
+    // The fleet's states in one message a period: every vehicle of one tick, in the fleet's
+    // order, f2's the very state its own key carried for that tick.
+    let mut batch: Vec<FleetStatesMsg> = Vec::new();
+    while let Ok(Some(s)) = batches.try_recv() {
+        batch.push(wire::decode(&s.payload().to_bytes()).unwrap());
+    }
+    assert!(batch.len() > 100, "{} batches", batch.len());
+    let mut same = 0;
+    for b in &batch {
+        assert_eq!(b.ids, ["lead", "f1", "f2", "f3"]);
+        assert_eq!(b.states.len(), 4);
+        assert!(b.states.iter().all(|s| s.tick == b.tick), "one tick");
+        if let Some(own) = f2.iter().find(|s| s.tick == b.tick) {
+            assert_eq!(own, &b.states[2], "f2 at tick {}", b.tick);
+            same += 1;
+        }
+    }
+    assert!(same > 100, "{same} of f2's states met in the batches");
     // The fleet's poses: every vehicle, in the fleet's order.
     let p: FleetPosesMsg = wire::decode(
         &poses
@@ -94,6 +123,15 @@ fn a_served_fleet_gives_each_vehicle_its_own_keys() {
     assert_eq!(summary.vehicles, 4);
     assert!(summary.states_published > 4 * 300);
     assert!(summary.states_dropped * 10 < summary.states_published);
+    // Each vehicle's own key is put only while someone subscribes to it: f1 (its controller)
+    // and f2 (the observer), not the leader or f3.
+    assert!(
+        summary.vehicle_states_put * 10 < summary.states_published * 6,
+        "{} of {} put on the vehicles' own keys",
+        summary.vehicle_states_put,
+        summary.states_published
+    );
+    assert!(summary.vehicle_states_put * 10 > summary.states_published * 4);
 }
 
 #[test]

@@ -30,7 +30,7 @@
 //! Vehicles do not meet cones or anything else.
 
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, AtomicUsize, Ordering};
 use std::thread::{JoinHandle, Thread};
 
 use anyhow::Context;
@@ -268,6 +268,14 @@ impl Fleet {
     /// The worker threads (the calling one included).
     pub fn workers(&self) -> usize {
         self.pool.workers()
+    }
+
+    /// How long a worker spins for the next tick before it parks ([`SPINS`] by default, for
+    /// ticks run back to back). A daemon whose ticks are a period apart sets few: a worker that
+    /// spins out the rest of each period takes the CPU its publisher needs (`secv-bench fleet
+    /// --serve 1000`).
+    pub fn set_worker_spins(&self, spins: u32) {
+        self.pool.shared.spins.store(spins, Ordering::Relaxed);
     }
 
     /// Puts the other workers under SCHED_FIFO at `priority`, each on a CPU of its own other
@@ -714,6 +722,8 @@ struct Shared {
     /// allocates, and that belongs to the fleet's build, not to its first ticks).
     ready: AtomicUsize,
     stop: AtomicBool,
+    /// Spins a worker makes for the next tick before it parks ([`Fleet::set_worker_spins`]).
+    spins: AtomicU32,
     /// The tick's job: written by the calling thread before `epoch` moves on (release), read
     /// by the workers after they see it move (acquire).
     job: std::cell::UnsafeCell<Option<Job>>,
@@ -726,8 +736,9 @@ unsafe impl Sync for Shared {}
 // SAFETY: as above; the pointers are used only while the tick that made them runs.
 unsafe impl Send for Shared {}
 
-/// Spins a worker makes for the next tick before it parks.
-const SPINS: u32 = 20_000;
+/// Spins a worker makes for the next tick before it parks, by default: ticks run back to back
+/// offline, and a parked worker's wake-up would cost each one a few microseconds.
+pub const SPINS: u32 = 20_000;
 
 /// The range of `len` vehicles worker `k` of `workers` steps.
 fn range(k: usize, workers: usize, len: usize) -> std::ops::Range<usize> {
@@ -743,6 +754,7 @@ impl Pool {
             poisoned: AtomicBool::new(false),
             ready: AtomicUsize::new(0),
             stop: AtomicBool::new(false),
+            spins: AtomicU32::new(SPINS),
             job: std::cell::UnsafeCell::new(None),
         });
         let mut handles = Vec::new();
@@ -829,6 +841,7 @@ fn worker(sh: &Shared, k: usize) {
     let mut seen = 0u64;
     loop {
         let mut spins = 0u32;
+        let spin_for = sh.spins.load(Ordering::Relaxed);
         loop {
             if sh.stop.load(Ordering::Acquire) {
                 return;
@@ -838,7 +851,7 @@ fn worker(sh: &Shared, k: usize) {
                 seen = e;
                 break;
             }
-            if spins < SPINS {
+            if spins < spin_for {
                 std::hint::spin_loop();
                 spins += 1;
             } else {

@@ -4,23 +4,35 @@
 //! Each vehicle has the single daemon's command front ([`Front`]: the sender from the key, the
 //! session and sequence checks, the rate limit, the controllers' slots by liveliness token)
 //! and its own arbiter and watchdog (its `Sim`'s); its `alive/server` token; its state at
-//! `--state-hz` on `secv/<id>/state`; and `secv/fleet/poses` carries every vehicle's pose and
-//! velocity in one message at [`POSES_HZ`]. One tick thread steps the fleet at the fixed rate
-//! on the fleet's workers (under SCHED_FIFO when granted); one publisher thread encodes and
-//! puts the states; nothing the tick touches is allocated after the loop starts.
+//! `--state-hz` on `secv/<id>/state` while some subscriber matches that key. For observers of
+//! many, `secv/fleet/states` carries every vehicle's state of one tick in one message at
+//! `--state-hz`, and `secv/fleet/poses` every vehicle's pose and velocity at [`POSES_HZ`].
+//! One tick thread steps the fleet at the fixed rate on the fleet's workers (under SCHED_FIFO
+//! when granted; they park between ticks); it copies the states into one of a few batches
+//! made before the loop, and one publisher thread encodes and puts them; nothing the tick
+//! touches is allocated after the loop starts.
 //!
-//! Each vehicle answers `srv/params` (its vehicle file and summary, as the single daemon's).
-//! Not built yet, and refused by name: lockstep, the other services (`srv/info`, `reset`,
-//! `scenario`, `step`), recordings, the tape and sensors of a fleet.
+//! Why one message for the fleet: Zenoh 1.10 routes a message whose key was not declared to
+//! the receiving session by matching its key against every key that session knows, so a
+//! subscriber to `secv/*/state` of N vehicles pays O(N) for each of N·rate messages; at 250
+//! SECVs and 100 Hz that took both cores of the 2-core VM and it heard 46 % of the states,
+//! while one message per period of all 1000 reaches it whole (`secv-bench fleet --serve`).
+//!
+//! Each vehicle answers `srv/params` (its vehicle file and summary, as the single daemon's) and
+//! `srv/info` (with every vehicle served). Not built yet, and refused by name: lockstep, the
+//! other services (`reset`, `scenario`, `step`), recordings, the tape and sensors of a fleet.
 
-use std::sync::atomic::Ordering;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, mpsc};
 use std::time::Duration;
 
 use anyhow::{Context, anyhow};
 use secv_schemas::SCHEMA_VERSION;
 use secv_schemas::keys::{Service, VehicleId};
-use secv_schemas::wire::{self, ClockMode, FleetPose, FleetPosesMsg, ParamsReply, StateMsg};
+use secv_schemas::wire::{
+    self, ClockMode, FleetPose, FleetPosesMsg, InfoReply, ParamsReply, StateMsg,
+};
+use serde::Serialize;
 use zenoh::Wait;
 
 use super::clock::{Histogram, Schedule};
@@ -34,6 +46,54 @@ use crate::sim::fleet::{Fleet, fleet_world_of};
 
 /// Collisions waiting for the event thread.
 const COLLISION_QUEUE: usize = 256;
+
+/// The fleet's state batches the tick fills and the publisher empties: 80 ms of them at the
+/// fleet's 100 Hz.
+const BATCHES: usize = 8;
+
+/// Every vehicle's state of one tick, in the fleet's order: filled by the tick in a buffer
+/// made before the loop (no allocation: it holds the fleet), handed to the publisher, and
+/// handed back empty.
+struct Batch {
+    tick: u64,
+    sim_time_ns: u64,
+    states: Vec<StateMsg>,
+}
+
+/// The tick's and the publisher's batches: `free` ones for the tick to fill, `full` ones for
+/// the publisher.
+struct Batches {
+    free: crossbeam_queue::ArrayQueue<Box<Batch>>,
+    full: crossbeam_queue::ArrayQueue<Box<Batch>>,
+}
+
+impl Batches {
+    fn new(vehicles: usize) -> Batches {
+        let b = Batches {
+            free: crossbeam_queue::ArrayQueue::new(BATCHES),
+            full: crossbeam_queue::ArrayQueue::new(BATCHES),
+        };
+        for _ in 0..BATCHES {
+            let _ = b.free.push(Box::new(Batch {
+                tick: 0,
+                sim_time_ns: 0,
+                states: Vec::with_capacity(vehicles),
+            }));
+        }
+        b
+    }
+}
+
+/// [`FleetStatesMsg`](secv_schemas::wire::FleetStatesMsg) as it is encoded, borrowing the batch
+/// and the ids (the same fields in the same order: the same bytes).
+#[derive(Serialize)]
+struct FleetStatesRef<'a> {
+    schema: u16,
+    tick: u64,
+    sim_time_ns: u64,
+    ids: &'a [String],
+    states: &'a [StateMsg],
+}
 
 /// Rate of `secv/fleet/poses`, Hz.
 pub const POSES_HZ: f64 = 10.0;
@@ -53,8 +113,10 @@ pub struct FleetServeSummary {
     pub lateness: super::clock::Percentiles,
     /// Ticks that started more than a period late.
     pub overruns: u64,
-    /// States published, over every vehicle.
+    /// States published on `secv/fleet/states`, over every vehicle.
     pub states_published: u64,
+    /// States put on a vehicle's own `secv/<id>/state` (only while a subscriber matches it).
+    pub vehicle_states_put: u64,
     /// States the publisher's rings had no room for.
     pub states_dropped: u64,
     /// Pairs of bodies that started to touch.
@@ -97,6 +159,10 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
     let workers = std::thread::available_parallelism().map_or(1, |n| n.get());
     let world = fleet_world_of(path)?;
     let mut fleet = Fleet::from_world(&world, StepConfig::SECV_1KHZ, workers)?;
+    // The next tick is a period away: a worker spinning for it would only take the CPU from
+    // the publisher (at 1000 SECVs, 5.5 % of the states dropped with the default spins, none
+    // without; `secv-bench fleet --serve 1000`).
+    fleet.set_worker_spins(0);
     // Each vehicle's file, for its `srv/params`.
     let (scenario, _, _) = crate::sim::world::parse_world(&world.world)?;
     let vehicle_toml = |i: usize| -> &str {
@@ -119,8 +185,38 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
     let mut keep = Vec::new();
     let mut tokens = Vec::new();
     let mut event_rx = Vec::with_capacity(n);
-    let mut queryables = Vec::with_capacity(n);
+    let mut queryables = Vec::with_capacity(2 * n);
+    let all_ids: Arc<Vec<String>> =
+        Arc::new(fleet.ids().iter().map(|i| i.as_str().to_string()).collect());
+    let ground = scenario.ground.describe();
     for (i, (id, sim)) in fleet.ids().iter().zip(fleet.sims()).enumerate() {
+        // `srv/info`: this vehicle, the daemon's rate and clock, the scenario and its ground,
+        // the tick now, and every vehicle served.
+        let (vehicles, tick_of) = (all_ids.clone(), shared.clone());
+        let (me, scenario_name, ground) =
+            (id.to_string(), path.display().to_string(), ground.clone());
+        let rate_hz = cfg.rate_hz;
+        queryables.push(
+            session
+                .declare_queryable(id.srv(Service::Info))
+                .callback(move |q| {
+                    let info = wire::encode(&InfoReply {
+                        schema: SCHEMA_VERSION,
+                        vehicle_id: me.clone(),
+                        rate_hz,
+                        clock: ClockMode::Realtime,
+                        scenario: scenario_name.clone(),
+                        ground: ground.clone(),
+                        tick: tick_of.tick.load(Ordering::Relaxed),
+                        vehicles: vehicles.to_vec(),
+                    });
+                    if let Err(e) = q.reply(q.key_expr().clone(), info).wait() {
+                        tracing::warn!("srv/info: {e}");
+                    }
+                })
+                .wait()
+                .map_err(zerr)?,
+        );
         let v = sim.vehicle();
         let params = wire::encode(&ParamsReply {
             schema: SCHEMA_VERSION,
@@ -171,6 +267,7 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
         .map(|d| (d * cfg.rate_hz).round() as u64)
         .unwrap_or(u64::MAX);
     let states_published = std::sync::atomic::AtomicU64::new(0);
+    let put_each = std::sync::atomic::AtomicU64::new(0);
     // Collisions the tick saw, as (vehicle, vehicle, tick), for the event thread to publish.
     let collisions: crossbeam_queue::ArrayQueue<(u32, u32, u64)> =
         crossbeam_queue::ArrayQueue::new(COLLISION_QUEUE);
@@ -178,8 +275,21 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
     let lateness = Histogram::new(period_ns);
     let mut overruns = 0u64;
     let mut states_dropped = 0u64;
+    let batches = Batches::new(n);
+    let ids: Vec<String> = fleet.ids().iter().map(|i| i.as_str().to_string()).collect();
+    let outputs = Outputs::declare(&session, &fronts)?;
     let (ticks, fleet_collisions) = std::thread::scope(|scope| -> anyhow::Result<(u64, u64)> {
-        let publisher = scope.spawn(|| publish(&session, &fronts, &shared, &states_published));
+        let publisher = scope.spawn(|| {
+            publish(
+                &outputs,
+                &ids,
+                &batches,
+                &shared,
+                &states_published,
+                &put_each,
+            )
+        });
+        let publisher_thread = publisher.thread().clone();
         let (session_ref, shared_ref, collisions_ref) = (&session, &shared, &collisions);
         let events =
             scope.spawn(move || events_loop(session_ref, event_rx, collisions_ref, shared_ref));
@@ -225,11 +335,22 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
                 }
             }
             if fleet.tick().is_multiple_of(state_every) {
-                for (f, sim) in fronts.iter().zip(fleet.sims()) {
-                    if f.queues.states.push(sim.state_msg()).is_err() {
-                        states_dropped += 1;
+                match batches.free.pop() {
+                    Some(mut b) => {
+                        b.states.clear();
+                        // Within the capacity the batch was made with: no allocation.
+                        b.states.extend(fleet.sims().iter().map(|s| s.state_msg()));
+                        let first = b.states.first();
+                        b.tick = first.map_or(fleet.tick(), |m| m.tick);
+                        b.sim_time_ns = first.map_or(0, |m| m.sim_time_ns);
+                        if let Err(b) = batches.full.push(b) {
+                            let _ = batches.free.push(b);
+                            states_dropped += n as u64;
+                        }
                     }
+                    None => states_dropped += n as u64,
                 }
+                publisher_thread.unpark();
             }
         }
         shared.finished.store(true, Ordering::SeqCst);
@@ -251,6 +372,7 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
         lateness: lateness.percentiles(),
         overruns,
         states_published: states_published.load(Ordering::Relaxed),
+        vehicle_states_put: put_each.load(Ordering::Relaxed),
         states_dropped,
         collisions: fleet_collisions,
         collisions_dropped,
@@ -262,68 +384,121 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
     })
 }
 
-/// Puts every vehicle's states as the tick hands them over, and `secv/fleet/poses` at
-/// [`POSES_HZ`] from the latest of each, until the tick has finished.
+/// The fleet's state outputs, declared before the tick starts (declaring a thousand
+/// vehicles' publishers and their matching listeners takes seconds, as each one's matching is
+/// computed against every subscriber the daemon has).
+struct Outputs<'s> {
+    /// Each vehicle's `secv/<id>/state`, and whether a subscriber matches it now.
+    each: Vec<(zenoh::pubsub::Publisher<'s>, Arc<AtomicBool>)>,
+    states: zenoh::pubsub::Publisher<'s>,
+    poses: zenoh::pubsub::Publisher<'s>,
+}
+
+impl<'s> Outputs<'s> {
+    fn declare(session: &'s zenoh::Session, fronts: &[Arc<Front>]) -> anyhow::Result<Self> {
+        // A vehicle's state is put only while some other session subscribes to it: a thousand
+        // vehicles' states at 100 Hz are 100 000 messages a second to encode and put, which one
+        // thread does not keep up with beside the fleet's batches (`secv-bench fleet --serve
+        // 1000`: 40 % of the batches dropped), and which nobody may read.
+        let each = fronts
+            .iter()
+            .map(|f| {
+                let p = session
+                    .declare_publisher(session.declare_keyexpr(f.id.state()).wait().map_err(zerr)?)
+                    .congestion_control(zenoh::qos::CongestionControl::Drop)
+                    .priority(zenoh::qos::Priority::DataHigh)
+                    .allowed_destination(zenoh::sample::Locality::Remote)
+                    .wait()
+                    .map_err(zerr)?;
+                let now = p.matching_status().wait().map_or(true, |m| m.matching());
+                let flag = Arc::new(AtomicBool::new(now));
+                let f = flag.clone();
+                p.matching_listener()
+                    .callback(move |m| f.store(m.matching(), Ordering::Relaxed))
+                    .background()
+                    .wait()
+                    .map_err(zerr)?;
+                Ok((p, flag))
+            })
+            .collect::<anyhow::Result<_>>()?;
+        Ok(Outputs {
+            each,
+            states: front::state_publisher(session, VehicleId::fleet_states())?,
+            poses: front::state_publisher(session, VehicleId::fleet_poses())?,
+        })
+    }
+}
+
+/// Puts every batch of states the tick hands over: first the whole batch on
+/// `secv/fleet/states`, then each vehicle's state on its own `secv/<id>/state` if a subscriber
+/// matches it; and `secv/fleet/poses` at [`POSES_HZ`] from the latest batch, until the tick
+/// has finished.
 fn publish(
-    session: &zenoh::Session,
-    fronts: &[Arc<Front>],
+    out: &Outputs<'_>,
+    ids: &[String],
+    batches: &Batches,
     shared: &Shared,
     published: &std::sync::atomic::AtomicU64,
+    put_each: &std::sync::atomic::AtomicU64,
 ) -> anyhow::Result<()> {
-    let declare = |key: String| front::state_publisher(session, key);
-    let publishers = fronts
-        .iter()
-        .map(|f| declare(f.id.state()))
-        .collect::<anyhow::Result<Vec<_>>>()?;
-    let poses_pub = declare(VehicleId::fleet_poses())?;
-    let mut last: Vec<Option<StateMsg>> = vec![None; fronts.len()];
     let mut poses = FleetPosesMsg {
         schema: SCHEMA_VERSION,
         tick: 0,
         sim_time_ns: 0,
-        poses: Vec::with_capacity(fronts.len()),
+        poses: Vec::with_capacity(ids.len()),
     };
     let poses_every_ns = (1e9 / POSES_HZ) as u64;
     let mut next_poses = super::clock::now_ns();
+    let put = |p: &zenoh::pubsub::Publisher<'_>, bytes: Vec<u8>| {
+        if let Err(e) = p.put(bytes).wait() {
+            tracing::warn!("publish failed: {e}");
+        }
+    };
+    // The batch's encoding in a buffer of the last one's size (a megabyte for a thousand
+    // vehicles, grown by doubling it cost the publisher more than the encoding).
+    let mut batch_bytes = 0usize;
     loop {
-        let mut any = false;
-        for (i, f) in fronts.iter().enumerate() {
-            while let Some(m) = f.queues.states.pop() {
-                any = true;
-                if let Err(e) = publishers[i].put(wire::encode(&m)).wait() {
-                    tracing::warn!("publish failed: {e}");
-                }
-                published.fetch_add(1, Ordering::Relaxed);
-                last[i] = Some(m);
+        let Some(batch) = batches.full.pop() else {
+            if shared.finished.load(Ordering::SeqCst) && batches.full.is_empty() {
+                return Ok(());
+            }
+            std::thread::park_timeout(Duration::from_millis(1));
+            continue;
+        };
+        let msg = FleetStatesRef {
+            schema: SCHEMA_VERSION,
+            tick: batch.tick,
+            sim_time_ns: batch.sim_time_ns,
+            ids,
+            states: &batch.states,
+        };
+        let bytes = wire::encode_sized(&msg, batch_bytes);
+        batch_bytes = bytes.len();
+        put(&out.states, bytes);
+        for ((p, on), m) in out.each.iter().zip(&batch.states) {
+            if on.load(Ordering::Relaxed) {
+                put(p, wire::encode(m));
+                put_each.fetch_add(1, Ordering::Relaxed);
             }
         }
+        published.fetch_add(batch.states.len() as u64, Ordering::Relaxed);
         let now = super::clock::now_ns();
-        if now >= next_poses && last.iter().all(Option::is_some) {
+        if now >= next_poses {
             next_poses = now + poses_every_ns;
+            (poses.tick, poses.sim_time_ns) = (batch.tick, batch.sim_time_ns);
             poses.poses.clear();
-            for (f, m) in fronts.iter().zip(last.iter().flatten()) {
-                poses.tick = poses.tick.max(m.tick);
-                poses.sim_time_ns = poses.sim_time_ns.max(m.sim_time_ns);
-                poses.poses.push(FleetPose {
-                    id: f.id.as_str().to_string(),
+            poses
+                .poses
+                .extend(ids.iter().zip(&batch.states).map(|(id, m)| FleetPose {
+                    id: id.clone(),
                     position_m: m.position_m,
                     yaw_rad: m.attitude_rad[2],
                     velocity_mps: m.velocity_mps,
                     yaw_rate_radps: m.rate_radps[2],
-                });
-            }
-            if let Err(e) = poses_pub.put(wire::encode(&poses)).wait() {
-                tracing::warn!("publish failed: {e}");
-            }
+                }));
+            put(&out.poses, wire::encode(&poses));
         }
-        if !any {
-            if shared.finished.load(Ordering::SeqCst)
-                && fronts.iter().all(|f| f.queues.states.is_empty())
-            {
-                return Ok(());
-            }
-            std::thread::park_timeout(Duration::from_millis(1));
-        }
+        let _ = batches.free.push(batch);
     }
 }
 

@@ -306,11 +306,12 @@ impl Queues {
     }
 
     /// The queues of one vehicle of a served fleet: a thousand vehicles' rings must fit, so
-    /// 64 commands and 8 states (80 ms at the fleet's 100 Hz) each, and no recorder or tape.
+    /// 64 commands each, no state ring (a fleet's states go out in batches of every vehicle:
+    /// `serve/fleet.rs`), and no recorder or tape.
     pub fn for_fleet() -> Self {
         Queues {
             inbox: Arc::new(ArrayQueue::new(64)),
-            states: Arc::new(ArrayQueue::new(8)),
+            states: Arc::new(ArrayQueue::new(1)),
             sensors: Arc::new(ArrayQueue::new(1)),
             record: None,
             events: Arc::new(ArrayQueue::new(16)),

@@ -18,9 +18,10 @@
 //!
 //! `secv-bench fleet [--vehicles 1,10,100,1000,10000] [--rounds 3]` measures fleets offline instead, and
 //! `secv-bench fleet --realtime 250,500,1000 [--seconds 20]` in real time at 1 kHz, and
-//! `secv-bench fleet --serve 250,500,1000 [--seconds 60] [--state-hz 100]` the fleet daemon with a
-//! subscriber in another process counting every vehicle's states (see
-//! `secv_tests::fleet_bench`).
+//! `secv-bench fleet --serve 250,500,1000 [--seconds 60] [--state-hz 100] [--listen fleet|each]`
+//! the fleet daemon with a subscriber in another process counting every vehicle's states, on
+//! `secv/fleet/states` (`fleet`, the default) or on each vehicle's `secv/<id>/state` (`each`)
+//! (see `secv_tests::fleet_bench`).
 //!
 //! `secv-bench [--seconds 60] [--rt auto|on|off] [--port 17500]`,
 //! `secv-bench sensors [--seconds 20] [--rounds 2] [--rt auto|on|off] [--port 17510]`
@@ -46,7 +47,13 @@ fn main() -> anyhow::Result<()> {
         Some("pong") => return pong(&args),
         Some("fleet-sub") => {
             let endpoint: String = arg(&args, "--endpoint", "tcp/127.0.0.1:17520".to_string());
-            let out = secv_tests::fleet_bench::subscriber(&endpoint, arg(&args, "--seconds", 60))?;
+            let listen =
+                secv_tests::fleet_bench::Listen::of(&arg(&args, "--listen", "fleet".to_string()))?;
+            let out = secv_tests::fleet_bench::subscriber(
+                &endpoint,
+                arg(&args, "--seconds", 60),
+                listen,
+            )?;
             println!("{}", serde_json::to_string(&out)?);
             return Ok(());
         }
@@ -57,6 +64,8 @@ fn main() -> anyhow::Result<()> {
                 .collect::<Result<_, _>>()
                 .context("--serve: a list of counts, as 250,500")?;
             let me = std::env::current_exe()?;
+            let listen =
+                secv_tests::fleet_bench::Listen::of(&arg(&args, "--listen", "fleet".to_string()))?;
             let mut rows = Vec::new();
             for (k, &n) in sizes.iter().enumerate() {
                 rows.push(secv_tests::fleet_bench::served(
@@ -64,6 +73,7 @@ fn main() -> anyhow::Result<()> {
                     arg(&args, "--seconds", 60),
                     arg(&args, "--state-hz", 100.0),
                     arg(&args, "--port", 17520u16) + k as u16,
+                    listen,
                     &me,
                 )?);
             }
