@@ -404,7 +404,7 @@ impl<'s> Outputs<'s> {
             .iter()
             .map(|f| {
                 let p = session
-                    .declare_publisher(session.declare_keyexpr(f.id.state()).wait().map_err(zerr)?)
+                    .declare_publisher(f.id.state())
                     .congestion_control(zenoh::qos::CongestionControl::Drop)
                     .priority(zenoh::qos::Priority::DataHigh)
                     .allowed_destination(zenoh::sample::Locality::Remote)

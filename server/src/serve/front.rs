@@ -450,16 +450,11 @@ pub fn server_config(
 }
 
 /// A publisher of the daemon's output (states, sensors, a fleet's poses): dropped under
-/// congestion, a stale state being worth less than the next. Its key is declared to the
-/// session's peers first, so that each message names it by a number and a peer routes it by
-/// the routes it keeps for that key; with the key's text in every message, a subscriber to
-/// `secv/*/state` matched each one against every key it knew, and at 250 SECVs' states at
-/// 100 Hz that took both of this machine's cores (`secv-bench fleet --serve`).
+/// congestion, a stale state being worth less than the next.
 pub fn state_publisher(
     session: &zenoh::Session,
     key: String,
 ) -> anyhow::Result<zenoh::pubsub::Publisher<'_>> {
-    let key = session.declare_keyexpr(key).wait().map_err(zerr)?;
     session
         .declare_publisher(key)
         .congestion_control(CongestionControl::Drop)
