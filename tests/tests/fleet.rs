@@ -316,3 +316,98 @@ fn a_served_fleets_collision_is_an_event_on_both_vehicles() {
     );
     assert_eq!(summary.collisions, 1);
 }
+
+#[test]
+fn a_lockstep_fleet_gives_the_offline_fleets_bytes() {
+    use secv_schemas::wire::{ClockMode, DriverCmd};
+    use secv_server::sim::StepConfig;
+    use secv_server::sim::check::{self, Limits};
+    use secv_server::sim::fleet::{Fleet, fleet_world_of};
+    let scenario = scenarios_dir().join("convoy-4-dlc-2kmh.toml");
+    let endpoint = "tcp/127.0.0.1:17588";
+    let mut cfg = ServeConfig::defaults(scenario.clone());
+    cfg.listen = endpoint.into();
+    cfg.rt = RtMode::Off;
+    cfg.clock = ClockMode::Lockstep;
+    let stopper = Stopper::polled();
+    let stop = stopper.clone();
+    let daemon = std::thread::spawn(move || secv_server::serve::fleet::serve_fleet(&cfg, &stop));
+    let watch = zenoh::open(client("observer", endpoint, false).zenoh().unwrap())
+        .wait()
+        .unwrap();
+    // Room for every batch of the run (a full channel would hold up this session's reception).
+    let batches = watch
+        .declare_subscriber(VehicleId::fleet_states())
+        .with(zenoh::handlers::FifoChannel::new(8192))
+        .wait()
+        .unwrap();
+    // f1's controller, in lockstep: it answers every state of f1 with the same command; until it
+    // joins, the fleet waits at tick 0.
+    let f1 = Vehicle::connect(&client("lockstep-f1", endpoint, true), "f1").unwrap();
+    f1.wait_for_server(Duration::from_secs(10)).unwrap();
+    assert_eq!(f1.info().unwrap().clock, ClockMode::Lockstep);
+    let (speed, steer, mode) = (
+        SpeedCmd::TargetMps(0.4),
+        0.05,
+        WireSteeringMode::FrontTwoAxle,
+    );
+    let last = 1500;
+    loop {
+        let s = f1.recv_state(Duration::from_secs(10)).unwrap();
+        if s.tick >= last {
+            break;
+        }
+        f1.send_driver(speed, steer, mode, Some(s.tick)).unwrap();
+    }
+    stopper.stop("the test is done");
+    daemon.join().unwrap().unwrap();
+    // Each tick's batch (a waiting fleet sends its states again: the same ones).
+    let mut served: std::collections::BTreeMap<u64, FleetStatesMsg> = Default::default();
+    while let Ok(Some(s)) = batches.try_recv() {
+        let b: FleetStatesMsg = wire::decode(&s.payload().to_bytes()).unwrap();
+        if let Some(seen) = served.get(&b.tick) {
+            assert_eq!(seen, &b, "tick {} sent twice, differently", b.tick);
+        }
+        served.insert(b.tick, b);
+    }
+    assert!(
+        (0..=last).all(|k| served.contains_key(&k)),
+        "every tick's batch, 0 to {last}: {} of them",
+        served.len()
+    );
+    // The same fleet offline, f1 given the same command before every step from tick 0 (the
+    // first it answered), as the daemon applied it once the answer came.
+    let mut fleet = Fleet::from_world(
+        &fleet_world_of(&scenario).unwrap(),
+        StepConfig::SECV_1KHZ,
+        1,
+    )
+    .unwrap();
+    let lim = Limits::of(fleet.sims()[1].vehicle().params());
+    let bytes = wire::encode(&DriverCmd {
+        schema: secv_schemas::SCHEMA_VERSION,
+        session: 1,
+        seq: 1,
+        answers_tick: None,
+        period_ticks: 1,
+        speed,
+        steering_wheel_rad: steer,
+        mode,
+    });
+    let cmd = check::driver(&bytes, &lim).unwrap().cmd;
+    for k in 0..=last {
+        let states: Vec<StateMsg> = fleet.sims().iter().map(|s| s.state_msg()).collect();
+        let b = &served[&k];
+        for (v, (ours, theirs)) in states.iter().zip(&b.states).enumerate() {
+            assert!(
+                wire::encode(ours) == wire::encode(theirs),
+                "vehicle {} at tick {k}: other bytes",
+                b.ids[v]
+            );
+        }
+        let _ = fleet.sim_mut(1).unwrap().accept(0, &cmd);
+        fleet.step();
+    }
+    let moved = served[&last].states[1].position_m[0] - served[&0].states[1].position_m[0];
+    assert!(moved > 0.3, "f1 moved {moved} m under its controller");
+}

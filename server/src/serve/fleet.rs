@@ -19,8 +19,10 @@
 //! while one message per period of all 1000 reaches it whole (`secv-bench fleet --serve`).
 //!
 //! Each vehicle answers `srv/params` (its vehicle file and summary, as the single daemon's) and
-//! `srv/info` (with every vehicle served). Not built yet, and refused by name: lockstep, the
-//! other services (`reset`, `scenario`, `step`), recordings, the tape and sensors of a fleet.
+//! `srv/info` (with every vehicle served). With `--clock lockstep` the fleet takes its next tick
+//! once every lockstep controller of every vehicle has answered its state (every tick's states
+//! are sent by default). Not built yet, and refused by name: the other services (`reset`,
+//! `scenario`, `step`), recordings, the tape and sensors of a fleet.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, mpsc};
@@ -38,9 +40,10 @@ use zenoh::Wait;
 use super::clock::{Histogram, Schedule};
 use super::front::{self, Front, Registry, zerr};
 use super::rt::{self, RtMode};
-use super::tick::{Inbound, Queues, Shared};
+use super::tick::{Inbound, Queues, Shared, SlotName, TickEvent};
 use super::{ServeConfig, Stopper};
 use crate::sim::StepConfig;
+use crate::sim::arbiter::MAX_CONTROLLERS;
 use crate::sim::check::Limits;
 use crate::sim::fleet::{Fleet, fleet_world_of};
 
@@ -95,6 +98,110 @@ struct FleetStatesRef<'a> {
     states: &'a [StateMsg],
 }
 
+/// While a lockstep fleet waits, its states go out again this often, ns.
+const LOCKSTEP_REPUBLISH_NS: u64 = 200_000_000;
+
+/// Who a lockstep fleet waits for: per vehicle, per controller slot, whether it is a lockstep
+/// member and the tick up to which (exclusive) its answers let the fleet run. The fleet takes
+/// its next tick once every member of every vehicle has answered (and there is one); a member
+/// that keeps others waiting longer than the silence limit leaves lockstep, as in the single
+/// daemon (`TickCore`).
+struct Lockstep {
+    member: Vec<[bool; MAX_CONTROLLERS]>,
+    answered: Vec<[Option<u64>; MAX_CONTROLLERS]>,
+    names: Vec<[SlotName; MAX_CONTROLLERS]>,
+    joined_ns: Vec<[u64; MAX_CONTROLLERS]>,
+    wait_start_ns: Option<u64>,
+    silence_ns: u64,
+}
+
+impl Lockstep {
+    fn new(vehicles: usize, silence_ns: u64) -> Self {
+        Lockstep {
+            member: vec![[false; MAX_CONTROLLERS]; vehicles],
+            answered: vec![[None; MAX_CONTROLLERS]; vehicles],
+            names: vec![[SlotName::new(""); MAX_CONTROLLERS]; vehicles],
+            joined_ns: vec![[0; MAX_CONTROLLERS]; vehicles],
+            wait_start_ns: None,
+            silence_ns,
+        }
+    }
+
+    fn join(&mut self, i: usize, slot: u8, member: bool, name: SlotName) {
+        let s = usize::from(slot);
+        if s < MAX_CONTROLLERS && i < self.member.len() {
+            self.member[i][s] = member;
+            self.answered[i][s] = None;
+            self.names[i][s] = name;
+            self.joined_ns[i][s] = super::clock::now_ns();
+        }
+    }
+
+    fn leave(&mut self, i: usize, slot: u8) {
+        let s = usize::from(slot);
+        if s < MAX_CONTROLLERS && i < self.member.len() {
+            self.member[i][s] = false;
+            self.answered[i][s] = None;
+        }
+    }
+
+    /// A command of vehicle `i`'s `slot` that answers the state of tick `answers` (the front
+    /// checked that it was published) lets the fleet run `period_ticks` past it.
+    fn answer(&mut self, i: usize, slot: u8, answers: Option<u64>, period_ticks: u32) {
+        let s = usize::from(slot);
+        if let (Some(k), Some(a)) = (answers, self.answered.get_mut(i).and_then(|v| v.get_mut(s))) {
+            let until = k.saturating_add(u64::from(period_ticks.max(1)));
+            *a = Some(a.map_or(until, |old| old.max(until)));
+        }
+    }
+
+    fn blocks(&self, i: usize, s: usize, tick: u64) -> bool {
+        self.member[i][s] && self.answered[i][s].is_none_or(|until| until <= tick)
+    }
+
+    /// Whether the fleet may take tick `tick + 1`.
+    fn ready(&self, tick: u64) -> bool {
+        let mut any = false;
+        for i in 0..self.member.len() {
+            for s in 0..MAX_CONTROLLERS {
+                if self.member[i][s] {
+                    any = true;
+                    if self.blocks(i, s, tick) {
+                        return false;
+                    }
+                }
+            }
+        }
+        any
+    }
+
+    fn progressed(&mut self) {
+        self.wait_start_ns = None;
+    }
+
+    /// The members that have kept an answered member waiting longer than the silence limit
+    /// (from when the waiting began, or from when they joined if later) leave lockstep:
+    /// `left(vehicle, name)` for each. A member nobody waits for may take as long as it likes.
+    fn expel_silent(&mut self, now_ns: u64, tick: u64, mut left: impl FnMut(usize, SlotName)) {
+        let someone_waits = (0..self.member.len())
+            .any(|i| (0..MAX_CONTROLLERS).any(|s| self.member[i][s] && !self.blocks(i, s, tick)));
+        if !someone_waits {
+            self.wait_start_ns = None;
+            return;
+        }
+        let began = *self.wait_start_ns.get_or_insert(now_ns);
+        for i in 0..self.member.len() {
+            for s in 0..MAX_CONTROLLERS {
+                let since = began.max(self.joined_ns[i][s]);
+                if self.blocks(i, s, tick) && now_ns.saturating_sub(since) > self.silence_ns {
+                    self.member[i][s] = false;
+                    left(i, self.names[i][s]);
+                }
+            }
+        }
+    }
+}
+
 /// Rate of `secv/fleet/poses`, Hz.
 pub const POSES_HZ: f64 = 10.0;
 
@@ -133,8 +240,8 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
         .scenario
         .as_ref()
         .ok_or_else(|| anyhow!("a fleet is served from its scenario file"))?;
+    let lockstep = cfg.clock == ClockMode::Lockstep;
     for (what, given) in [
-        ("--clock lockstep", cfg.clock == ClockMode::Lockstep),
         (
             "--record / --rerun-connect / --csv / --tape",
             cfg.record.any(),
@@ -143,7 +250,7 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
     ] {
         if given {
             anyhow::bail!(
-                "{what}: not built for a fleet yet ({} has [[fleet]]); a fleet serves in real time",
+                "{what}: not built for a fleet yet ({} has [[fleet]])",
                 path.display()
             );
         }
@@ -151,7 +258,12 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
     if (cfg.rate_hz - StepConfig::SECV_1KHZ.rate_hz).abs() > 1e-9 {
         anyhow::bail!("--rate-hz: a fleet runs at 1000 Hz");
     }
-    let state_hz = cfg.state_hz.unwrap_or(FLEET_STATE_HZ);
+    // In lockstep every tick's states by default: a controller answers the states it is sent.
+    let state_hz = cfg.state_hz.unwrap_or(if lockstep {
+        cfg.rate_hz
+    } else {
+        FLEET_STATE_HZ
+    });
     if !(state_hz.is_finite() && state_hz > 0.0 && state_hz <= cfg.rate_hz) {
         anyhow::bail!("--state-hz {state_hz}: must lie in (0, {}]", cfg.rate_hz);
     }
@@ -195,7 +307,7 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
         let (vehicles, tick_of) = (all_ids.clone(), shared.clone());
         let (me, scenario_name, ground) =
             (id.to_string(), path.display().to_string(), ground.clone());
-        let rate_hz = cfg.rate_hz;
+        let (rate_hz, clock) = (cfg.rate_hz, cfg.clock);
         queryables.push(
             session
                 .declare_queryable(id.srv(Service::Info))
@@ -204,7 +316,7 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
                         schema: SCHEMA_VERSION,
                         vehicle_id: me.clone(),
                         rate_hz,
-                        clock: ClockMode::Realtime,
+                        clock,
                         scenario: scenario_name.clone(),
                         ground: ground.clone(),
                         tick: tick_of.tick.load(Ordering::Relaxed),
@@ -291,8 +403,20 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
         });
         let publisher_thread = publisher.thread().clone();
         let (session_ref, shared_ref, collisions_ref) = (&session, &shared, &collisions);
-        let events =
-            scope.spawn(move || events_loop(session_ref, event_rx, collisions_ref, shared_ref));
+        let fronts_ref = &fronts;
+        let events = scope.spawn(move || {
+            events_loop(
+                session_ref,
+                event_rx,
+                fronts_ref,
+                collisions_ref,
+                shared_ref,
+            )
+        });
+        // A command or a join wakes the tick waiting in lockstep.
+        for f in &fronts {
+            *f.tick_thread.lock().unwrap_or_else(|p| p.into_inner()) = Some(std::thread::current());
+        }
         // The tick, on this thread.
         let rt_on = match cfg.rt {
             RtMode::Off => false,
@@ -305,27 +429,98 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
                 }
             },
         };
-        tracing::info!(rt = rt_on, "fleet tick starts");
+        tracing::info!(rt = rt_on, lockstep, "fleet tick starts");
+        // Every vehicle's state of one tick into a batch for the publisher. In real time a
+        // batch with no room is dropped and counted; in lockstep, where a controller waits for
+        // each state it answers, the tick waits for the publisher instead.
+        let hand_over = |fleet: &Fleet, dropped: &mut u64| {
+            let b = loop {
+                match batches.free.pop() {
+                    Some(b) => break Some(b),
+                    None if lockstep && !stopper.stopped() => {
+                        publisher_thread.unpark();
+                        std::thread::park_timeout(Duration::from_micros(100));
+                    }
+                    None => break None,
+                }
+            };
+            match b {
+                Some(mut b) => {
+                    b.states.clear();
+                    // Within the capacity the batch was made with: no allocation.
+                    b.states.extend(fleet.sims().iter().map(|s| s.state_msg()));
+                    let first = b.states.first();
+                    b.tick = first.map_or(fleet.tick(), |m| m.tick);
+                    b.sim_time_ns = first.map_or(0, |m| m.sim_time_ns);
+                    if let Err(b) = batches.full.push(b) {
+                        let _ = batches.free.push(b);
+                        *dropped += n as u64;
+                    }
+                }
+                None => *dropped += n as u64,
+            }
+            publisher_thread.unpark();
+        };
+        let mut members = Lockstep::new(n, (cfg.lockstep_silence_ms * 1e6) as u64);
         let mut schedule = Schedule::new(period_ns);
+        if lockstep {
+            // The first state, for the controllers to answer.
+            hand_over(&fleet, &mut states_dropped);
+        }
+        let mut last_progress_ns = super::clock::now_ns();
         while fleet.tick() < ticks_max && !stopper.stopped() {
-            let start = schedule.wait(cfg.spin_us * 1000);
-            lateness.record(start.late_ns);
-            overruns += u64::from(start.overrun);
+            if !lockstep {
+                let start = schedule.wait(cfg.spin_us * 1000);
+                lateness.record(start.late_ns);
+                overruns += u64::from(start.overrun);
+            }
             for (i, f) in fronts.iter().enumerate() {
                 while let Some(msg) = f.queues.inbox.pop() {
                     let Some(sim) = fleet.sim_mut(i) else { break };
                     match msg {
-                        Inbound::Command { slot, cmd, .. } => {
+                        Inbound::Command {
+                            slot,
+                            answers,
+                            period_ticks,
+                            cmd,
+                        } => {
                             let _ = sim.accept(usize::from(slot), &cmd);
+                            members.answer(i, slot, answers, period_ticks);
                         }
+                        Inbound::Join {
+                            slot,
+                            lockstep: member,
+                            name,
+                        } => members.join(i, slot, member, name),
                         Inbound::Leave { slot } => {
                             let _ = sim.release(usize::from(slot));
+                            members.leave(i, slot);
                         }
-                        // (Joins take effect through the registry; lockstep, steps and swaps are
-                        // not served for a fleet.)
-                        Inbound::Join { .. } | Inbound::Step(_) | Inbound::Swap(_) => {}
+                        // (Steps and swaps are not served for a fleet.)
+                        Inbound::Step(_) | Inbound::Swap(_) => {}
                     }
                 }
+            }
+            if lockstep {
+                let now = super::clock::now_ns();
+                if !members.ready(fleet.tick()) {
+                    let tick = fleet.tick();
+                    members.expel_silent(now, tick, |i, name| {
+                        let left = TickEvent::LockstepLeft { tick, name };
+                        if fronts[i].queues.events.push(left).is_err() {
+                            shared.event_dropped.fetch_add(1, Ordering::Relaxed);
+                        }
+                    });
+                    // Again, for a controller that joined late or lost a sample.
+                    if now.saturating_sub(last_progress_ns) > LOCKSTEP_REPUBLISH_NS {
+                        hand_over(&fleet, &mut states_dropped);
+                        last_progress_ns = now;
+                    }
+                    std::thread::park_timeout(Duration::from_micros(200));
+                    continue;
+                }
+                members.progressed();
+                last_progress_ns = now;
             }
             fleet.step();
             shared.tick.store(fleet.tick(), Ordering::Relaxed);
@@ -335,22 +530,7 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
                 }
             }
             if fleet.tick().is_multiple_of(state_every) {
-                match batches.free.pop() {
-                    Some(mut b) => {
-                        b.states.clear();
-                        // Within the capacity the batch was made with: no allocation.
-                        b.states.extend(fleet.sims().iter().map(|s| s.state_msg()));
-                        let first = b.states.first();
-                        b.tick = first.map_or(fleet.tick(), |m| m.tick);
-                        b.sim_time_ns = first.map_or(0, |m| m.sim_time_ns);
-                        if let Err(b) = batches.full.push(b) {
-                            let _ = batches.free.push(b);
-                            states_dropped += n as u64;
-                        }
-                    }
-                    None => states_dropped += n as u64,
-                }
-                publisher_thread.unpark();
+                hand_over(&fleet, &mut states_dropped);
             }
         }
         shared.finished.store(true, Ordering::SeqCst);
@@ -507,6 +687,7 @@ fn publish(
 fn events_loop(
     session: &zenoh::Session,
     rx: Vec<(VehicleId, mpsc::Receiver<secv_schemas::wire::EventKind>)>,
+    fronts: &[Arc<Front>],
     collisions: &crossbeam_queue::ArrayQueue<(u32, u32, u64)>,
     shared: &Shared,
 ) -> anyhow::Result<()> {
@@ -539,6 +720,17 @@ fn events_loop(
             if a < rx.len() && b < rx.len() {
                 put(a, tick, EventKind::Collision { with: id(b) })?;
                 put(b, tick, EventKind::Collision { with: id(a) })?;
+            }
+        }
+        for (i, f) in fronts.iter().enumerate() {
+            // Of the tick's events, a fleet raises only this one (its collisions come apart).
+            while let Some(e) = f.queues.events.pop() {
+                if let TickEvent::LockstepLeft { tick, name } = e {
+                    any = true;
+                    let name = name.as_str().to_string();
+                    tracing::info!(vehicle = %f.id.as_str(), controller = %name, "left lockstep");
+                    put(i, tick, EventKind::LockstepLeft { name })?;
+                }
             }
         }
         for (i, (id, r)) in rx.iter().enumerate() {
