@@ -70,6 +70,9 @@ pub struct TapeHeader {
     pub watchdog_s: f64,
     /// The first world.
     pub world: TapeWorld,
+    /// A fleet's other vehicle files, as (the name its `[[fleet]]` entries give, a world with
+    /// it), as `secv_sim::fleet::FleetWorld` holds them; empty for a single vehicle.
+    pub fleet_vehicles: Vec<(String, TapeWorld)>,
 }
 
 /// A command as the tick applied it (after checking). Unboxed like the tick's own command
@@ -153,6 +156,15 @@ pub enum TapeRecord {
     End {
         /// Tick.
         tick: u64,
+    },
+    /// A record of one vehicle of a fleet (its `Join`, `Leave` or `Command`): `vehicle` is its
+    /// index in the fleet's order. A fleet's tape has its inputs in these, and `Progress` and
+    /// `End` for the whole fleet.
+    Of {
+        /// The vehicle's index.
+        vehicle: u32,
+        /// The record.
+        record: Box<TapeRecord>,
     },
 }
 
@@ -294,6 +306,7 @@ impl<R: Read> TapeReader<R> {
                     heightmap: None,
                     sensors_preset: None,
                 },
+                fleet_vehicles: Vec::new(),
             },
             end: None,
         };
@@ -393,6 +406,7 @@ mod tests {
                 heightmap: None,
                 sensors_preset: None,
             },
+            fleet_vehicles: Vec::new(),
         }
     }
 

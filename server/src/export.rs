@@ -342,9 +342,11 @@ fn from_tape(input: &Path, out: &Path) -> anyhow::Result<ExportSummary> {
                         &json!({ "tick": tick,
                                  "kind": if *tripped { "WatchdogTrip" } else { "WatchdogRecovered" } }),
                     )?,
+                    // (A fleet's tape is refused before its replay starts.)
                     TapeRecord::Step { .. }
                     | TapeRecord::Progress { .. }
-                    | TapeRecord::End { .. } => {}
+                    | TapeRecord::End { .. }
+                    | TapeRecord::Of { .. } => {}
                 }
             }
         }

@@ -42,6 +42,66 @@ pub struct FleetSummary {
     pub cones_struck: u64,
 }
 
+/// A fleet's CSV files: `DIR/<id>.csv` each, with the single vehicle's columns (and the
+/// ground's when the fleet stands on one), and where each is.
+pub type CsvFiles = Vec<(PathBuf, BufWriter<std::fs::File>)>;
+
+/// Creates `dir` and one CSV per vehicle of `fleet` in it, each with its header line.
+pub fn csv_files(dir: &Path, fleet: &Fleet) -> anyhow::Result<CsvFiles> {
+    std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
+    let ground = on_ground(fleet);
+    let mut out = Vec::with_capacity(fleet.ids().len());
+    for id in fleet.ids() {
+        let path = dir.join(format!("{}.csv", id.as_str()));
+        let file = std::fs::File::create(&path)
+            .with_context(|| format!("{}: cannot create", path.display()))?;
+        let mut w = BufWriter::new(file);
+        writeln!(w, "{}", crate::csv::header(ground))
+            .with_context(|| format!("{}: cannot write", path.display()))?;
+        out.push((path, w));
+    }
+    Ok(out)
+}
+
+/// Whether a fleet stands on a ground (its CSVs then have the ground's columns).
+pub fn on_ground(fleet: &Fleet) -> bool {
+    fleet
+        .sims()
+        .first()
+        .is_some_and(|s| s.vehicle().ground().is_some())
+}
+
+/// Writes each vehicle's state as it is now, a row in its CSV.
+pub fn write_rows(csvs: &mut CsvFiles, fleet: &Fleet) -> anyhow::Result<()> {
+    write_states(
+        csvs,
+        fleet.sims().iter().map(|s| s.state_msg()),
+        on_ground(fleet),
+    )
+}
+
+/// Writes one state per vehicle, in the fleet's order, a row in each CSV.
+pub fn write_states(
+    csvs: &mut CsvFiles,
+    states: impl Iterator<Item = secv_schemas::wire::StateMsg>,
+    ground: bool,
+) -> anyhow::Result<()> {
+    for (m, (path, w)) in states.zip(csvs.iter_mut()) {
+        crate::csv::write_row(w, &m, ground)
+            .with_context(|| format!("{}: cannot write", path.display()))?;
+    }
+    Ok(())
+}
+
+/// Flushes every CSV.
+pub fn finish(csvs: CsvFiles) -> anyhow::Result<()> {
+    for (path, mut w) in csvs {
+        w.flush()
+            .with_context(|| format!("{}: cannot write", path.display()))?;
+    }
+    Ok(())
+}
+
 /// Collisions kept by name in the summary.
 const NAMED_COLLISIONS: usize = 20;
 
@@ -51,25 +111,8 @@ pub fn run(scenario: &Path, record: &FleetRecord, workers: usize) -> anyhow::Res
     let started = std::time::Instant::now();
     let mut fleet = Fleet::load(scenario, config, workers)?;
     let build_s = started.elapsed().as_secs_f64();
-    let ground = fleet
-        .sims()
-        .first()
-        .is_some_and(|s| s.vehicle().ground().is_some());
     let mut csvs = match &record.csv_dir {
-        Some(dir) => {
-            std::fs::create_dir_all(dir)
-                .with_context(|| format!("{}: cannot create", dir.display()))?;
-            let mut out = Vec::with_capacity(fleet.ids().len());
-            for id in fleet.ids() {
-                let path = dir.join(format!("{}.csv", id.as_str()));
-                let file = std::fs::File::create(&path)
-                    .with_context(|| format!("{}: cannot create", path.display()))?;
-                let mut w = BufWriter::new(file);
-                writeln!(w, "{}", crate::csv::header(ground))?;
-                out.push((path, w));
-            }
-            out
-        }
+        Some(dir) => csv_files(dir, &fleet)?,
         None => Vec::new(),
     };
     #[cfg(feature = "rerun")]
@@ -104,20 +147,14 @@ pub fn run(scenario: &Path, record: &FleetRecord, workers: usize) -> anyhow::Res
         if let Some(r) = rrd.as_mut() {
             r.push(&fleet)?;
         }
-        for (sim, (path, w)) in fleet.sims().iter().zip(csvs.iter_mut()) {
-            crate::csv::write_row(w, &sim.state_msg(), ground)
-                .with_context(|| format!("{}: cannot write", path.display()))?;
-        }
+        write_rows(&mut csvs, &fleet)?;
     }
     let wall_s = t0.elapsed().as_secs_f64();
     #[cfg(feature = "rerun")]
     if let Some(r) = rrd {
         r.finish()?;
     }
-    for (path, mut w) in csvs {
-        w.flush()
-            .with_context(|| format!("{}: cannot write", path.display()))?;
-    }
+    finish(csvs)?;
     Ok(FleetSummary {
         vehicles: fleet.ids().len(),
         workers: fleet.workers(),

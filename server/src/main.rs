@@ -392,6 +392,8 @@ fn serve(a: ServeArgs) -> anyhow::Result<ExitCode> {
             states_dropped = s.states_dropped,
             collisions = s.collisions,
             rejected = s.rejected,
+            tape_dropped = s.tape_dropped,
+            record_dropped = s.record_dropped,
             "fleet stopped"
         );
         return Ok(ExitCode::SUCCESS);

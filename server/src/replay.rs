@@ -8,7 +8,7 @@ use std::io::BufReader;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, anyhow};
-use secv_schemas::tape::{TapeEnd, TapeReader, TapeRecord, TapeWorld};
+use secv_schemas::tape::{TapeEnd, TapeHeader, TapeReader, TapeRecord, TapeWorld};
 use secv_schemas::wire::{EventKind, EventMsg};
 
 use crate::record::tape::{from_tape, step_config, with_vehicle};
@@ -191,25 +191,156 @@ fn event(tick: u64, kind: EventKind) -> Extra {
     })
 }
 
-/// Replays a tape.
+/// Replays a tape (a fleet's as [`replay_fleet`]).
 pub fn replay(o: &ReplayOptions) -> anyhow::Result<ReplaySummary> {
+    let (header, _) = open(&o.tape)?;
+    if is_fleet(&header)? {
+        return replay_fleet(o);
+    }
     replay_observed(o, &mut |_| Ok(()))
 }
 
-/// Replays a tape, showing `observe` every state, record and event on the way.
-pub fn replay_observed(o: &ReplayOptions, observe: Observer<'_>) -> anyhow::Result<ReplaySummary> {
-    let file = std::fs::File::open(&o.tape)
-        .with_context(|| format!("{}: cannot open", o.tape.display()))?;
-    let mut tape =
-        TapeReader::new(BufReader::new(file)).map_err(|e| anyhow!("{}: {e}", o.tape.display()))?;
+fn open(path: &Path) -> anyhow::Result<(TapeHeader, TapeReader<BufReader<std::fs::File>>)> {
+    let file =
+        std::fs::File::open(path).with_context(|| format!("{}: cannot open", path.display()))?;
+    let tape =
+        TapeReader::new(BufReader::new(file)).map_err(|e| anyhow!("{}: {e}", path.display()))?;
     let header = tape.header.clone();
     if !(header.rate_hz >= 10.0 && header.rate_hz <= 10_000.0) || header.substeps == 0 {
         return Err(anyhow!(
             "{}: the header's step ({} Hz, {} sub-steps) cannot be right",
-            o.tape.display(),
+            path.display(),
             header.rate_hz,
             header.substeps
         ));
+    }
+    Ok((header, tape))
+}
+
+/// Whether a tape is a fleet's: its scenario has `[[fleet]]` entries.
+fn is_fleet(header: &TapeHeader) -> anyhow::Result<bool> {
+    let (scenario, _, _) = crate::sim::world::parse_world(&header.world)?;
+    Ok(!scenario.fleet.is_empty())
+}
+
+/// Replays a fleet's tape: the fleet rebuilt from the header's files, each vehicle's inputs
+/// applied before the step of the tick they were applied at, and `--csv DIR` one CSV per
+/// vehicle (`DIR/<id>.csv`, as `run` and `serve` of a fleet write them). A what-if vehicle,
+/// Rerun, sensors and `--until-tick` are not built for a fleet's replay.
+pub fn replay_fleet(o: &ReplayOptions) -> anyhow::Result<ReplaySummary> {
+    use crate::sim::fleet::{Fleet, FleetWorld};
+    let (header, mut tape) = open(&o.tape)?;
+    let r = &o.record;
+    if o.vehicle.is_some()
+        || r.rrd.is_some()
+        || r.rerun_connect.is_some()
+        || r.sensors.is_some()
+        || o.until_tick.is_some()
+    {
+        anyhow::bail!(
+            "{}: a fleet's tape replays to --csv DIR only (--vehicle, --record, --sensors and \
+             --until-tick are not built for a fleet)",
+            o.tape.display()
+        );
+    }
+    let config = step_config(&header);
+    let world = FleetWorld {
+        world: header.world.clone(),
+        vehicles: header.fleet_vehicles.clone(),
+    };
+    let mut fleet = Fleet::from_world(&world, config, 1)?;
+    for i in 0..fleet.ids().len() {
+        if let Some(sim) = fleet.sim_mut(i) {
+            sim.set_watchdog_s(header.watchdog_s);
+        }
+    }
+    let mut csvs = match &r.csv {
+        Some(dir) => crate::fleet_run::csv_files(dir, &fleet)?,
+        None => Vec::new(),
+    };
+    let mut advance = |fleet: &mut Fleet, tick: u64, ticks: &mut u64| -> anyhow::Result<()> {
+        while fleet.tick() < tick {
+            fleet.step();
+            *ticks += 1;
+            crate::fleet_run::write_rows(&mut csvs, fleet)?;
+        }
+        Ok(())
+    };
+    let (mut records, mut commands, mut refused, mut ticks) = (0u64, 0u64, 0u64, 0u64);
+    let mut ended_cleanly = false;
+    let n = fleet.ids().len();
+    while let Some(rec) = tape
+        .next_record()
+        .map_err(|e| anyhow!("{}: {e}", o.tape.display()))?
+    {
+        records += 1;
+        match rec {
+            TapeRecord::Progress { tick } => advance(&mut fleet, tick, &mut ticks)?,
+            TapeRecord::End { tick } => {
+                advance(&mut fleet, tick, &mut ticks)?;
+                ended_cleanly = true;
+            }
+            TapeRecord::Of { vehicle, record } => {
+                let i = vehicle as usize;
+                anyhow::ensure!(
+                    i < n,
+                    "{}: a record of vehicle {i}; the fleet has {n}",
+                    o.tape.display()
+                );
+                match *record {
+                    TapeRecord::Command { tick, slot, cmd } => {
+                        advance(&mut fleet, tick, &mut ticks)?;
+                        commands += 1;
+                        if let Some(sim) = fleet.sim_mut(i)
+                            && let Accepted::DriverOwned =
+                                sim.accept(slot as usize, &from_tape(&cmd))
+                        {
+                            refused += 1;
+                        }
+                    }
+                    TapeRecord::Leave { tick, slot } => {
+                        advance(&mut fleet, tick, &mut ticks)?;
+                        if let Some(sim) = fleet.sim_mut(i) {
+                            let _ = sim.release(slot as usize);
+                        }
+                    }
+                    TapeRecord::Join { tick, .. } => advance(&mut fleet, tick, &mut ticks)?,
+                    other => anyhow::bail!(
+                        "{}: {other:?} is not a record of a fleet's vehicle",
+                        o.tape.display()
+                    ),
+                }
+            }
+            other => anyhow::bail!(
+                "{}: {other:?} on a fleet's tape (a fleet has no world swaps or step grants)",
+                o.tape.display()
+            ),
+        }
+    }
+    crate::fleet_run::finish(csvs)?;
+    Ok(ReplaySummary {
+        records,
+        commands,
+        worlds: 1,
+        ticks,
+        last_tick: fleet.tick(),
+        watchdog_changes: (0, 0),
+        refused,
+        end: tape.end().unwrap_or(TapeEnd::Clean),
+        ended_cleanly,
+        what_if: false,
+    })
+}
+
+/// Replays a tape, showing `observe` every state, record and event on the way.
+pub fn replay_observed(o: &ReplayOptions, observe: Observer<'_>) -> anyhow::Result<ReplaySummary> {
+    let (header, mut tape) = open(&o.tape)?;
+    if is_fleet(&header)? {
+        anyhow::bail!(
+            "{}: a fleet's tape: `secv-server replay` rebuilds it; watching or exporting a \
+             fleet's replay (MCAP) is not built",
+            o.tape.display()
+        );
     }
     let config = step_config(&header);
     let mut r = Replay {
@@ -265,6 +396,12 @@ pub fn replay_observed(o: &ReplayOptions, observe: Observer<'_>) -> anyhow::Resu
             | TapeRecord::Progress { tick }
             | TapeRecord::End { tick } => Some(*tick),
             TapeRecord::Watchdog { .. } => None,
+            TapeRecord::Of { .. } => {
+                return Err(anyhow!(
+                    "{}: a fleet's record on a single vehicle's tape",
+                    o.tape.display()
+                ));
+            }
         };
         if let Some(t) = applies_at {
             r.advance(t)?;
@@ -301,6 +438,7 @@ pub fn replay_observed(o: &ReplayOptions, observe: Observer<'_>) -> anyhow::Resu
                 }
             }
             TapeRecord::End { .. } => ended_cleanly = true,
+            TapeRecord::Of { .. } => {}
         }
     }
     if let Some(out) = r.out.take() {

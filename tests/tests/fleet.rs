@@ -411,3 +411,77 @@ fn a_lockstep_fleet_gives_the_offline_fleets_bytes() {
     let moved = served[&last].states[1].position_m[0] - served[&0].states[1].position_m[0];
     assert!(moved > 0.3, "f1 moved {moved} m under its controller");
 }
+
+#[test]
+fn a_served_fleets_tape_replays_to_the_same_csv_bytes() {
+    let _rt = secv_tests::REALTIME
+        .lock()
+        .unwrap_or_else(|p| p.into_inner());
+    let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("fleet-tape");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let (served_csv, replayed_csv, tape) =
+        (dir.join("served"), dir.join("replayed"), dir.join("t.tape"));
+    let endpoint = "tcp/127.0.0.1:17589";
+    let mut cfg = ServeConfig::defaults(scenarios_dir().join("convoy-4-dlc-2kmh.toml"));
+    cfg.listen = endpoint.into();
+    cfg.rt = RtMode::Off;
+    cfg.duration_s = Some(60.0);
+    cfg.record.csv = Some(served_csv.clone());
+    cfg.record.tape = Some(tape.clone());
+    let stopper = Stopper::polled();
+    let stop = stopper.clone();
+    let daemon = std::thread::spawn(move || secv_server::serve::fleet::serve_fleet(&cfg, &stop));
+    // f1 steered to and fro in real time for 2 s of its states, then its controller leaves (and
+    // the watchdog brings it to a stop); the leader drives the course meanwhile.
+    {
+        let f1 = Vehicle::connect(&client("platoon-f1", endpoint, false), "f1").unwrap();
+        f1.wait_for_server(Duration::from_secs(10)).unwrap();
+        let first = f1.recv_state(Duration::from_secs(5)).unwrap();
+        let mut last = first;
+        let mut k = 0u32;
+        while last.tick < first.tick + 2000 {
+            let steer = 0.2 * f64::from(k % 7) - 0.6;
+            f1.send_driver(
+                SpeedCmd::TargetMps(0.5),
+                steer,
+                WireSteeringMode::FrontTwoAxle,
+                None,
+            )
+            .unwrap();
+            k += 1;
+            std::thread::sleep(Duration::from_millis(20));
+            while let Some(s) = f1.try_state().unwrap() {
+                last = s;
+            }
+        }
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    stopper.stop("the test is done");
+    let summary = daemon.join().unwrap().unwrap();
+    assert_eq!((summary.tape_dropped, summary.record_dropped), (0, 0));
+    let r = secv_server::replay::replay(&secv_server::replay::ReplayOptions {
+        tape: tape.clone(),
+        record: secv_server::record::RecordConfig {
+            csv: Some(replayed_csv.clone()),
+            ..Default::default()
+        },
+        ..Default::default()
+    })
+    .unwrap();
+    assert!(r.commands > 40, "{} commands on the tape", r.commands);
+    assert_eq!(r.refused, 0);
+    assert!(r.ended_cleanly);
+    for id in ["lead", "f1", "f2", "f3"] {
+        let name = format!("{id}.csv");
+        let (a, b) = (
+            std::fs::read(served_csv.join(&name)).unwrap(),
+            std::fs::read(replayed_csv.join(&name)).unwrap(),
+        );
+        assert!(a.len() > 100_000, "{name}: {} bytes served", a.len());
+        assert!(
+            a == b,
+            "{name}: the replay's CSV differs from the served one"
+        );
+    }
+}

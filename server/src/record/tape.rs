@@ -38,6 +38,20 @@ pub fn header(job: &str, world: TapeWorld, config: StepConfig, watchdog_s: f64) 
         settle_s: config.settle_s,
         watchdog_s,
         world,
+        fleet_vehicles: Vec::new(),
+    }
+}
+
+/// A tape header for a run of the fleet of `world`.
+pub fn fleet_header(
+    job: &str,
+    world: &crate::sim::fleet::FleetWorld,
+    config: StepConfig,
+    watchdog_s: f64,
+) -> TapeHeader {
+    TapeHeader {
+        fleet_vehicles: world.vehicles.clone(),
+        ..header(job, world.world.clone(), config, watchdog_s)
     }
 }
 

@@ -40,9 +40,10 @@ use zenoh::Wait;
 use super::clock::{Histogram, Schedule};
 use super::front::{self, Front, Registry, zerr};
 use super::rt::{self, RtMode};
-use super::tick::{Inbound, Queues, Shared, SlotName, TickEvent};
+use super::tick::{Inbound, Queues, Shared, SlotName, TapeEvent, TickEvent};
 use super::{ServeConfig, Stopper};
 use crate::sim::StepConfig;
+use crate::sim::arbiter::Accepted;
 use crate::sim::arbiter::MAX_CONTROLLERS;
 use crate::sim::check::Limits;
 use crate::sim::fleet::{Fleet, fleet_world_of};
@@ -71,12 +72,12 @@ struct Batches {
 }
 
 impl Batches {
-    fn new(vehicles: usize) -> Batches {
+    fn new(vehicles: usize, count: usize) -> Batches {
         let b = Batches {
-            free: crossbeam_queue::ArrayQueue::new(BATCHES),
-            full: crossbeam_queue::ArrayQueue::new(BATCHES),
+            free: crossbeam_queue::ArrayQueue::new(count),
+            full: crossbeam_queue::ArrayQueue::new(count),
         };
-        for _ in 0..BATCHES {
+        for _ in 0..count {
             let _ = b.free.push(Box::new(Batch {
                 tick: 0,
                 sim_time_ns: 0,
@@ -96,6 +97,91 @@ struct FleetStatesRef<'a> {
     sim_time_ns: u64,
     ids: &'a [String],
     states: &'a [StateMsg],
+}
+
+/// Inputs waiting for the tape's writer.
+const TAPE_QUEUE: usize = 1 << 16;
+
+/// Ticks between the tape's `Progress` marks.
+const TAPE_PROGRESS_TICKS: u64 = 1000;
+
+/// The vehicle index of a tape event of the whole fleet (its `Progress`).
+const FLEET_WIDE: usize = u32::MAX as usize;
+
+/// Batches of every tick's states for the CSV writer: a quarter of a second of them, or fewer
+/// for a large fleet (at most about 64 MB of states held).
+fn record_batches(vehicles: usize) -> usize {
+    (64_000 / vehicles.max(1)).clamp(8, 256)
+}
+
+/// The fleet's recorder thread: each input the tick hands over onto the tape (as its vehicle's
+/// record), each tick's states into the vehicles' CSVs, everything flushed at least every
+/// [`crate::record::FLUSH_PERIOD`], until the tick has finished and the queues are empty;
+/// then the tape's `End` and the last flush.
+fn record(
+    tape: Option<(
+        crate::record::tape::TapeWriter,
+        &crossbeam_queue::ArrayQueue<(u32, TapeEvent)>,
+    )>,
+    csv: Option<(crate::fleet_run::CsvFiles, &Batches)>,
+    ground: bool,
+    shared: &Shared,
+) -> anyhow::Result<()> {
+    let (mut writer, queue) = match tape {
+        Some((w, q)) => (Some(w), Some(q)),
+        None => (None, None),
+    };
+    let (mut files, batches) = match csv {
+        Some((f, b)) => (f, Some(b)),
+        None => (Vec::new(), None),
+    };
+    let mut last_flush = std::time::Instant::now();
+    loop {
+        let finished = shared.finished.load(Ordering::SeqCst);
+        let mut any = false;
+        if let (Some(w), Some(q)) = (writer.as_mut(), queue) {
+            while let Some((vehicle, e)) = q.pop() {
+                any = true;
+                let r = super::tape_record(e)?;
+                let r = if vehicle as usize == FLEET_WIDE {
+                    r
+                } else {
+                    secv_schemas::tape::TapeRecord::Of {
+                        vehicle,
+                        record: Box::new(r),
+                    }
+                };
+                w.write(&r)?;
+            }
+        }
+        if let Some(b) = &batches {
+            while let Some(batch) = b.full.pop() {
+                any = true;
+                crate::fleet_run::write_states(&mut files, batch.states.iter().copied(), ground)?;
+                let _ = b.free.push(batch);
+            }
+        }
+        if last_flush.elapsed() >= crate::record::FLUSH_PERIOD {
+            last_flush = std::time::Instant::now();
+            if let Some(w) = writer.as_mut() {
+                w.flush()?;
+            }
+            for (path, f) in &mut files {
+                std::io::Write::flush(f)
+                    .with_context(|| format!("{}: cannot write", path.display()))?;
+            }
+        }
+        if finished && !any {
+            break;
+        }
+        if !any {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+    if let Some(w) = writer.as_mut() {
+        w.finish()?;
+    }
+    crate::fleet_run::finish(files)
 }
 
 /// While a lockstep fleet waits, its states go out again this often, ns.
@@ -232,6 +318,10 @@ pub struct FleetServeSummary {
     pub collisions_dropped: u64,
     /// Commands refused (decode, range, name, session, rate), over every vehicle.
     pub rejected: u64,
+    /// Inputs the tape's queue had no room for (the tape then does not replay the run).
+    pub tape_dropped: u64,
+    /// Ticks whose states the CSV writer's batches had no room for (rows missing).
+    pub record_dropped: u64,
 }
 
 /// Serves the fleet of `cfg.scenario` until `stopper` says stop or `cfg.duration_s` runs out.
@@ -243,8 +333,8 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
     let lockstep = cfg.clock == ClockMode::Lockstep;
     for (what, given) in [
         (
-            "--record / --rerun-connect / --csv / --tape",
-            cfg.record.any(),
+            "--record / --rerun-connect",
+            cfg.record.rrd.is_some() || cfg.record.rerun_connect.is_some(),
         ),
         ("--sensors", cfg.record.sensors.is_some()),
     ] {
@@ -271,6 +361,12 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
     let workers = std::thread::available_parallelism().map_or(1, |n| n.get());
     let world = fleet_world_of(path)?;
     let mut fleet = Fleet::from_world(&world, StepConfig::SECV_1KHZ, workers)?;
+    let watchdog_s = cfg.watchdog_ms / 1e3;
+    for i in 0..fleet.ids().len() {
+        if let Some(sim) = fleet.sim_mut(i) {
+            sim.set_watchdog_s(watchdog_s);
+        }
+    }
     // The next tick is a period away: a worker spinning for it would only take the CPU from
     // the publisher (at 1000 SECVs, 5.5 % of the states dropped with the default spins, none
     // without; `secv-bench fleet --serve 1000`).
@@ -387,7 +483,30 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
     let lateness = Histogram::new(period_ns);
     let mut overruns = 0u64;
     let mut states_dropped = 0u64;
-    let batches = Batches::new(n);
+    let batches = Batches::new(n, BATCHES);
+    // The recordings: the tape (every input, each vehicle's by its index) and one CSV per
+    // vehicle (every tick's states, in batches of their own), written by one thread.
+    let tape_writer = match &cfg.record.tape {
+        Some(p) => Some(crate::record::tape::TapeWriter::create(
+            p,
+            &crate::record::tape::fleet_header("serve", &world, StepConfig::SECV_1KHZ, watchdog_s),
+        )?),
+        None => None,
+    };
+    let tape_queue = tape_writer
+        .is_some()
+        .then(|| crossbeam_queue::ArrayQueue::<(u32, TapeEvent)>::new(TAPE_QUEUE));
+    let tape_q = tape_queue.as_ref();
+    let csv_files = match &cfg.record.csv {
+        Some(dir) => Some(crate::fleet_run::csv_files(dir, &fleet)?),
+        None => None,
+    };
+    let csv_batches = csv_files
+        .is_some()
+        .then(|| Batches::new(n, record_batches(n)));
+    let csv_q = csv_batches.as_ref();
+    let ground = crate::fleet_run::on_ground(&fleet);
+    let (tape_dropped, mut record_dropped) = (std::cell::Cell::new(0u64), 0u64);
     let ids: Vec<String> = fleet.ids().iter().map(|i| i.as_str().to_string()).collect();
     let outputs = Outputs::declare(&session, &fronts)?;
     let (ticks, fleet_collisions) = std::thread::scope(|scope| -> anyhow::Result<(u64, u64)> {
@@ -402,6 +521,10 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
             )
         });
         let publisher_thread = publisher.thread().clone();
+        let recorder = (tape_writer.is_some() || csv_files.is_some()).then(|| {
+            let (writer, files, shared) = (tape_writer, csv_files, &shared);
+            scope.spawn(move || record(writer.zip(tape_q), files.zip(csv_q), ground, shared))
+        });
         let (session_ref, shared_ref, collisions_ref) = (&session, &shared, &collisions);
         let fronts_ref = &fronts;
         let events = scope.spawn(move || {
@@ -433,6 +556,15 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
         // Every vehicle's state of one tick into a batch for the publisher. In real time a
         // batch with no room is dropped and counted; in lockstep, where a controller waits for
         // each state it answers, the tick waits for the publisher instead.
+        // An input for the tape (its writer's queue full: counted, and the tape no longer
+        // replays the run).
+        let to_tape = |i: usize, e: TapeEvent| {
+            if let Some(q) = tape_q
+                && q.push((i as u32, e)).is_err()
+            {
+                tape_dropped.set(tape_dropped.get() + 1);
+            }
+        };
         let hand_over = |fleet: &Fleet, dropped: &mut u64| {
             let b = loop {
                 match batches.free.pop() {
@@ -484,16 +616,38 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
                             period_ticks,
                             cmd,
                         } => {
-                            let _ = sim.accept(usize::from(slot), &cmd);
+                            if let Accepted::Yes(_) = sim.accept(usize::from(slot), &cmd) {
+                                let tick = sim.tick();
+                                to_tape(i, TapeEvent::Command { tick, slot, cmd });
+                            }
                             members.answer(i, slot, answers, period_ticks);
                         }
                         Inbound::Join {
                             slot,
                             lockstep: member,
                             name,
-                        } => members.join(i, slot, member, name),
+                        } => {
+                            let tick = sim.tick();
+                            to_tape(
+                                i,
+                                TapeEvent::Join {
+                                    tick,
+                                    slot,
+                                    lockstep: member,
+                                    name,
+                                },
+                            );
+                            members.join(i, slot, member, name);
+                        }
                         Inbound::Leave { slot } => {
                             let _ = sim.release(usize::from(slot));
+                            to_tape(
+                                i,
+                                TapeEvent::Leave {
+                                    tick: sim.tick(),
+                                    slot,
+                                },
+                            );
                             members.leave(i, slot);
                         }
                         // (Steps and swaps are not served for a fleet.)
@@ -532,6 +686,34 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
             if fleet.tick().is_multiple_of(state_every) {
                 hand_over(&fleet, &mut states_dropped);
             }
+            if let Some(rec) = csv_q {
+                match rec.free.pop() {
+                    Some(mut b) => {
+                        b.states.clear();
+                        b.states.extend(fleet.sims().iter().map(|s| s.state_msg()));
+                        b.tick = fleet.tick();
+                        if let Err(b) = rec.full.push(b) {
+                            let _ = rec.free.push(b);
+                            record_dropped += 1;
+                        }
+                    }
+                    None => record_dropped += 1,
+                }
+            }
+            if fleet.tick().is_multiple_of(TAPE_PROGRESS_TICKS) {
+                to_tape(FLEET_WIDE, TapeEvent::Progress { tick: fleet.tick() });
+            }
+        }
+        // The tape's last mark, however long its writer takes to make room.
+        if let Some(q) = tape_q {
+            let mut last = (
+                FLEET_WIDE as u32,
+                TapeEvent::Progress { tick: fleet.tick() },
+            );
+            while let Err(back) = q.push(last) {
+                last = back;
+                std::thread::sleep(Duration::from_millis(1));
+            }
         }
         shared.finished.store(true, Ordering::SeqCst);
         publisher
@@ -540,8 +722,25 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
         events
             .join()
             .map_err(|_| anyhow!("the fleet's event thread panicked"))??;
+        if let Some(r) = recorder {
+            r.join()
+                .map_err(|_| anyhow!("the fleet's recorder panicked"))?
+                .context("the fleet's recording")?;
+        }
         Ok((fleet.tick(), fleet.collisions_total()))
     })?;
+    if tape_dropped.get() > 0 {
+        tracing::error!(
+            lost = tape_dropped.get(),
+            "the tape's writer fell behind and inputs were lost: the tape does not replay this run"
+        );
+    }
+    if record_dropped > 0 {
+        tracing::error!(
+            ticks = record_dropped,
+            "the CSV writer fell behind: rows are missing"
+        );
+    }
     drop(tokens);
     drop(queryables);
     drop(keep);
@@ -561,6 +760,8 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
             .iter()
             .map(|r| r.load(Ordering::Relaxed))
             .sum(),
+        tape_dropped: tape_dropped.get(),
+        record_dropped,
     })
 }
 

@@ -759,7 +759,7 @@ fn record_loop(
 }
 
 /// The tape's record of an input the tick handed over.
-fn tape_record(e: tick::TapeEvent) -> anyhow::Result<TapeRecord> {
+pub(crate) fn tape_record(e: tick::TapeEvent) -> anyhow::Result<TapeRecord> {
     use crate::record::tape::{to_tape, watchdog_record};
     use tick::TapeEvent as E;
     Ok(match e {
