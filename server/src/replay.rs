@@ -225,21 +225,21 @@ fn is_fleet(header: &TapeHeader) -> anyhow::Result<bool> {
 
 /// Replays a fleet's tape: the fleet rebuilt from the header's files, each vehicle's inputs
 /// applied before the step of the tick they were applied at, and `--csv DIR` one CSV per
-/// vehicle (`DIR/<id>.csv`, as `run` and `serve` of a fleet write them). A what-if vehicle,
-/// Rerun, sensors and `--until-tick` are not built for a fleet's replay.
+/// vehicle (`DIR/<id>.csv`, as `run` and `serve` of a fleet write them), `--record F.rrd` the
+/// fleet's Rerun recording (as `run` of a fleet writes it). A what-if vehicle, a live viewer,
+/// sensors and `--until-tick` are not built for a fleet's replay.
 pub fn replay_fleet(o: &ReplayOptions) -> anyhow::Result<ReplaySummary> {
     use crate::sim::fleet::{Fleet, FleetWorld};
     let (header, mut tape) = open(&o.tape)?;
     let r = &o.record;
     if o.vehicle.is_some()
-        || r.rrd.is_some()
         || r.rerun_connect.is_some()
         || r.sensors.is_some()
         || o.until_tick.is_some()
     {
         anyhow::bail!(
-            "{}: a fleet's tape replays to --csv DIR only (--vehicle, --record, --sensors and \
-             --until-tick are not built for a fleet)",
+            "{}: a fleet's tape replays to --csv DIR and --record F.rrd (--vehicle, a live \
+             viewer, --sensors and --until-tick are not built for a fleet)",
             o.tape.display()
         );
     }
@@ -258,11 +258,32 @@ pub fn replay_fleet(o: &ReplayOptions) -> anyhow::Result<ReplaySummary> {
         Some(dir) => crate::fleet_run::csv_files(dir, &fleet)?,
         None => Vec::new(),
     };
+    #[cfg(feature = "rerun")]
+    let mut rrd = match &r.rrd {
+        Some(f) => Some(crate::record::fleet_rrd::FleetRrd::create(
+            f,
+            &format!("secv replay {}", o.tape.display()),
+            &fleet,
+            r.record_hz,
+        )?),
+        None => None,
+    };
+    #[cfg(not(feature = "rerun"))]
+    if let Some(f) = &r.rrd {
+        anyhow::bail!(
+            "{}: this build of secv has no Rerun recording (built without the `rerun` feature)",
+            f.display()
+        );
+    }
     let mut advance = |fleet: &mut Fleet, tick: u64, ticks: &mut u64| -> anyhow::Result<()> {
         while fleet.tick() < tick {
             fleet.step();
             *ticks += 1;
             crate::fleet_run::write_rows(&mut csvs, fleet)?;
+            #[cfg(feature = "rerun")]
+            if let Some(r) = rrd.as_mut() {
+                r.push(fleet)?;
+            }
         }
         Ok(())
     };
@@ -317,7 +338,12 @@ pub fn replay_fleet(o: &ReplayOptions) -> anyhow::Result<ReplaySummary> {
             ),
         }
     }
+    drop(advance);
     crate::fleet_run::finish(csvs)?;
+    #[cfg(feature = "rerun")]
+    if let Some(r) = rrd {
+        r.finish()?;
+    }
     Ok(ReplaySummary {
         records,
         commands,
