@@ -15,6 +15,10 @@
 //! | `/secv/sensor/gps` | `secv.GpsFix`: a `sensor_msgs/NavSatFix`-like fix in the local east-north-up frame (metres, not degrees: the world has no geodetic origin), speed and course | tape | the sensor's rate |
 //! | `/secv/sensor/encoders`, `/secv/sensor/steer_pots`, `/secv/sensor/currents` | `secv.JointState`, laid out as `sensor_msgs/JointState`: one name per wheel; encoders' `position` in counts and `velocity` in rad/s, the pots' `position` in rad, the currents in `effort` (A) | tape | the sensor's rate |
 //!
+//! A fleet's tape has these topics for each vehicle under `/secv/<id>/…` (`state`, `pose`,
+//! `tf` with the body's frame named `<id>`, `cmd/driver`, `cmd/wheels`, `event`: its
+//! controllers joining and leaving).
+//!
 //! A measurement's log time is when it was published (on the export's clock), its header's
 //! stamp the instant it describes (on the run's).
 //!
@@ -41,7 +45,7 @@ pub struct ExportSummary {
 
 struct Out {
     w: mcap::Writer<BufWriter<std::fs::File>>,
-    channels: BTreeMap<&'static str, u16>,
+    channels: BTreeMap<String, u16>,
     summary: ExportSummary,
 }
 
@@ -70,8 +74,40 @@ impl Out {
         for (topic, name, schema) in topics {
             let id = w.add_schema(name, "jsonschema", schema.to_string().as_bytes())?;
             let ch = w.add_channel(id, topic, JSON, &BTreeMap::new())?;
-            channels.insert(topic, ch);
+            channels.insert(topic.to_string(), ch);
             summary.messages.insert(topic.to_string(), 0);
+        }
+        Ok(Out {
+            w,
+            channels,
+            summary,
+        })
+    }
+
+    /// The topics of a fleet's tape: each vehicle's state, pose, frame, commands and events under
+    /// `/secv/<id>/…` (its frame `<id>`).
+    fn create_fleet(path: &Path, ids: &[String]) -> anyhow::Result<Self> {
+        let f = std::fs::File::create(path)
+            .with_context(|| format!("{}: cannot create", path.display()))?;
+        let mut w = mcap::Writer::new(BufWriter::new(f))?;
+        let mut channels = BTreeMap::new();
+        let mut summary = ExportSummary::default();
+        let kinds: [(&str, &str, Value); 6] = [
+            ("state", "secv.State", state_schema()),
+            ("pose", "foxglove.PoseInFrame", pose_schema()),
+            ("tf", "foxglove.FrameTransform", transform_schema()),
+            ("cmd/driver", "secv.DriverCommand", driver_schema()),
+            ("cmd/wheels", "secv.WheelsCommand", wheels_schema()),
+            ("event", "secv.Event", event_schema()),
+        ];
+        for (kind, name, schema) in kinds {
+            let sid = w.add_schema(name, "jsonschema", schema.to_string().as_bytes())?;
+            for id in ids {
+                let topic = format!("/secv/{id}/{kind}");
+                let ch = w.add_channel(sid, &topic, JSON, &BTreeMap::new())?;
+                channels.insert(topic.clone(), ch);
+                summary.messages.insert(topic, 0);
+            }
         }
         Ok(Out {
             w,
@@ -84,7 +120,7 @@ impl Out {
     /// them leaves out).
     fn put_new(
         &mut self,
-        topic: &'static str,
+        topic: &str,
         schema_name: &str,
         schema: fn() -> Value,
         time_ns: u64,
@@ -95,12 +131,12 @@ impl Out {
                 self.w
                     .add_schema(schema_name, "jsonschema", schema().to_string().as_bytes())?;
             let ch = self.w.add_channel(id, topic, JSON, &BTreeMap::new())?;
-            self.channels.insert(topic, ch);
+            self.channels.insert(topic.to_string(), ch);
         }
         self.put(topic, time_ns, msg)
     }
 
-    fn put(&mut self, topic: &'static str, time_ns: u64, msg: &Value) -> anyhow::Result<()> {
+    fn put(&mut self, topic: &str, time_ns: u64, msg: &Value) -> anyhow::Result<()> {
         let ch = *self
             .channels
             .get(topic)
@@ -121,6 +157,19 @@ impl Out {
 
     /// The state row and the pose and frame derived from it.
     fn state(&mut self, cols: &[String], row: &[f64], time_ns: u64) -> anyhow::Result<()> {
+        self.state_of("/secv", "secv", cols, row, time_ns)
+    }
+
+    /// The state row and the pose and frame derived from it, on `<prefix>/state|pose|tf`, the
+    /// body's frame named `frame`.
+    fn state_of(
+        &mut self,
+        prefix: &str,
+        frame: &str,
+        cols: &[String],
+        row: &[f64],
+        time_ns: u64,
+    ) -> anyhow::Result<()> {
         let obj: serde_json::Map<String, Value> = cols
             .iter()
             .zip(row)
@@ -132,7 +181,7 @@ impl Out {
         let q = quaternion(get("roll_rad"), get("pitch_rad"), get("yaw_rad"));
         let orientation = json!({ "x": q[0], "y": q[1], "z": q[2], "w": q[3] });
         self.put(
-            "/secv/pose",
+            &format!("{prefix}/pose"),
             time_ns,
             &json!({
                 "timestamp": stamp,
@@ -141,17 +190,17 @@ impl Out {
             }),
         )?;
         self.put(
-            "/secv/tf",
+            &format!("{prefix}/tf"),
             time_ns,
             &json!({
                 "timestamp": stamp,
                 "parent_frame_id": "world",
-                "child_frame_id": "secv",
+                "child_frame_id": frame,
                 "translation": position,
                 "rotation": orientation,
             }),
         )?;
-        self.put("/secv/state", time_ns, &Value::Object(obj))
+        self.put(&format!("{prefix}/state"), time_ns, &Value::Object(obj))
     }
 
     fn finish(mut self) -> anyhow::Result<ExportSummary> {
@@ -236,6 +285,9 @@ fn from_csv(input: &Path, out: &Path) -> anyhow::Result<ExportSummary> {
 }
 
 fn from_tape(input: &Path, out: &Path) -> anyhow::Result<ExportSummary> {
+    if let Some(ids) = crate::replay::fleet_ids(input)? {
+        return from_fleet_tape(input, out, &ids);
+    }
     let mut o = Out::create(out, true)?;
     let cols: Vec<String> = crate::csv::header(true)
         .split(',')
@@ -353,6 +405,103 @@ fn from_tape(input: &Path, out: &Path) -> anyhow::Result<ExportSummary> {
         Ok(())
     };
     replay_observed(
+        &ReplayOptions {
+            tape: PathBuf::from(input),
+            ..ReplayOptions::default()
+        },
+        &mut observe,
+    )?;
+    o.finish()
+}
+
+/// A fleet's tape, replayed: each vehicle's state, pose and frame every tick, its commands as
+/// applied and its controllers' joining and leaving, under `/secv/<id>/…`.
+fn from_fleet_tape(input: &Path, out: &Path, ids: &[String]) -> anyhow::Result<ExportSummary> {
+    use crate::replay::{FleetSeen, replay_fleet_observed};
+    let mut o = Out::create_fleet(out, ids)?;
+    let cols: Vec<String> = crate::csv::header(true)
+        .split(',')
+        .map(str::to_string)
+        .collect();
+    let mut names: Vec<[Option<String>; 256]> =
+        ids.iter().map(|_| std::array::from_fn(|_| None)).collect();
+    let mut dt_ns = 1_000_000u64;
+    let mut observe = |seen: FleetSeen<'_>| -> anyhow::Result<()> {
+        match seen {
+            FleetSeen::Stepped { fleet, ticks } => {
+                for (id, sim) in ids.iter().zip(fleet.sims()) {
+                    let state = sim.state_msg();
+                    if let Some(dt) = state.sim_time_ns.checked_div(state.tick) {
+                        dt_ns = dt;
+                    }
+                    let values = crate::csv::row_values(&state);
+                    o.state_of(&format!("/secv/{id}"), id, &cols, &values, ticks * dt_ns)?;
+                }
+            }
+            FleetSeen::Record {
+                vehicle,
+                record,
+                ticks,
+            } => {
+                let (Some(id), Some(names)) = (ids.get(vehicle), names.get_mut(vehicle)) else {
+                    return Ok(());
+                };
+                let time = ticks * dt_ns;
+                match record {
+                    TapeRecord::Command { tick, slot, cmd } => {
+                        let controller = names[*slot as usize].clone().unwrap_or_default();
+                        match cmd {
+                            TapeCommand::Driver {
+                                speed,
+                                steering_wheel_rad,
+                                mode,
+                            } => o.put(
+                                &format!("/secv/{id}/cmd/driver"),
+                                time,
+                                &json!({
+                                    "tick": tick, "slot": slot, "controller": controller,
+                                    "speed": serde_json::to_value(speed)?,
+                                    "steering_wheel_rad": steering_wheel_rad,
+                                    "mode": format!("{mode:?}"),
+                                }),
+                            )?,
+                            TapeCommand::Wheels(w) => o.put(
+                                &format!("/secv/{id}/cmd/wheels"),
+                                time,
+                                &json!({
+                                    "tick": tick, "slot": slot, "controller": controller,
+                                    "wheels": serde_json::to_value(w)?,
+                                }),
+                            )?,
+                        }
+                    }
+                    TapeRecord::Join {
+                        tick,
+                        slot,
+                        name,
+                        lockstep,
+                    } => {
+                        names[*slot as usize] = Some(name.clone());
+                        o.put(
+                            &format!("/secv/{id}/event"),
+                            time,
+                            &json!({ "tick": tick, "kind": "ControllerJoined",
+                                     "controller": name, "slot": slot, "lockstep": lockstep }),
+                        )?;
+                    }
+                    TapeRecord::Leave { tick, slot } => o.put(
+                        &format!("/secv/{id}/event"),
+                        time,
+                        &json!({ "tick": tick, "kind": "ControllerLeft", "slot": slot,
+                                 "controller": names[*slot as usize].take().unwrap_or_default() }),
+                    )?,
+                    _ => {}
+                }
+            }
+        }
+        Ok(())
+    };
+    replay_fleet_observed(
         &ReplayOptions {
             tape: PathBuf::from(input),
             ..ReplayOptions::default()

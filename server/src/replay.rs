@@ -217,6 +217,13 @@ fn open(path: &Path) -> anyhow::Result<(TapeHeader, TapeReader<BufReader<std::fs
     Ok((header, tape))
 }
 
+/// The ids of a fleet's tape's vehicles, in the fleet's order; `None` for one vehicle's tape.
+pub fn fleet_ids(tape: &Path) -> anyhow::Result<Option<Vec<String>>> {
+    let (header, _) = open(tape)?;
+    let (scenario, _, _) = crate::sim::world::parse_world(&header.world)?;
+    Ok((!scenario.fleet.is_empty()).then(|| scenario.fleet.iter().map(|e| e.id.clone()).collect()))
+}
+
 /// Whether a tape is a fleet's: its scenario has `[[fleet]]` entries.
 fn is_fleet(header: &TapeHeader) -> anyhow::Result<bool> {
     let (scenario, _, _) = crate::sim::world::parse_world(&header.world)?;
@@ -229,7 +236,41 @@ fn is_fleet(header: &TapeHeader) -> anyhow::Result<bool> {
 /// fleet's Rerun recording (as `run` of a fleet writes it). A what-if vehicle, a live viewer,
 /// sensors and `--until-tick` are not built for a fleet's replay.
 pub fn replay_fleet(o: &ReplayOptions) -> anyhow::Result<ReplaySummary> {
+    replay_fleet_observed(o, &mut |_| Ok(()))
+}
+
+/// What a fleet's replay goes through, in order, for a caller that watches it (`export`).
+#[derive(Debug)]
+pub enum FleetSeen<'a> {
+    /// The fleet after a step.
+    Stepped {
+        /// The fleet.
+        fleet: &'a crate::sim::fleet::Fleet,
+        /// Ticks stepped so far.
+        ticks: u64,
+    },
+    /// A record of one vehicle, as it is applied.
+    Record {
+        /// The vehicle's index.
+        vehicle: usize,
+        /// The record.
+        record: &'a TapeRecord,
+        /// Ticks stepped so far.
+        ticks: u64,
+    },
+}
+
+/// A watcher of a fleet's replay.
+pub type FleetObserver<'o> = &'o mut dyn FnMut(FleetSeen<'_>) -> anyhow::Result<()>;
+
+/// Replays a fleet's tape, showing `observe` the fleet after every step and each vehicle's
+/// records as they are applied.
+pub fn replay_fleet_observed(
+    o: &ReplayOptions,
+    observe: FleetObserver<'_>,
+) -> anyhow::Result<ReplaySummary> {
     use crate::sim::fleet::{Fleet, FleetWorld};
+    let observe = std::cell::RefCell::new(observe);
     let (header, mut tape) = open(&o.tape)?;
     let r = &o.record;
     if o.vehicle.is_some()
@@ -284,6 +325,10 @@ pub fn replay_fleet(o: &ReplayOptions) -> anyhow::Result<ReplaySummary> {
             if let Some(r) = rrd.as_mut() {
                 r.push(fleet)?;
             }
+            (observe.borrow_mut())(FleetSeen::Stepped {
+                fleet,
+                ticks: *ticks,
+            })?;
         }
         Ok(())
     };
@@ -308,9 +353,19 @@ pub fn replay_fleet(o: &ReplayOptions) -> anyhow::Result<ReplaySummary> {
                     "{}: a record of vehicle {i}; the fleet has {n}",
                     o.tape.display()
                 );
+                if let TapeRecord::Command { tick, .. }
+                | TapeRecord::Leave { tick, .. }
+                | TapeRecord::Join { tick, .. } = *record
+                {
+                    advance(&mut fleet, tick, &mut ticks)?;
+                }
+                (observe.borrow_mut())(FleetSeen::Record {
+                    vehicle: i,
+                    record: &record,
+                    ticks,
+                })?;
                 match *record {
-                    TapeRecord::Command { tick, slot, cmd } => {
-                        advance(&mut fleet, tick, &mut ticks)?;
+                    TapeRecord::Command { slot, cmd, .. } => {
                         commands += 1;
                         if let Some(sim) = fleet.sim_mut(i)
                             && let Accepted::DriverOwned =
@@ -319,13 +374,12 @@ pub fn replay_fleet(o: &ReplayOptions) -> anyhow::Result<ReplaySummary> {
                             refused += 1;
                         }
                     }
-                    TapeRecord::Leave { tick, slot } => {
-                        advance(&mut fleet, tick, &mut ticks)?;
+                    TapeRecord::Leave { slot, .. } => {
                         if let Some(sim) = fleet.sim_mut(i) {
                             let _ = sim.release(slot as usize);
                         }
                     }
-                    TapeRecord::Join { tick, .. } => advance(&mut fleet, tick, &mut ticks)?,
+                    TapeRecord::Join { .. } => {}
                     other => anyhow::bail!(
                         "{}: {other:?} is not a record of a fleet's vehicle",
                         o.tape.display()
@@ -363,8 +417,7 @@ pub fn replay_observed(o: &ReplayOptions, observe: Observer<'_>) -> anyhow::Resu
     let (header, mut tape) = open(&o.tape)?;
     if is_fleet(&header)? {
         anyhow::bail!(
-            "{}: a fleet's tape: `secv-server replay` rebuilds it; watching or exporting a \
-             fleet's replay (MCAP) is not built",
+            "{}: a fleet's tape (replay_fleet_observed replays it)",
             o.tape.display()
         );
     }

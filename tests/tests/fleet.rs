@@ -484,4 +484,38 @@ fn a_served_fleets_tape_replays_to_the_same_csv_bytes() {
             "{name}: the replay's CSV differs from the served one"
         );
     }
+    // The MCAP export of the tape: a topic per vehicle, every tick's state on each, and f1's
+    // commands on f1's alone.
+    let e = secv_server::export::export_mcap(&tape, &dir.join("t.mcap")).unwrap();
+    let count = |t: &str| e.messages.get(t).copied().unwrap_or(0);
+    for id in ["lead", "f1", "f2", "f3"] {
+        assert_eq!(count(&format!("/secv/{id}/state")), r.ticks, "{id}");
+        assert_eq!(count(&format!("/secv/{id}/pose")), r.ticks, "{id}");
+    }
+    assert_eq!(count("/secv/f1/cmd/driver"), r.commands);
+    assert_eq!(
+        count("/secv/lead/cmd/driver") + count("/secv/f2/cmd/driver"),
+        0
+    );
+    assert_eq!(
+        count("/secv/f1/event"),
+        2,
+        "f1's controller joined and left"
+    );
+    // Read back by the `mcap` Python package (not secv's writer).
+    let read = std::process::Command::new(secv_tests::venv_tool("python3"))
+        .arg(std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("python/mcap_counts.py"))
+        .arg(dir.join("t.mcap"))
+        .output()
+        .unwrap();
+    assert!(
+        read.status.success(),
+        ".venv/bin/python3 mcap_counts.py (run ops/setup.sh): {}",
+        String::from_utf8_lossy(&read.stderr)
+    );
+    let read: serde_json::Value = serde_json::from_slice(&read.stdout).unwrap();
+    for (topic, &n) in e.messages.iter().filter(|(_, n)| **n > 0) {
+        assert_eq!(read[topic]["count"], n, "{topic}");
+        assert_eq!(read[topic]["json"], true, "{topic}");
+    }
 }
