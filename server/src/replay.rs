@@ -392,7 +392,6 @@ pub fn replay_fleet_observed(
             ),
         }
     }
-    drop(advance);
     crate::fleet_run::finish(csvs)?;
     #[cfg(feature = "rerun")]
     if let Some(r) = rrd {
