@@ -234,3 +234,106 @@ speed_kmh = 2.0
         "the vehicle did not cross the bump"
     );
 }
+
+/// A served fleet's tick (`serve::fleet::FleetTick`), in real time and in lockstep: the
+/// vehicles' inboxes with joins, commands and a leave, the step, the states handed to the
+/// publisher and (every tick) to the CSV writer, the tape's inputs, counted over thousands of
+/// ticks on this thread (the fleet on one worker, which is this thread).
+#[test]
+fn a_served_fleets_tick_neither_allocates_nor_frees() {
+    use crossbeam_queue::ArrayQueue;
+    use secv_server::serve::Stopper;
+    use secv_server::serve::fleet::{Batches, FleetTick};
+    use secv_server::sim::fleet::Fleet;
+    let convoy = common::scenarios_dir().join("convoy-4-dlc-2kmh.toml");
+    let drive = DriverCommand {
+        speed: SpeedDemand::TargetMps(0.3),
+        steering_wheel_rad: 0.2,
+        mode: Default::default(),
+    };
+    for lockstep in [false, true] {
+        let mut fleet = Fleet::load(&convoy, StepConfig::SECV_1KHZ, 1).unwrap();
+        let n = fleet.ids().len();
+        let inboxes: Vec<Arc<ArrayQueue<Inbound>>> =
+            (0..n).map(|_| Arc::new(ArrayQueue::new(64))).collect();
+        let rings: Vec<_> = (0..n).map(|_| Arc::new(ArrayQueue::new(16))).collect();
+        let shared = Shared::new(1_000_000);
+        let (batches, records) = (Batches::new(n, 8), Batches::new(n, 8));
+        let (tape, collisions) = (ArrayQueue::new(1 << 12), ArrayQueue::new(256));
+        let stopper = Stopper::polled();
+        let silence = lockstep.then_some(u64::MAX);
+        let mut tick = FleetTick::new(
+            &mut fleet,
+            inboxes.clone(),
+            rings,
+            &shared,
+            &batches,
+            &collisions,
+            &stopper,
+            silence,
+        );
+        tick.records = Some(&records);
+        tick.tape = Some(&tape);
+        tick.state_every = 10;
+        // Warm up outside the count (first-touch paths of the model).
+        tick.step();
+        let (mut allocations, mut taped, mut steps) = (0u64, 0u64, 0u64);
+        for k in 1..3000u64 {
+            // What the fronts would push, the publisher and the writers take (not counted).
+            let now = tick.fleet.tick();
+            if k == 10 {
+                let name = SlotName::new("f1-controller");
+                let _ = inboxes[1].push(Inbound::Join {
+                    slot: 0,
+                    lockstep,
+                    name,
+                });
+            }
+            if (10..2000).contains(&k) {
+                let _ = inboxes[1].push(Inbound::Command {
+                    slot: 0,
+                    answers: Some(now),
+                    period_ticks: 1,
+                    cmd: External::Driver(drive),
+                });
+            }
+            if k == 2000 {
+                let _ = inboxes[1].push(Inbound::Leave { slot: 0 });
+            }
+            let ((), c) = counted(|| {
+                tick.drain_inboxes();
+                let may = !tick.lockstep || tick.lockstep_allows(k * 1_000_000);
+                if may {
+                    tick.step();
+                }
+            });
+            allocations += c;
+            steps += u64::from(now != tick.fleet.tick());
+            for b in [&batches, &records] {
+                while let Some(x) = b.full.pop() {
+                    let _ = b.free.push(x);
+                }
+            }
+            while tape.pop().is_some() {
+                taped += 1;
+            }
+            while collisions.pop().is_some() {}
+        }
+        assert_eq!(
+            allocations, 0,
+            "lockstep {lockstep}: allocations on the tick"
+        );
+        assert_eq!(tick.dropped, Default::default(), "lockstep {lockstep}");
+        // Every command, the join and the leave went onto the tape, and a progress mark every
+        // thousand ticks.
+        let marks = tick.fleet.tick() / 1000;
+        assert_eq!(taped, 1990 + 2 + marks, "lockstep {lockstep}");
+        // In lockstep the fleet waited for its member's first answer, then stepped with it,
+        // and ran on once it left (a fleet without members waits: here it stops at 2000).
+        if lockstep {
+            assert_eq!(steps, 2000 - 10, "lockstep steps");
+        } else {
+            assert_eq!(steps, 2999);
+        }
+    }
+}

@@ -58,21 +58,27 @@ const BATCHES: usize = 8;
 /// Every vehicle's state of one tick, in the fleet's order: filled by the tick in a buffer
 /// made before the loop (no allocation: it holds the fleet), handed to the publisher, and
 /// handed back empty.
-struct Batch {
-    tick: u64,
-    sim_time_ns: u64,
-    states: Vec<StateMsg>,
+pub struct Batch {
+    /// The tick of every state.
+    pub tick: u64,
+    /// Its simulated time, ns.
+    pub sim_time_ns: u64,
+    /// The states, in the fleet's order.
+    pub states: Vec<StateMsg>,
 }
 
 /// The tick's and the publisher's batches: `free` ones for the tick to fill, `full` ones for
 /// the publisher.
-struct Batches {
-    free: crossbeam_queue::ArrayQueue<Box<Batch>>,
-    full: crossbeam_queue::ArrayQueue<Box<Batch>>,
+pub struct Batches {
+    /// Empty batches, for the tick.
+    pub free: crossbeam_queue::ArrayQueue<Box<Batch>>,
+    /// Filled batches, for their reader (which hands them back to `free`).
+    pub full: crossbeam_queue::ArrayQueue<Box<Batch>>,
 }
 
 impl Batches {
-    fn new(vehicles: usize, count: usize) -> Batches {
+    /// `count` batches, each with room for `vehicles` states.
+    pub fn new(vehicles: usize, count: usize) -> Batches {
         let b = Batches {
             free: crossbeam_queue::ArrayQueue::new(count),
             full: crossbeam_queue::ArrayQueue::new(count),
@@ -288,6 +294,246 @@ impl Lockstep {
     }
 }
 
+/// What a fleet's tick had no room for, by queue.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct FleetDropped {
+    /// States (a whole batch's) for the publisher.
+    pub states: u64,
+    /// Ticks of states for the CSV writer.
+    pub record: u64,
+    /// Inputs for the tape.
+    pub tape: u64,
+    /// Collisions for the event thread.
+    pub collisions: u64,
+}
+
+/// The tick of a served fleet: what it takes from the vehicles' inboxes, the lockstep it keeps,
+/// the step, and what it hands over (states to the publisher, every tick's states to the CSV
+/// writer, inputs to the tape, collisions and lockstep departures to the event thread). It
+/// neither allocates, locks nor logs (`server/tests/no_alloc.rs`); what it has no room for is
+/// counted in [`FleetTick::dropped`].
+pub struct FleetTick<'a> {
+    /// The fleet.
+    pub fleet: &'a mut Fleet,
+    /// Each vehicle's inbox, in the fleet's order.
+    pub inboxes: Vec<Arc<crossbeam_queue::ArrayQueue<Inbound>>>,
+    /// Each vehicle's ring of the tick's events (a fleet raises only `LockstepLeft`).
+    pub tick_events: Vec<Arc<crossbeam_queue::ArrayQueue<TickEvent>>>,
+    /// The fleet's counters.
+    pub shared: &'a Shared,
+    /// The publisher's batches.
+    pub batches: &'a Batches,
+    /// The CSV writer's batches, when CSVs are written.
+    pub records: Option<&'a Batches>,
+    /// The tape writer's queue, when a tape is written: (vehicle, input), `u32::MAX` for the
+    /// whole fleet's `Progress`.
+    pub tape: Option<&'a crossbeam_queue::ArrayQueue<(u32, TapeEvent)>>,
+    /// Collisions for the event thread, as (vehicle, vehicle, tick).
+    pub collisions: &'a crossbeam_queue::ArrayQueue<(u32, u32, u64)>,
+    /// Who a lockstep fleet waits for.
+    members: Lockstep,
+    /// Whether the fleet runs in lockstep.
+    pub lockstep: bool,
+    /// States go out every this many ticks.
+    pub state_every: u64,
+    /// The publisher, woken when a batch is handed over.
+    pub wake: Option<std::thread::Thread>,
+    /// Whether the daemon is stopping (a lockstep tick waiting for a free batch gives up).
+    pub stopper: &'a Stopper,
+    /// What had no room.
+    pub dropped: FleetDropped,
+    last_progress_ns: u64,
+}
+
+impl<'a> FleetTick<'a> {
+    /// A tick of `fleet` (states out every tick, no CSV, no tape, nobody woken), in lockstep
+    /// with the silence limit `lockstep` (ns) if given.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        fleet: &'a mut Fleet,
+        inboxes: Vec<Arc<crossbeam_queue::ArrayQueue<Inbound>>>,
+        tick_events: Vec<Arc<crossbeam_queue::ArrayQueue<TickEvent>>>,
+        shared: &'a Shared,
+        batches: &'a Batches,
+        collisions: &'a crossbeam_queue::ArrayQueue<(u32, u32, u64)>,
+        stopper: &'a Stopper,
+        lockstep: Option<u64>,
+    ) -> Self {
+        let n = fleet.ids().len();
+        FleetTick {
+            fleet,
+            inboxes,
+            tick_events,
+            shared,
+            batches,
+            records: None,
+            tape: None,
+            collisions,
+            members: Lockstep::new(n, lockstep.unwrap_or(u64::MAX)),
+            lockstep: lockstep.is_some(),
+            state_every: 1,
+            wake: None,
+            stopper,
+            dropped: FleetDropped::default(),
+            last_progress_ns: super::clock::now_ns(),
+        }
+    }
+
+    /// An input for the tape (with no room: counted, and the tape no longer replays the run).
+    fn tape_input(&mut self, i: usize, e: TapeEvent) {
+        if let Some(q) = self.tape
+            && q.push((i as u32, e)).is_err()
+        {
+            self.dropped.tape += 1;
+        }
+    }
+
+    /// Every vehicle's state of this tick into a batch for the publisher. In real time a batch
+    /// with no room is dropped and counted; in lockstep, where a controller waits for each
+    /// state it answers, the tick waits for the publisher instead.
+    pub fn hand_over(&mut self) {
+        let n = self.fleet.ids().len() as u64;
+        let b = loop {
+            match self.batches.free.pop() {
+                Some(b) => break Some(b),
+                None if self.lockstep && !self.stopper.stopped() => {
+                    if let Some(t) = &self.wake {
+                        t.unpark();
+                    }
+                    std::thread::park_timeout(Duration::from_micros(100));
+                }
+                None => break None,
+            }
+        };
+        match b {
+            Some(mut b) => {
+                b.states.clear();
+                // Within the capacity the batch was made with: no allocation.
+                b.states
+                    .extend(self.fleet.sims().iter().map(|s| s.state_msg()));
+                let first = b.states.first();
+                b.tick = first.map_or(self.fleet.tick(), |m| m.tick);
+                b.sim_time_ns = first.map_or(0, |m| m.sim_time_ns);
+                if let Err(b) = self.batches.full.push(b) {
+                    let _ = self.batches.free.push(b);
+                    self.dropped.states += n;
+                }
+            }
+            None => self.dropped.states += n,
+        }
+        if let Some(t) = &self.wake {
+            t.unpark();
+        }
+    }
+
+    /// Takes everything waiting in the vehicles' inboxes: commands (onto the tape when
+    /// accepted, and as lockstep answers), joins and leaves.
+    pub fn drain_inboxes(&mut self) {
+        for i in 0..self.inboxes.len() {
+            while let Some(msg) = self.inboxes[i].pop() {
+                let Some(sim) = self.fleet.sim_mut(i) else {
+                    break;
+                };
+                let tick = sim.tick();
+                match msg {
+                    Inbound::Command {
+                        slot,
+                        answers,
+                        period_ticks,
+                        cmd,
+                    } => {
+                        let taken = matches!(sim.accept(usize::from(slot), &cmd), Accepted::Yes(_));
+                        if taken {
+                            self.tape_input(i, TapeEvent::Command { tick, slot, cmd });
+                        }
+                        self.members.answer(i, slot, answers, period_ticks);
+                    }
+                    Inbound::Join {
+                        slot,
+                        lockstep: member,
+                        name,
+                    } => {
+                        let join = TapeEvent::Join {
+                            tick,
+                            slot,
+                            lockstep: member,
+                            name,
+                        };
+                        self.tape_input(i, join);
+                        self.members.join(i, slot, member, name);
+                    }
+                    Inbound::Leave { slot } => {
+                        let _ = sim.release(usize::from(slot));
+                        self.tape_input(i, TapeEvent::Leave { tick, slot });
+                        self.members.leave(i, slot);
+                    }
+                    // (Steps and swaps are not served for a fleet.)
+                    Inbound::Step(_) | Inbound::Swap(_) => {}
+                }
+            }
+        }
+    }
+
+    /// In lockstep: whether every member has answered, so that the fleet may step. If not, the
+    /// silent members leave lockstep (each with an event on its vehicle's ring) and the states
+    /// go out again every [`LOCKSTEP_REPUBLISH_NS`], for a controller that joined late or lost
+    /// a sample.
+    pub fn lockstep_allows(&mut self, now_ns: u64) -> bool {
+        let tick = self.fleet.tick();
+        if self.members.ready(tick) {
+            self.members.progressed();
+            self.last_progress_ns = now_ns;
+            return true;
+        }
+        let (rings, shared) = (&self.tick_events, self.shared);
+        self.members.expel_silent(now_ns, tick, |i, name| {
+            let left = TickEvent::LockstepLeft { tick, name };
+            if rings.get(i).is_some_and(|r| r.push(left).is_err()) {
+                shared.event_dropped.fetch_add(1, Ordering::Relaxed);
+            }
+        });
+        if now_ns.saturating_sub(self.last_progress_ns) > LOCKSTEP_REPUBLISH_NS {
+            self.hand_over();
+            self.last_progress_ns = now_ns;
+        }
+        false
+    }
+
+    /// One tick: the fleet's step, its collisions, its states out (to the publisher at the
+    /// state rate, to the CSV writer every tick) and the tape's progress mark.
+    pub fn step(&mut self) {
+        self.fleet.step();
+        let tick = self.fleet.tick();
+        self.shared.tick.store(tick, Ordering::Relaxed);
+        for c in self.fleet.collisions() {
+            if self.collisions.push((c.a, c.b, tick)).is_err() {
+                self.dropped.collisions += 1;
+            }
+        }
+        if tick.is_multiple_of(self.state_every) {
+            self.hand_over();
+        }
+        if let Some(rec) = self.records {
+            match rec.free.pop() {
+                Some(mut b) => {
+                    b.states.clear();
+                    b.states
+                        .extend(self.fleet.sims().iter().map(|s| s.state_msg()));
+                    b.tick = tick;
+                    if let Err(b) = rec.full.push(b) {
+                        let _ = rec.free.push(b);
+                        self.dropped.record += 1;
+                    }
+                }
+                None => self.dropped.record += 1,
+            }
+        }
+        if tick.is_multiple_of(TAPE_PROGRESS_TICKS) {
+            self.tape_input(FLEET_WIDE, TapeEvent::Progress { tick });
+        }
+    }
+}
+
 /// Rate of `secv/fleet/poses`, Hz.
 pub const POSES_HZ: f64 = 10.0;
 
@@ -479,10 +725,8 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
     // Collisions the tick saw, as (vehicle, vehicle, tick), for the event thread to publish.
     let collisions: crossbeam_queue::ArrayQueue<(u32, u32, u64)> =
         crossbeam_queue::ArrayQueue::new(COLLISION_QUEUE);
-    let mut collisions_dropped = 0u64;
     let lateness = Histogram::new(period_ns);
     let mut overruns = 0u64;
-    let mut states_dropped = 0u64;
     let batches = Batches::new(n, BATCHES);
     // The recordings: the tape (every input, each vehicle's by its index) and one CSV per
     // vehicle (every tick's states, in batches of their own), written by one thread.
@@ -506,7 +750,7 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
         .then(|| Batches::new(n, record_batches(n)));
     let csv_q = csv_batches.as_ref();
     let ground = crate::fleet_run::on_ground(&fleet);
-    let (tape_dropped, mut record_dropped) = (std::cell::Cell::new(0u64), 0u64);
+    let mut dropped = FleetDropped::default();
     let ids: Vec<String> = fleet.ids().iter().map(|i| i.as_str().to_string()).collect();
     let outputs = Outputs::declare(&session, &fronts)?;
     let (ticks, fleet_collisions) = std::thread::scope(|scope| -> anyhow::Result<(u64, u64)> {
@@ -553,157 +797,42 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
             },
         };
         tracing::info!(rt = rt_on, lockstep, "fleet tick starts");
-        // Every vehicle's state of one tick into a batch for the publisher. In real time a
-        // batch with no room is dropped and counted; in lockstep, where a controller waits for
-        // each state it answers, the tick waits for the publisher instead.
-        // An input for the tape (its writer's queue full: counted, and the tape no longer
-        // replays the run).
-        let to_tape = |i: usize, e: TapeEvent| {
-            if let Some(q) = tape_q
-                && q.push((i as u32, e)).is_err()
-            {
-                tape_dropped.set(tape_dropped.get() + 1);
-            }
+        let mut tick = FleetTick {
+            fleet: &mut fleet,
+            inboxes: fronts.iter().map(|f| f.queues.inbox.clone()).collect(),
+            tick_events: fronts.iter().map(|f| f.queues.events.clone()).collect(),
+            shared: &shared,
+            batches: &batches,
+            records: csv_q,
+            tape: tape_q,
+            collisions: &collisions,
+            members: Lockstep::new(n, (cfg.lockstep_silence_ms * 1e6) as u64),
+            lockstep,
+            state_every,
+            wake: Some(publisher_thread.clone()),
+            stopper,
+            dropped: FleetDropped::default(),
+            last_progress_ns: super::clock::now_ns(),
         };
-        let hand_over = |fleet: &Fleet, dropped: &mut u64| {
-            let b = loop {
-                match batches.free.pop() {
-                    Some(b) => break Some(b),
-                    None if lockstep && !stopper.stopped() => {
-                        publisher_thread.unpark();
-                        std::thread::park_timeout(Duration::from_micros(100));
-                    }
-                    None => break None,
-                }
-            };
-            match b {
-                Some(mut b) => {
-                    b.states.clear();
-                    // Within the capacity the batch was made with: no allocation.
-                    b.states.extend(fleet.sims().iter().map(|s| s.state_msg()));
-                    let first = b.states.first();
-                    b.tick = first.map_or(fleet.tick(), |m| m.tick);
-                    b.sim_time_ns = first.map_or(0, |m| m.sim_time_ns);
-                    if let Err(b) = batches.full.push(b) {
-                        let _ = batches.free.push(b);
-                        *dropped += n as u64;
-                    }
-                }
-                None => *dropped += n as u64,
-            }
-            publisher_thread.unpark();
-        };
-        let mut members = Lockstep::new(n, (cfg.lockstep_silence_ms * 1e6) as u64);
         let mut schedule = Schedule::new(period_ns);
         if lockstep {
             // The first state, for the controllers to answer.
-            hand_over(&fleet, &mut states_dropped);
+            tick.hand_over();
         }
-        let mut last_progress_ns = super::clock::now_ns();
-        while fleet.tick() < ticks_max && !stopper.stopped() {
+        while tick.fleet.tick() < ticks_max && !stopper.stopped() {
             if !lockstep {
                 let start = schedule.wait(cfg.spin_us * 1000);
                 lateness.record(start.late_ns);
                 overruns += u64::from(start.overrun);
             }
-            for (i, f) in fronts.iter().enumerate() {
-                while let Some(msg) = f.queues.inbox.pop() {
-                    let Some(sim) = fleet.sim_mut(i) else { break };
-                    match msg {
-                        Inbound::Command {
-                            slot,
-                            answers,
-                            period_ticks,
-                            cmd,
-                        } => {
-                            if let Accepted::Yes(_) = sim.accept(usize::from(slot), &cmd) {
-                                let tick = sim.tick();
-                                to_tape(i, TapeEvent::Command { tick, slot, cmd });
-                            }
-                            members.answer(i, slot, answers, period_ticks);
-                        }
-                        Inbound::Join {
-                            slot,
-                            lockstep: member,
-                            name,
-                        } => {
-                            let tick = sim.tick();
-                            to_tape(
-                                i,
-                                TapeEvent::Join {
-                                    tick,
-                                    slot,
-                                    lockstep: member,
-                                    name,
-                                },
-                            );
-                            members.join(i, slot, member, name);
-                        }
-                        Inbound::Leave { slot } => {
-                            let _ = sim.release(usize::from(slot));
-                            to_tape(
-                                i,
-                                TapeEvent::Leave {
-                                    tick: sim.tick(),
-                                    slot,
-                                },
-                            );
-                            members.leave(i, slot);
-                        }
-                        // (Steps and swaps are not served for a fleet.)
-                        Inbound::Step(_) | Inbound::Swap(_) => {}
-                    }
-                }
+            tick.drain_inboxes();
+            if lockstep && !tick.lockstep_allows(super::clock::now_ns()) {
+                std::thread::park_timeout(Duration::from_micros(200));
+                continue;
             }
-            if lockstep {
-                let now = super::clock::now_ns();
-                if !members.ready(fleet.tick()) {
-                    let tick = fleet.tick();
-                    members.expel_silent(now, tick, |i, name| {
-                        let left = TickEvent::LockstepLeft { tick, name };
-                        if fronts[i].queues.events.push(left).is_err() {
-                            shared.event_dropped.fetch_add(1, Ordering::Relaxed);
-                        }
-                    });
-                    // Again, for a controller that joined late or lost a sample.
-                    if now.saturating_sub(last_progress_ns) > LOCKSTEP_REPUBLISH_NS {
-                        hand_over(&fleet, &mut states_dropped);
-                        last_progress_ns = now;
-                    }
-                    std::thread::park_timeout(Duration::from_micros(200));
-                    continue;
-                }
-                members.progressed();
-                last_progress_ns = now;
-            }
-            fleet.step();
-            shared.tick.store(fleet.tick(), Ordering::Relaxed);
-            for c in fleet.collisions() {
-                if collisions.push((c.a, c.b, fleet.tick())).is_err() {
-                    collisions_dropped += 1;
-                }
-            }
-            if fleet.tick().is_multiple_of(state_every) {
-                hand_over(&fleet, &mut states_dropped);
-            }
-            if let Some(rec) = csv_q {
-                match rec.free.pop() {
-                    Some(mut b) => {
-                        b.states.clear();
-                        b.states.extend(fleet.sims().iter().map(|s| s.state_msg()));
-                        b.tick = fleet.tick();
-                        if let Err(b) = rec.full.push(b) {
-                            let _ = rec.free.push(b);
-                            record_dropped += 1;
-                        }
-                    }
-                    None => record_dropped += 1,
-                }
-            }
-            if fleet.tick().is_multiple_of(TAPE_PROGRESS_TICKS) {
-                to_tape(FLEET_WIDE, TapeEvent::Progress { tick: fleet.tick() });
-            }
+            tick.step();
         }
+        dropped = tick.dropped;
         // The tape's last mark, however long its writer takes to make room.
         if let Some(q) = tape_q {
             let mut last = (
@@ -729,15 +858,15 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
         }
         Ok((fleet.tick(), fleet.collisions_total()))
     })?;
-    if tape_dropped.get() > 0 {
+    if dropped.tape > 0 {
         tracing::error!(
-            lost = tape_dropped.get(),
+            lost = dropped.tape,
             "the tape's writer fell behind and inputs were lost: the tape does not replay this run"
         );
     }
-    if record_dropped > 0 {
+    if dropped.record > 0 {
         tracing::error!(
-            ticks = record_dropped,
+            ticks = dropped.record,
             "the CSV writer fell behind: rows are missing"
         );
     }
@@ -752,16 +881,16 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
         overruns,
         states_published: states_published.load(Ordering::Relaxed),
         vehicle_states_put: put_each.load(Ordering::Relaxed),
-        states_dropped,
+        states_dropped: dropped.states,
         collisions: fleet_collisions,
-        collisions_dropped,
+        collisions_dropped: dropped.collisions,
         rejected: shared
             .rejected
             .iter()
             .map(|r| r.load(Ordering::Relaxed))
             .sum(),
-        tape_dropped: tape_dropped.get(),
-        record_dropped,
+        tape_dropped: dropped.tape,
+        record_dropped: dropped.record,
     })
 }
 
