@@ -488,3 +488,43 @@ fn a_fleet_is_recorded_with_an_entity_per_vehicle() {
     assert!(!ents.contains_key("world/courses/f1/cones"));
     rerun_verify(&rrd, true);
 }
+
+#[test]
+fn a_served_fleet_and_its_replay_record_an_entity_per_vehicle() {
+    use secv_server::serve::rt::RtMode;
+    use secv_server::serve::{ServeConfig, Stopper};
+    let dir = out_dir("served-fleet");
+    let (served, replayed, tape) = (
+        dir.join("served.rrd"),
+        dir.join("replayed.rrd"),
+        dir.join("t.tape"),
+    );
+    let mut cfg = ServeConfig::defaults(common::scenarios_dir().join("convoy-4-dlc-2kmh.toml"));
+    cfg.listen = "tcp/127.0.0.1:17591".into();
+    cfg.rt = RtMode::Off;
+    cfg.duration_s = Some(0.5);
+    cfg.record.rrd = Some(served.clone());
+    cfg.record.tape = Some(tape.clone());
+    let summary = secv_server::serve::fleet::serve_fleet(&cfg, &Stopper::polled()).unwrap();
+    assert_eq!(summary.ticks, 500);
+    secv_server::replay::replay(&secv_server::replay::ReplayOptions {
+        tape,
+        record: secv_server::record::RecordConfig {
+            rrd: Some(replayed.clone()),
+            ..Default::default()
+        },
+        ..Default::default()
+    })
+    .unwrap();
+    for rrd in [&served, &replayed] {
+        let ents = read_rrd(rrd).unwrap();
+        for id in ["lead", "f1", "f2", "f3"] {
+            // Posed at 100 Hz, from tick 10 to 500.
+            let e = &ents[&format!("world/fleet/{id}")];
+            assert_eq!(e.rows, 50, "{}: {id}", rrd.display());
+            assert_eq!(e.tick, Some((10, 500)), "{}: {id}", rrd.display());
+            assert_eq!(ents[&format!("world/fleet/{id}/body")].static_rows, 1);
+        }
+        rerun_verify(rrd, true);
+    }
+}

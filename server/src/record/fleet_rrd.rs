@@ -56,6 +56,14 @@ pub struct FleetRrd {
     rows: Vec<Rows>,
 }
 
+/// What the recording draws of one vehicle at one tick.
+struct Pose {
+    position_m: [f64; 3],
+    attitude_rad: [f64; 3],
+    velocity_x_mps: f64,
+    yaw_rate_radps: f64,
+}
+
 impl FleetRrd {
     /// Creates `file` and logs the fleet's static scene; `record_hz` lowers the pose rate.
     pub fn create(
@@ -165,18 +173,51 @@ impl FleetRrd {
     /// Takes the fleet as its last tick left it (a pose every `pose_every` ticks) and the
     /// collisions that tick began.
     pub fn push(&mut self, fleet: &Fleet) -> anyhow::Result<()> {
-        let tick = fleet.tick();
         let dt = fleet.sims().first().map_or(1e-3, |s| s.config().dt_s());
-        for c in fleet.collisions() {
+        let poses = fleet.sims().iter().map(|sim| {
+            let s = sim.vehicle().state();
+            Pose {
+                position_m: s.position_m.into(),
+                attitude_rad: s.attitude_rad.into(),
+                velocity_x_mps: s.velocity_mps.x,
+                yaw_rate_radps: s.rate_radps.z,
+            }
+        });
+        let collisions = fleet.collisions().iter().map(|c| (c.a, c.b));
+        self.push_parts(fleet.tick(), dt, collisions, poses)
+    }
+
+    /// Takes every vehicle's state of tick `tick` (`dt_s` a tick), in the fleet's order, as a
+    /// served fleet's recorder has them (its collisions are events on the network).
+    pub fn push_states(
+        &mut self,
+        tick: u64,
+        dt_s: f64,
+        states: &[secv_schemas::wire::StateMsg],
+    ) -> anyhow::Result<()> {
+        let poses = states.iter().map(|m| Pose {
+            position_m: m.position_m,
+            attitude_rad: m.attitude_rad,
+            velocity_x_mps: m.velocity_mps[0],
+            yaw_rate_radps: m.rate_radps[2],
+        });
+        self.push_parts(tick, dt_s, std::iter::empty(), poses)
+    }
+
+    fn push_parts(
+        &mut self,
+        tick: u64,
+        dt: f64,
+        collisions: impl Iterator<Item = (u32, u32)>,
+        poses: impl Iterator<Item = Pose>,
+    ) -> anyhow::Result<()> {
+        for (a, b) in collisions {
             let id = |i: u32| self.ids.get(i as usize).map_or("?", String::as_str);
+            let line = format!("collision: {} and {}", id(a), id(b));
             self.rec.set_time_sequence("tick", tick as i64);
             self.rec.set_duration_secs("sim_time", tick as f64 * dt);
             self.rec
-                .log(
-                    "events",
-                    &TextLog::new(format!("collision: {} and {}", id(c.a), id(c.b)))
-                        .with_level("WARN"),
-                )
+                .log("events", &TextLog::new(line).with_level("WARN"))
                 .map_err(rerr)?;
         }
         if !tick.is_multiple_of(self.pose_every) {
@@ -184,20 +225,13 @@ impl FleetRrd {
         }
         self.ticks.push(tick as i64);
         self.times_s.push(tick as f64 * dt);
-        for (r, sim) in self.rows.iter_mut().zip(fleet.sims()) {
-            let s = sim.vehicle().state();
-            r.at.push([
-                s.position_m.x as f32,
-                s.position_m.y as f32,
-                s.position_m.z as f32,
-            ]);
-            r.q.push(euler_zyx(
-                s.attitude_rad.x,
-                s.attitude_rad.y,
-                s.attitude_rad.z,
-            ));
-            r.speed_kmh.push(3.6 * s.velocity_mps.x);
-            r.yaw_rate_degps.push(s.rate_radps.z.to_degrees());
+        for (r, p) in self.rows.iter_mut().zip(poses) {
+            let [x, y, z] = p.position_m;
+            r.at.push([x as f32, y as f32, z as f32]);
+            let [roll, pitch, yaw] = p.attitude_rad;
+            r.q.push(euler_zyx(roll, pitch, yaw));
+            r.speed_kmh.push(3.6 * p.velocity_x_mps);
+            r.yaw_rate_degps.push(p.yaw_rate_radps.to_degrees());
         }
         if self.ticks.len() >= BATCH_ROWS {
             self.flush()?;

@@ -120,27 +120,53 @@ fn record_batches(vehicles: usize) -> usize {
     (64_000 / vehicles.max(1)).clamp(8, 256)
 }
 
+/// A served fleet's Rerun recording (none in a build without Rerun).
+#[cfg(feature = "rerun")]
+type FleetRecording = crate::record::fleet_rrd::FleetRrd;
+/// A served fleet's Rerun recording (none in a build without Rerun).
+#[cfg(not(feature = "rerun"))]
+type FleetRecording = std::convert::Infallible;
+
+/// What the recorder does with every tick's states: the vehicles' CSVs (none: empty) and the
+/// Rerun recording.
+struct StatesOut {
+    files: crate::fleet_run::CsvFiles,
+    ground: bool,
+    rrd: Option<FleetRecording>,
+    dt_s: f64,
+}
+
 /// The fleet's recorder thread: each input the tick hands over onto the tape (as its vehicle's
-/// record), each tick's states into the vehicles' CSVs, everything flushed at least every
-/// [`crate::record::FLUSH_PERIOD`], until the tick has finished and the queues are empty;
-/// then the tape's `End` and the last flush.
+/// record), each tick's states into the vehicles' CSVs and the Rerun recording, everything
+/// flushed at least every [`crate::record::FLUSH_PERIOD`], until the tick has finished and the
+/// queues are empty; then the tape's `End` and the last flush.
 fn record(
     tape: Option<(
         crate::record::tape::TapeWriter,
         &crossbeam_queue::ArrayQueue<(u32, TapeEvent)>,
     )>,
-    csv: Option<(crate::fleet_run::CsvFiles, &Batches)>,
-    ground: bool,
+    states: Option<(StatesOut, &Batches)>,
     shared: &Shared,
 ) -> anyhow::Result<()> {
     let (mut writer, queue) = match tape {
         Some((w, q)) => (Some(w), Some(q)),
         None => (None, None),
     };
-    let (mut files, batches) = match csv {
-        Some((f, b)) => (f, Some(b)),
-        None => (Vec::new(), None),
+    let (out, batches) = match states {
+        Some((o, b)) => (Some(o), Some(b)),
+        None => (None, None),
     };
+    let StatesOut {
+        mut files,
+        ground,
+        mut rrd,
+        dt_s,
+    } = out.unwrap_or(StatesOut {
+        files: Vec::new(),
+        ground: false,
+        rrd: None,
+        dt_s: 1e-3,
+    });
     let mut last_flush = std::time::Instant::now();
     loop {
         let finished = shared.finished.load(Ordering::SeqCst);
@@ -164,6 +190,12 @@ fn record(
             while let Some(batch) = b.full.pop() {
                 any = true;
                 crate::fleet_run::write_states(&mut files, batch.states.iter().copied(), ground)?;
+                if let Some(r) = rrd.as_mut() {
+                    #[cfg(feature = "rerun")]
+                    r.push_states(batch.tick, dt_s, &batch.states)?;
+                    #[cfg(not(feature = "rerun"))]
+                    match *r {}
+                }
                 let _ = b.free.push(batch);
             }
         }
@@ -187,6 +219,13 @@ fn record(
     if let Some(w) = writer.as_mut() {
         w.finish()?;
     }
+    if let Some(r) = rrd {
+        #[cfg(feature = "rerun")]
+        r.finish()?;
+        #[cfg(not(feature = "rerun"))]
+        match r {}
+    }
+    let _ = dt_s;
     crate::fleet_run::finish(files)
 }
 
@@ -578,10 +617,7 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
         .ok_or_else(|| anyhow!("a fleet is served from its scenario file"))?;
     let lockstep = cfg.clock == ClockMode::Lockstep;
     for (what, given) in [
-        (
-            "--record / --rerun-connect",
-            cfg.record.rrd.is_some() || cfg.record.rerun_connect.is_some(),
-        ),
+        ("--rerun-connect", cfg.record.rerun_connect.is_some()),
         ("--sensors", cfg.record.sensors.is_some()),
     ] {
         if given {
@@ -745,9 +781,23 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
         Some(dir) => Some(crate::fleet_run::csv_files(dir, &fleet)?),
         None => None,
     };
-    let csv_batches = csv_files
-        .is_some()
-        .then(|| Batches::new(n, record_batches(n)));
+    let rrd: Option<FleetRecording> = match &cfg.record.rrd {
+        #[cfg(feature = "rerun")]
+        Some(f) => Some(crate::record::fleet_rrd::FleetRrd::create(
+            f,
+            &format!("secv serve {}", path.display()),
+            &fleet,
+            cfg.record.record_hz,
+        )?),
+        #[cfg(not(feature = "rerun"))]
+        Some(f) => anyhow::bail!(
+            "{}: this build of secv has no Rerun recording (built without the `rerun` feature)",
+            f.display()
+        ),
+        None => None,
+    };
+    let csv_batches =
+        (csv_files.is_some() || rrd.is_some()).then(|| Batches::new(n, record_batches(n)));
     let csv_q = csv_batches.as_ref();
     let ground = crate::fleet_run::on_ground(&fleet);
     let mut dropped = FleetDropped::default();
@@ -765,9 +815,15 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
             )
         });
         let publisher_thread = publisher.thread().clone();
-        let recorder = (tape_writer.is_some() || csv_files.is_some()).then(|| {
-            let (writer, files, shared) = (tape_writer, csv_files, &shared);
-            scope.spawn(move || record(writer.zip(tape_q), files.zip(csv_q), ground, shared))
+        let recorder = (tape_writer.is_some() || csv_q.is_some()).then(|| {
+            let out = csv_q.is_some().then(|| StatesOut {
+                files: csv_files.unwrap_or_default(),
+                ground,
+                rrd,
+                dt_s: StepConfig::SECV_1KHZ.dt_s(),
+            });
+            let (writer, shared) = (tape_writer, &shared);
+            scope.spawn(move || record(writer.zip(tape_q), out.zip(csv_q), shared))
         });
         let (session_ref, shared_ref, collisions_ref) = (&session, &shared, &collisions);
         let fronts_ref = &fronts;
