@@ -52,12 +52,34 @@ struct Out {
 const JSON: &str = "json";
 
 impl Out {
-    fn create(path: &Path, tape: bool) -> anyhow::Result<Self> {
+    /// An MCAP file at `path` with no topics yet.
+    fn empty(path: &Path) -> anyhow::Result<Self> {
         let f = std::fs::File::create(path)
             .with_context(|| format!("{}: cannot create", path.display()))?;
-        let mut w = mcap::Writer::new(BufWriter::new(f))?;
-        let mut channels = BTreeMap::new();
-        let mut summary = ExportSummary::default();
+        Ok(Out {
+            w: mcap::Writer::new(BufWriter::new(f))?,
+            channels: BTreeMap::new(),
+            summary: ExportSummary::default(),
+        })
+    }
+
+    /// Registers a schema and a topic of it for each of `topics`.
+    fn add(&mut self, name: &str, schema: &Value, topics: &[String]) -> anyhow::Result<()> {
+        let sid = self
+            .w
+            .add_schema(name, "jsonschema", schema.to_string().as_bytes())?;
+        for topic in topics {
+            let ch = self.w.add_channel(sid, topic, JSON, &BTreeMap::new())?;
+            self.channels.insert(topic.clone(), ch);
+            self.summary.messages.insert(topic.clone(), 0);
+        }
+        Ok(())
+    }
+
+    /// The topics of one vehicle's run: its state, pose and frame, and from a tape its
+    /// commands, events and diagnostics.
+    fn create(path: &Path, tape: bool) -> anyhow::Result<Self> {
+        let mut o = Out::empty(path)?;
         let mut topics: Vec<(&'static str, &str, Value)> = vec![
             ("/secv/state", "secv.State", state_schema()),
             ("/secv/pose", "foxglove.PoseInFrame", pose_schema()),
@@ -72,26 +94,15 @@ impl Out {
             ]);
         }
         for (topic, name, schema) in topics {
-            let id = w.add_schema(name, "jsonschema", schema.to_string().as_bytes())?;
-            let ch = w.add_channel(id, topic, JSON, &BTreeMap::new())?;
-            channels.insert(topic.to_string(), ch);
-            summary.messages.insert(topic.to_string(), 0);
+            o.add(name, &schema, &[topic.to_string()])?;
         }
-        Ok(Out {
-            w,
-            channels,
-            summary,
-        })
+        Ok(o)
     }
 
     /// The topics of a fleet's tape: each vehicle's state, pose, frame, commands and events under
-    /// `/secv/<id>/…` (its frame `<id>`).
+    /// `/secv/<id>/…` (its frame `<id>`), one schema for each kind.
     fn create_fleet(path: &Path, ids: &[String]) -> anyhow::Result<Self> {
-        let f = std::fs::File::create(path)
-            .with_context(|| format!("{}: cannot create", path.display()))?;
-        let mut w = mcap::Writer::new(BufWriter::new(f))?;
-        let mut channels = BTreeMap::new();
-        let mut summary = ExportSummary::default();
+        let mut o = Out::empty(path)?;
         let kinds: [(&str, &str, Value); 6] = [
             ("state", "secv.State", state_schema()),
             ("pose", "foxglove.PoseInFrame", pose_schema()),
@@ -101,19 +112,10 @@ impl Out {
             ("event", "secv.Event", event_schema()),
         ];
         for (kind, name, schema) in kinds {
-            let sid = w.add_schema(name, "jsonschema", schema.to_string().as_bytes())?;
-            for id in ids {
-                let topic = format!("/secv/{id}/{kind}");
-                let ch = w.add_channel(sid, &topic, JSON, &BTreeMap::new())?;
-                channels.insert(topic.clone(), ch);
-                summary.messages.insert(topic, 0);
-            }
+            let topics: Vec<String> = ids.iter().map(|id| format!("/secv/{id}/{kind}")).collect();
+            o.add(name, &schema, &topics)?;
         }
-        Ok(Out {
-            w,
-            channels,
-            summary,
-        })
+        Ok(o)
     }
 
     /// Writes to a topic registered on its first message (the sensors', which a run without
@@ -335,54 +337,10 @@ fn from_tape(input: &Path, out: &Path) -> anyhow::Result<ExportSummary> {
             }
             Seen::Record { record, ticks } => {
                 let time = ticks * dt_ns;
+                if controller_record(&mut o, "/secv", &mut names, record, time)? {
+                    return Ok(());
+                }
                 match record {
-                    TapeRecord::Command { tick, slot, cmd } => {
-                        let controller = names[*slot as usize].clone().unwrap_or_default();
-                        match cmd {
-                            TapeCommand::Driver {
-                                speed,
-                                steering_wheel_rad,
-                                mode,
-                            } => o.put(
-                                "/secv/cmd/driver",
-                                time,
-                                &json!({
-                                    "tick": tick, "slot": slot, "controller": controller,
-                                    "speed": serde_json::to_value(speed)?,
-                                    "steering_wheel_rad": steering_wheel_rad,
-                                    "mode": format!("{mode:?}"),
-                                }),
-                            )?,
-                            TapeCommand::Wheels(w) => o.put(
-                                "/secv/cmd/wheels",
-                                time,
-                                &json!({
-                                    "tick": tick, "slot": slot, "controller": controller,
-                                    "wheels": serde_json::to_value(w)?,
-                                }),
-                            )?,
-                        }
-                    }
-                    TapeRecord::Join {
-                        tick,
-                        slot,
-                        name,
-                        lockstep,
-                    } => {
-                        names[*slot as usize] = Some(name.clone());
-                        o.put(
-                            "/secv/event",
-                            time,
-                            &json!({ "tick": tick, "kind": "ControllerJoined",
-                                     "controller": name, "slot": slot, "lockstep": lockstep }),
-                        )?;
-                    }
-                    TapeRecord::Leave { tick, slot } => o.put(
-                        "/secv/event",
-                        time,
-                        &json!({ "tick": tick, "kind": "ControllerLeft", "slot": slot,
-                                 "controller": names[*slot as usize].take().unwrap_or_default() }),
-                    )?,
                     TapeRecord::World { tick, world } => o.put(
                         "/secv/event",
                         time,
@@ -394,11 +352,15 @@ fn from_tape(input: &Path, out: &Path) -> anyhow::Result<ExportSummary> {
                         &json!({ "tick": tick,
                                  "kind": if *tripped { "WatchdogTrip" } else { "WatchdogRecovered" } }),
                     )?,
-                    // (A fleet's tape is refused before its replay starts.)
+                    // (A fleet's tape is refused before its replay starts; the controllers'
+                    // records went out above.)
                     TapeRecord::Step { .. }
                     | TapeRecord::Progress { .. }
                     | TapeRecord::End { .. }
-                    | TapeRecord::Of { .. } => {}
+                    | TapeRecord::Of { .. }
+                    | TapeRecord::Command { .. }
+                    | TapeRecord::Join { .. }
+                    | TapeRecord::Leave { .. } => {}
                 }
             }
         }
@@ -412,6 +374,69 @@ fn from_tape(input: &Path, out: &Path) -> anyhow::Result<ExportSummary> {
         &mut observe,
     )?;
     o.finish()
+}
+
+/// A controller's record (a command as applied, its joining or leaving) on `<prefix>/cmd/…` or
+/// `<prefix>/event`, naming the controller by its slot's name (`names`, kept up to date here);
+/// `false` for a record of another kind.
+fn controller_record(
+    o: &mut Out,
+    prefix: &str,
+    names: &mut [Option<String>; 256],
+    record: &TapeRecord,
+    time: u64,
+) -> anyhow::Result<bool> {
+    match record {
+        TapeRecord::Command { tick, slot, cmd } => {
+            let controller = names[*slot as usize].clone().unwrap_or_default();
+            match cmd {
+                TapeCommand::Driver {
+                    speed,
+                    steering_wheel_rad,
+                    mode,
+                } => o.put(
+                    &format!("{prefix}/cmd/driver"),
+                    time,
+                    &json!({
+                        "tick": tick, "slot": slot, "controller": controller,
+                        "speed": serde_json::to_value(speed)?,
+                        "steering_wheel_rad": steering_wheel_rad,
+                        "mode": format!("{mode:?}"),
+                    }),
+                )?,
+                TapeCommand::Wheels(w) => o.put(
+                    &format!("{prefix}/cmd/wheels"),
+                    time,
+                    &json!({
+                        "tick": tick, "slot": slot, "controller": controller,
+                        "wheels": serde_json::to_value(w)?,
+                    }),
+                )?,
+            }
+        }
+        TapeRecord::Join {
+            tick,
+            slot,
+            name,
+            lockstep,
+        } => {
+            names[*slot as usize] = Some(name.clone());
+            o.put(
+                &format!("{prefix}/event"),
+                time,
+                &json!({ "tick": tick, "kind": "ControllerJoined",
+                         "controller": name, "slot": slot, "lockstep": lockstep }),
+            )?;
+        }
+        TapeRecord::Leave { tick, slot } => o.put(
+            &format!("{prefix}/event"),
+            time,
+            &json!({ "tick": tick, "kind": "ControllerLeft", "slot": slot,
+                     "controller": names[*slot as usize].take().unwrap_or_default() }),
+        )?,
+        _ => return Ok(false),
+    }
+    Ok(true)
 }
 
 /// A fleet's tape, replayed: each vehicle's state, pose and frame every tick, its commands as
@@ -447,56 +472,7 @@ fn from_fleet_tape(input: &Path, out: &Path, ids: &[String]) -> anyhow::Result<E
                     return Ok(());
                 };
                 let time = ticks * dt_ns;
-                match record {
-                    TapeRecord::Command { tick, slot, cmd } => {
-                        let controller = names[*slot as usize].clone().unwrap_or_default();
-                        match cmd {
-                            TapeCommand::Driver {
-                                speed,
-                                steering_wheel_rad,
-                                mode,
-                            } => o.put(
-                                &format!("/secv/{id}/cmd/driver"),
-                                time,
-                                &json!({
-                                    "tick": tick, "slot": slot, "controller": controller,
-                                    "speed": serde_json::to_value(speed)?,
-                                    "steering_wheel_rad": steering_wheel_rad,
-                                    "mode": format!("{mode:?}"),
-                                }),
-                            )?,
-                            TapeCommand::Wheels(w) => o.put(
-                                &format!("/secv/{id}/cmd/wheels"),
-                                time,
-                                &json!({
-                                    "tick": tick, "slot": slot, "controller": controller,
-                                    "wheels": serde_json::to_value(w)?,
-                                }),
-                            )?,
-                        }
-                    }
-                    TapeRecord::Join {
-                        tick,
-                        slot,
-                        name,
-                        lockstep,
-                    } => {
-                        names[*slot as usize] = Some(name.clone());
-                        o.put(
-                            &format!("/secv/{id}/event"),
-                            time,
-                            &json!({ "tick": tick, "kind": "ControllerJoined",
-                                     "controller": name, "slot": slot, "lockstep": lockstep }),
-                        )?;
-                    }
-                    TapeRecord::Leave { tick, slot } => o.put(
-                        &format!("/secv/{id}/event"),
-                        time,
-                        &json!({ "tick": tick, "kind": "ControllerLeft", "slot": slot,
-                                 "controller": names[*slot as usize].take().unwrap_or_default() }),
-                    )?,
-                    _ => {}
-                }
+                controller_record(&mut o, &format!("/secv/{id}"), names, record, time)?;
             }
         }
         Ok(())
