@@ -519,3 +519,74 @@ fn a_served_fleets_tape_replays_to_the_same_csv_bytes() {
         assert_eq!(read[topic]["json"], true, "{topic}");
     }
 }
+
+/// A lockstep member of one vehicle that never answers holds the fleet back only until the
+/// silence limit: then it leaves lockstep with an event on its vehicle's key, and the fleet
+/// runs on with the member of another vehicle that answers.
+#[test]
+fn a_silent_lockstep_member_of_a_fleet_leaves_lockstep() {
+    use secv_schemas::wire::{ClockMode, EventKind, EventMsg};
+    let endpoint = "tcp/127.0.0.1:17592";
+    let mut cfg = ServeConfig::defaults(scenarios_dir().join("convoy-4-dlc-2kmh.toml"));
+    cfg.listen = endpoint.into();
+    cfg.rt = RtMode::Off;
+    cfg.clock = ClockMode::Lockstep;
+    cfg.lockstep_silence_ms = 300.0;
+    let stopper = Stopper::polled();
+    let stop = stopper.clone();
+    let daemon = std::thread::spawn(move || secv_server::serve::fleet::serve_fleet(&cfg, &stop));
+    let watch = zenoh::open(client("observer", endpoint, false).zenoh().unwrap())
+        .wait()
+        .unwrap();
+    let f2 = VehicleId::new("f2").unwrap();
+    let events = watch.declare_subscriber(f2.event()).wait().unwrap();
+    let f1 = Vehicle::connect(&client("lockstep-f1", endpoint, true), "f1").unwrap();
+    f1.wait_for_server(Duration::from_secs(10)).unwrap();
+    // (Bounded: a fleet held back sends the same state again every 200 ms; 25 of them in a
+    // row, 5 s, is a fleet held for ever.)
+    let answer = |until: u64| {
+        let (mut last, mut again) = (u64::MAX, 0);
+        loop {
+            let s = f1.recv_state(Duration::from_secs(10)).unwrap();
+            if s.tick >= until {
+                return s.tick;
+            }
+            again = if s.tick == last { again + 1 } else { 0 };
+            last = s.tick;
+            assert!(again < 25, "the fleet is held at tick {last}");
+            f1.send_driver(
+                SpeedCmd::TargetMps(0.3),
+                0.0,
+                WireSteeringMode::FrontTwoAxle,
+                Some(s.tick),
+            )
+            .unwrap();
+        }
+    };
+    // f1 alone: the fleet steps with its answers.
+    answer(100);
+    // A member of f2 that only declares its token; f1 pauses so that it has joined before the
+    // fleet's next tick (a member nobody waits for may take as long as it likes).
+    let _silent = watch
+        .liveliness()
+        .declare_token(f2.alive_controller("silent", true, 99).unwrap())
+        .wait()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(300));
+    // f1 answers again: the fleet waits for the silent member, for 300 ms, then runs on.
+    let reached = answer(600);
+    assert!(reached >= 600);
+    let left = (0..50).find_map(|_| {
+        let s = events
+            .recv_timeout(Duration::from_millis(100))
+            .ok()
+            .flatten()?;
+        match wire::decode::<EventMsg>(&s.payload().to_bytes()).ok()?.kind {
+            EventKind::LockstepLeft { name } => Some(name),
+            _ => None,
+        }
+    });
+    assert_eq!(left.as_deref(), Some("silent"));
+    stopper.stop("the test is done");
+    daemon.join().unwrap().unwrap();
+}
