@@ -63,6 +63,7 @@ def test_services_answer(daemon_factory, scenarios):
     v = d.operator()
     info = v.info()
     assert info["vehicle_id"] == "secv" and info["rate_hz"] == 1000.0
+    assert info["vehicles"] == ["secv"], "a single daemon serves one vehicle"
     p = v.params()
     assert p["summary"]["mass_kg"] > 30 and "[mass]" in p["vehicle_toml"]
     assert v.step(200) >= 200
