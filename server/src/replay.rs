@@ -191,16 +191,20 @@ fn event(tick: u64, kind: EventKind) -> Extra {
     })
 }
 
-/// Replays a tape (a fleet's as [`replay_fleet`]).
+/// Replays a tape (a fleet's as [`replay_fleet_observed`] does).
 pub fn replay(o: &ReplayOptions) -> anyhow::Result<ReplaySummary> {
-    let (header, _) = open(&o.tape)?;
-    if is_fleet(&header)? {
-        return replay_fleet(o);
+    let (header, tape) = open(&o.tape)?;
+    if fleet_ids_of(&header)?.is_some() {
+        fleet_replay(o, header, tape, &mut |_| Ok(()))
+    } else {
+        single_replay(o, header, tape, &mut |_| Ok(()))
     }
-    replay_observed(o, &mut |_| Ok(()))
 }
 
-fn open(path: &Path) -> anyhow::Result<(TapeHeader, TapeReader<BufReader<std::fs::File>>)> {
+/// An open tape: its header, and the reader past it.
+type OpenTape = TapeReader<BufReader<std::fs::File>>;
+
+fn open(path: &Path) -> anyhow::Result<(TapeHeader, OpenTape)> {
     let file =
         std::fs::File::open(path).with_context(|| format!("{}: cannot open", path.display()))?;
     let tape =
@@ -219,24 +223,14 @@ fn open(path: &Path) -> anyhow::Result<(TapeHeader, TapeReader<BufReader<std::fs
 
 /// The ids of a fleet's tape's vehicles, in the fleet's order; `None` for one vehicle's tape.
 pub fn fleet_ids(tape: &Path) -> anyhow::Result<Option<Vec<String>>> {
-    let (header, _) = open(tape)?;
+    fleet_ids_of(&open(tape)?.0)
+}
+
+/// The ids of the fleet a tape's header holds (its scenario's `[[fleet]]` entries); `None`
+/// for one vehicle.
+fn fleet_ids_of(header: &TapeHeader) -> anyhow::Result<Option<Vec<String>>> {
     let (scenario, _, _) = crate::sim::world::parse_world(&header.world)?;
     Ok((!scenario.fleet.is_empty()).then(|| scenario.fleet.iter().map(|e| e.id.clone()).collect()))
-}
-
-/// Whether a tape is a fleet's: its scenario has `[[fleet]]` entries.
-fn is_fleet(header: &TapeHeader) -> anyhow::Result<bool> {
-    let (scenario, _, _) = crate::sim::world::parse_world(&header.world)?;
-    Ok(!scenario.fleet.is_empty())
-}
-
-/// Replays a fleet's tape: the fleet rebuilt from the header's files, each vehicle's inputs
-/// applied before the step of the tick they were applied at, and `--csv DIR` one CSV per
-/// vehicle (`DIR/<id>.csv`, as `run` and `serve` of a fleet write them), `--record F.rrd` the
-/// fleet's Rerun recording (as `run` of a fleet writes it). A what-if vehicle, a live viewer,
-/// sensors and `--until-tick` are not built for a fleet's replay.
-pub fn replay_fleet(o: &ReplayOptions) -> anyhow::Result<ReplaySummary> {
-    replay_fleet_observed(o, &mut |_| Ok(()))
 }
 
 /// What a fleet's replay goes through, in order, for a caller that watches it (`export`).
@@ -264,14 +258,27 @@ pub enum FleetSeen<'a> {
 pub type FleetObserver<'o> = &'o mut dyn FnMut(FleetSeen<'_>) -> anyhow::Result<()>;
 
 /// Replays a fleet's tape, showing `observe` the fleet after every step and each vehicle's
-/// records as they are applied.
+/// records as they are applied: the fleet rebuilt from the header's files, each vehicle's
+/// inputs applied before the step of the tick they were applied at, and `--csv DIR` one CSV
+/// per vehicle (`DIR/<id>.csv`, as `run` and `serve` of a fleet write them), `--record F.rrd`
+/// the fleet's Rerun recording (as `run` of a fleet writes it). A what-if vehicle, a live
+/// viewer, sensors and `--until-tick` are not built for a fleet's replay.
 pub fn replay_fleet_observed(
     o: &ReplayOptions,
     observe: FleetObserver<'_>,
 ) -> anyhow::Result<ReplaySummary> {
+    let (header, tape) = open(&o.tape)?;
+    fleet_replay(o, header, tape, observe)
+}
+
+fn fleet_replay(
+    o: &ReplayOptions,
+    header: TapeHeader,
+    mut tape: OpenTape,
+    observe: FleetObserver<'_>,
+) -> anyhow::Result<ReplaySummary> {
     use crate::sim::fleet::{Fleet, FleetWorld};
     let observe = std::cell::RefCell::new(observe);
-    let (header, mut tape) = open(&o.tape)?;
     let r = &o.record;
     if o.vehicle.is_some()
         || r.rerun_connect.is_some()
@@ -413,13 +420,22 @@ pub fn replay_fleet_observed(
 
 /// Replays a tape, showing `observe` every state, record and event on the way.
 pub fn replay_observed(o: &ReplayOptions, observe: Observer<'_>) -> anyhow::Result<ReplaySummary> {
-    let (header, mut tape) = open(&o.tape)?;
-    if is_fleet(&header)? {
+    let (header, tape) = open(&o.tape)?;
+    if fleet_ids_of(&header)?.is_some() {
         anyhow::bail!(
             "{}: a fleet's tape (replay_fleet_observed replays it)",
             o.tape.display()
         );
     }
+    single_replay(o, header, tape, observe)
+}
+
+fn single_replay(
+    o: &ReplayOptions,
+    header: TapeHeader,
+    mut tape: OpenTape,
+    observe: Observer<'_>,
+) -> anyhow::Result<ReplaySummary> {
     let config = step_config(&header);
     let mut r = Replay {
         sim: build(

@@ -167,6 +167,24 @@ pub fn client(name: &str, endpoint: &str, lockstep: bool) -> secv_client::Config
     c
 }
 
+/// The controller named by the first `LockstepLeft` event on `events` (a subscriber to a
+/// vehicle's `event` key) within 5 s, skipping the other events.
+pub fn lockstep_left(
+    events: &zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+) -> Option<String> {
+    use secv_schemas::wire::{self, EventKind, EventMsg};
+    (0..50).find_map(|_| {
+        let s = events
+            .recv_timeout(std::time::Duration::from_millis(100))
+            .ok()
+            .flatten()?;
+        match wire::decode::<EventMsg>(&s.payload().to_bytes()).ok()?.kind {
+            EventKind::LockstepLeft { name } => Some(name),
+            _ => None,
+        }
+    })
+}
+
 /// Serialises the tests that measure real time, so that two of them do not share the CPU.
 pub static REALTIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 

@@ -15,6 +15,19 @@ use secv_server::serve::{ServeConfig, Stopper};
 use secv_tests::{client, scenarios_dir};
 use zenoh::Wait;
 
+/// A fleet daemon serving `cfg` on a thread of its own, and what stops it.
+fn serve(
+    cfg: ServeConfig,
+) -> (
+    Stopper,
+    std::thread::JoinHandle<anyhow::Result<secv_server::serve::fleet::FleetServeSummary>>,
+) {
+    let stopper = Stopper::polled();
+    let stop = stopper.clone();
+    let daemon = std::thread::spawn(move || secv_server::serve::fleet::serve_fleet(&cfg, &stop));
+    (stopper, daemon)
+}
+
 #[test]
 fn a_served_fleet_gives_each_vehicle_its_own_keys() {
     let _rt = secv_tests::REALTIME
@@ -25,9 +38,7 @@ fn a_served_fleet_gives_each_vehicle_its_own_keys() {
     cfg.listen = endpoint.into();
     cfg.rt = RtMode::Off;
     cfg.duration_s = Some(60.0);
-    let stopper = Stopper::polled();
-    let stop = stopper.clone();
-    let daemon = std::thread::spawn(move || secv_server::serve::fleet::serve_fleet(&cfg, &stop));
+    let (stopper, daemon) = serve(cfg);
 
     let f1 = Vehicle::connect(&client("platoon-f1", endpoint, false), "f1").unwrap();
     f1.wait_for_server(Duration::from_secs(10)).unwrap();
@@ -162,9 +173,7 @@ fn the_platoon_follows_its_leader_over_zenoh() {
     cfg.listen = endpoint.into();
     cfg.rt = RtMode::Off;
     cfg.duration_s = Some(30.0);
-    let stopper = Stopper::polled();
-    let stop = stopper.clone();
-    let daemon = std::thread::spawn(move || secv_server::serve::fleet::serve_fleet(&cfg, &stop));
+    let (stopper, daemon) = serve(cfg);
     let lead = Vehicle::connect(&client("driver-lead", endpoint, false), "lead").unwrap();
     lead.wait_for_server(Duration::from_secs(10)).unwrap();
     let watch = zenoh::open(client("observer", endpoint, false).zenoh().unwrap())
@@ -282,9 +291,7 @@ fn a_served_fleets_collision_is_an_event_on_both_vehicles() {
     let watch = zenoh::open(client("observer", endpoint, false).zenoh().unwrap())
         .wait()
         .unwrap();
-    let stopper = Stopper::polled();
-    let stop = stopper.clone();
-    let daemon = std::thread::spawn(move || secv_server::serve::fleet::serve_fleet(&cfg, &stop));
+    let (stopper, daemon) = serve(cfg);
     let events = |id: &str| {
         watch
             .declare_subscriber(VehicleId::new(id).unwrap().event())
@@ -329,9 +336,7 @@ fn a_lockstep_fleet_gives_the_offline_fleets_bytes() {
     cfg.listen = endpoint.into();
     cfg.rt = RtMode::Off;
     cfg.clock = ClockMode::Lockstep;
-    let stopper = Stopper::polled();
-    let stop = stopper.clone();
-    let daemon = std::thread::spawn(move || secv_server::serve::fleet::serve_fleet(&cfg, &stop));
+    let (stopper, daemon) = serve(cfg);
     let watch = zenoh::open(client("observer", endpoint, false).zenoh().unwrap())
         .wait()
         .unwrap();
@@ -429,9 +434,7 @@ fn a_served_fleets_tape_replays_to_the_same_csv_bytes() {
     cfg.duration_s = Some(60.0);
     cfg.record.csv = Some(served_csv.clone());
     cfg.record.tape = Some(tape.clone());
-    let stopper = Stopper::polled();
-    let stop = stopper.clone();
-    let daemon = std::thread::spawn(move || secv_server::serve::fleet::serve_fleet(&cfg, &stop));
+    let (stopper, daemon) = serve(cfg);
     // f1 steered to and fro in real time for 2 s of its states, then its controller leaves (and
     // the watchdog brings it to a stop); the leader drives the course meanwhile.
     {
@@ -525,16 +528,14 @@ fn a_served_fleets_tape_replays_to_the_same_csv_bytes() {
 /// runs on with the member of another vehicle that answers.
 #[test]
 fn a_silent_lockstep_member_of_a_fleet_leaves_lockstep() {
-    use secv_schemas::wire::{ClockMode, EventKind, EventMsg};
+    use secv_schemas::wire::ClockMode;
     let endpoint = "tcp/127.0.0.1:17592";
     let mut cfg = ServeConfig::defaults(scenarios_dir().join("convoy-4-dlc-2kmh.toml"));
     cfg.listen = endpoint.into();
     cfg.rt = RtMode::Off;
     cfg.clock = ClockMode::Lockstep;
     cfg.lockstep_silence_ms = 300.0;
-    let stopper = Stopper::polled();
-    let stop = stopper.clone();
-    let daemon = std::thread::spawn(move || secv_server::serve::fleet::serve_fleet(&cfg, &stop));
+    let (stopper, daemon) = serve(cfg);
     let watch = zenoh::open(client("observer", endpoint, false).zenoh().unwrap())
         .wait()
         .unwrap();
@@ -576,17 +577,10 @@ fn a_silent_lockstep_member_of_a_fleet_leaves_lockstep() {
     // f1 answers again: the fleet waits for the silent member, for 300 ms, then runs on.
     let reached = answer(600);
     assert!(reached >= 600);
-    let left = (0..50).find_map(|_| {
-        let s = events
-            .recv_timeout(Duration::from_millis(100))
-            .ok()
-            .flatten()?;
-        match wire::decode::<EventMsg>(&s.payload().to_bytes()).ok()?.kind {
-            EventKind::LockstepLeft { name } => Some(name),
-            _ => None,
-        }
-    });
-    assert_eq!(left.as_deref(), Some("silent"));
+    assert_eq!(
+        secv_tests::lockstep_left(&events).as_deref(),
+        Some("silent")
+    );
     stopper.stop("the test is done");
     daemon.join().unwrap().unwrap();
 }

@@ -11,7 +11,7 @@ use std::time::Duration;
 
 use secv_client::Vehicle;
 use secv_schemas::keys::VehicleId;
-use secv_schemas::wire::{self, ClockMode, EventKind, EventMsg};
+use secv_schemas::wire::ClockMode;
 use secv_server::serve::ServeConfig;
 use secv_server::serve::front::SCENARIO_REFUSED;
 use secv_server::serve::rt::RtMode;
@@ -64,17 +64,10 @@ fn a_silent_lockstep_member_leaves_lockstep_instead_of_stalling_the_world() {
         60,
         "the step waited on a silent member"
     );
-    let left = (0..50).find_map(|_| {
-        let s = events
-            .recv_timeout(Duration::from_millis(100))
-            .ok()
-            .flatten()?;
-        match wire::decode::<EventMsg>(&s.payload().to_bytes()).ok()?.kind {
-            EventKind::LockstepLeft { name } => Some(name),
-            _ => None,
-        }
-    });
-    assert_eq!(left.as_deref(), Some("silent"));
+    assert_eq!(
+        secv_tests::lockstep_left(&events).as_deref(),
+        Some("silent")
+    );
     // It no longer holds anything back: the next step goes at once.
     assert_eq!(ops.step(50).unwrap(), 110);
     d.stop().unwrap();

@@ -40,11 +40,10 @@ use zenoh::Wait;
 use super::clock::{Histogram, Schedule};
 use super::front::{self, Front, Registry, zerr};
 use super::rt::{self, RtMode};
-use super::tick::{Inbound, Queues, Shared, SlotName, TapeEvent, TickEvent};
+use super::tick::{Inbound, Lockstep, Queues, Shared, TapeEvent, TickEvent};
 use super::{ServeConfig, Stopper};
 use crate::sim::StepConfig;
 use crate::sim::arbiter::Accepted;
-use crate::sim::arbiter::MAX_CONTROLLERS;
 use crate::sim::check::Limits;
 use crate::sim::fleet::{Fleet, fleet_world_of};
 
@@ -74,6 +73,18 @@ pub struct Batches {
     pub free: crossbeam_queue::ArrayQueue<Box<Batch>>,
     /// Filled batches, for their reader (which hands them back to `free`).
     pub full: crossbeam_queue::ArrayQueue<Box<Batch>>,
+}
+
+impl Batch {
+    /// Every vehicle's state as the fleet's last tick left it, within the capacity the batch
+    /// was made with (no allocation for a fleet of at most that many).
+    fn fill(&mut self, fleet: &Fleet) {
+        self.states.clear();
+        self.states
+            .extend(fleet.sims().iter().map(|s| s.state_msg()));
+        self.tick = fleet.tick();
+        self.sim_time_ns = self.states.first().map_or(0, |m| m.sim_time_ns);
+    }
 }
 
 impl Batches {
@@ -133,7 +144,41 @@ struct StatesOut {
     files: crate::fleet_run::CsvFiles,
     ground: bool,
     rrd: Option<FleetRecording>,
+    /// A tick, s (for the Rerun recording's time).
+    #[cfg_attr(not(feature = "rerun"), allow(dead_code))]
     dt_s: f64,
+}
+
+impl StatesOut {
+    fn write(&mut self, batch: &Batch) -> anyhow::Result<()> {
+        let states = batch.states.iter().copied();
+        crate::fleet_run::write_states(&mut self.files, states, self.ground)?;
+        if let Some(r) = self.rrd.as_mut() {
+            #[cfg(feature = "rerun")]
+            r.push_states(batch.tick, self.dt_s, &batch.states)?;
+            #[cfg(not(feature = "rerun"))]
+            match *r {}
+        }
+        Ok(())
+    }
+
+    fn flush(&mut self) -> anyhow::Result<()> {
+        for (path, f) in &mut self.files {
+            std::io::Write::flush(f)
+                .with_context(|| format!("{}: cannot write", path.display()))?;
+        }
+        Ok(())
+    }
+
+    fn finish(self) -> anyhow::Result<()> {
+        if let Some(r) = self.rrd {
+            #[cfg(feature = "rerun")]
+            r.finish()?;
+            #[cfg(not(feature = "rerun"))]
+            match r {}
+        }
+        crate::fleet_run::finish(self.files)
+    }
 }
 
 /// The fleet's recorder thread: each input the tick hands over onto the tape (as its vehicle's
@@ -152,21 +197,7 @@ fn record(
         Some((w, q)) => (Some(w), Some(q)),
         None => (None, None),
     };
-    let (out, batches) = match states {
-        Some((o, b)) => (Some(o), Some(b)),
-        None => (None, None),
-    };
-    let StatesOut {
-        mut files,
-        ground,
-        mut rrd,
-        dt_s,
-    } = out.unwrap_or(StatesOut {
-        files: Vec::new(),
-        ground: false,
-        rrd: None,
-        dt_s: 1e-3,
-    });
+    let mut states = states;
     let mut last_flush = std::time::Instant::now();
     loop {
         let finished = shared.finished.load(Ordering::SeqCst);
@@ -186,16 +217,10 @@ fn record(
                 w.write(&r)?;
             }
         }
-        if let Some(b) = &batches {
+        if let Some((out, b)) = states.as_mut() {
             while let Some(batch) = b.full.pop() {
                 any = true;
-                crate::fleet_run::write_states(&mut files, batch.states.iter().copied(), ground)?;
-                if let Some(r) = rrd.as_mut() {
-                    #[cfg(feature = "rerun")]
-                    r.push_states(batch.tick, dt_s, &batch.states)?;
-                    #[cfg(not(feature = "rerun"))]
-                    match *r {}
-                }
+                out.write(&batch)?;
                 let _ = b.free.push(batch);
             }
         }
@@ -204,9 +229,8 @@ fn record(
             if let Some(w) = writer.as_mut() {
                 w.flush()?;
             }
-            for (path, f) in &mut files {
-                std::io::Write::flush(f)
-                    .with_context(|| format!("{}: cannot write", path.display()))?;
+            if let Some((out, _)) = states.as_mut() {
+                out.flush()?;
             }
         }
         if finished && !any {
@@ -219,119 +243,14 @@ fn record(
     if let Some(w) = writer.as_mut() {
         w.finish()?;
     }
-    if let Some(r) = rrd {
-        #[cfg(feature = "rerun")]
-        r.finish()?;
-        #[cfg(not(feature = "rerun"))]
-        match r {}
+    match states {
+        Some((out, _)) => out.finish(),
+        None => Ok(()),
     }
-    let _ = dt_s;
-    crate::fleet_run::finish(files)
 }
 
 /// While a lockstep fleet waits, its states go out again this often, ns.
 const LOCKSTEP_REPUBLISH_NS: u64 = 200_000_000;
-
-/// Who a lockstep fleet waits for: per vehicle, per controller slot, whether it is a lockstep
-/// member and the tick up to which (exclusive) its answers let the fleet run. The fleet takes
-/// its next tick once every member of every vehicle has answered (and there is one); a member
-/// that keeps others waiting longer than the silence limit leaves lockstep, as in the single
-/// daemon (`TickCore`).
-struct Lockstep {
-    member: Vec<[bool; MAX_CONTROLLERS]>,
-    answered: Vec<[Option<u64>; MAX_CONTROLLERS]>,
-    names: Vec<[SlotName; MAX_CONTROLLERS]>,
-    joined_ns: Vec<[u64; MAX_CONTROLLERS]>,
-    wait_start_ns: Option<u64>,
-    silence_ns: u64,
-}
-
-impl Lockstep {
-    fn new(vehicles: usize, silence_ns: u64) -> Self {
-        Lockstep {
-            member: vec![[false; MAX_CONTROLLERS]; vehicles],
-            answered: vec![[None; MAX_CONTROLLERS]; vehicles],
-            names: vec![[SlotName::new(""); MAX_CONTROLLERS]; vehicles],
-            joined_ns: vec![[0; MAX_CONTROLLERS]; vehicles],
-            wait_start_ns: None,
-            silence_ns,
-        }
-    }
-
-    fn join(&mut self, i: usize, slot: u8, member: bool, name: SlotName) {
-        let s = usize::from(slot);
-        if s < MAX_CONTROLLERS && i < self.member.len() {
-            self.member[i][s] = member;
-            self.answered[i][s] = None;
-            self.names[i][s] = name;
-            self.joined_ns[i][s] = super::clock::now_ns();
-        }
-    }
-
-    fn leave(&mut self, i: usize, slot: u8) {
-        let s = usize::from(slot);
-        if s < MAX_CONTROLLERS && i < self.member.len() {
-            self.member[i][s] = false;
-            self.answered[i][s] = None;
-        }
-    }
-
-    /// A command of vehicle `i`'s `slot` that answers the state of tick `answers` (the front
-    /// checked that it was published) lets the fleet run `period_ticks` past it.
-    fn answer(&mut self, i: usize, slot: u8, answers: Option<u64>, period_ticks: u32) {
-        let s = usize::from(slot);
-        if let (Some(k), Some(a)) = (answers, self.answered.get_mut(i).and_then(|v| v.get_mut(s))) {
-            let until = k.saturating_add(u64::from(period_ticks.max(1)));
-            *a = Some(a.map_or(until, |old| old.max(until)));
-        }
-    }
-
-    fn blocks(&self, i: usize, s: usize, tick: u64) -> bool {
-        self.member[i][s] && self.answered[i][s].is_none_or(|until| until <= tick)
-    }
-
-    /// Whether the fleet may take tick `tick + 1`.
-    fn ready(&self, tick: u64) -> bool {
-        let mut any = false;
-        for i in 0..self.member.len() {
-            for s in 0..MAX_CONTROLLERS {
-                if self.member[i][s] {
-                    any = true;
-                    if self.blocks(i, s, tick) {
-                        return false;
-                    }
-                }
-            }
-        }
-        any
-    }
-
-    fn progressed(&mut self) {
-        self.wait_start_ns = None;
-    }
-
-    /// The members that have kept an answered member waiting longer than the silence limit
-    /// (from when the waiting began, or from when they joined if later) leave lockstep:
-    /// `left(vehicle, name)` for each. A member nobody waits for may take as long as it likes.
-    fn expel_silent(&mut self, now_ns: u64, tick: u64, mut left: impl FnMut(usize, SlotName)) {
-        let someone_waits = (0..self.member.len())
-            .any(|i| (0..MAX_CONTROLLERS).any(|s| self.member[i][s] && !self.blocks(i, s, tick)));
-        if !someone_waits {
-            self.wait_start_ns = None;
-            return;
-        }
-        let began = *self.wait_start_ns.get_or_insert(now_ns);
-        for i in 0..self.member.len() {
-            for s in 0..MAX_CONTROLLERS {
-                let since = began.max(self.joined_ns[i][s]);
-                if self.blocks(i, s, tick) && now_ns.saturating_sub(since) > self.silence_ns {
-                    self.member[i][s] = false;
-                    left(i, self.names[i][s]);
-                }
-            }
-        }
-    }
-}
 
 /// What a fleet's tick had no room for, by queue.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -446,13 +365,7 @@ impl<'a> FleetTick<'a> {
         };
         match b {
             Some(mut b) => {
-                b.states.clear();
-                // Within the capacity the batch was made with: no allocation.
-                b.states
-                    .extend(self.fleet.sims().iter().map(|s| s.state_msg()));
-                let first = b.states.first();
-                b.tick = first.map_or(self.fleet.tick(), |m| m.tick);
-                b.sim_time_ns = first.map_or(0, |m| m.sim_time_ns);
+                b.fill(self.fleet);
                 if let Err(b) = self.batches.full.push(b) {
                     let _ = self.batches.free.push(b);
                     self.dropped.states += n;
@@ -525,7 +438,7 @@ impl<'a> FleetTick<'a> {
             return true;
         }
         let (rings, shared) = (&self.tick_events, self.shared);
-        self.members.expel_silent(now_ns, tick, |i, name| {
+        self.members.expel_silent(now_ns, tick, false, |i, name| {
             let left = TickEvent::LockstepLeft { tick, name };
             if rings.get(i).is_some_and(|r| r.push(left).is_err()) {
                 shared.event_dropped.fetch_add(1, Ordering::Relaxed);
@@ -555,10 +468,7 @@ impl<'a> FleetTick<'a> {
         if let Some(rec) = self.records {
             match rec.free.pop() {
                 Some(mut b) => {
-                    b.states.clear();
-                    b.states
-                        .extend(self.fleet.sims().iter().map(|s| s.state_msg()));
-                    b.tick = tick;
+                    b.fill(self.fleet);
                     if let Err(b) = rec.full.push(b) {
                         let _ = rec.free.push(b);
                         self.dropped.record += 1;
@@ -853,23 +763,20 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
             },
         };
         tracing::info!(rt = rt_on, lockstep, "fleet tick starts");
-        let mut tick = FleetTick {
-            fleet: &mut fleet,
-            inboxes: fronts.iter().map(|f| f.queues.inbox.clone()).collect(),
-            tick_events: fronts.iter().map(|f| f.queues.events.clone()).collect(),
-            shared: &shared,
-            batches: &batches,
-            records: csv_q,
-            tape: tape_q,
-            collisions: &collisions,
-            members: Lockstep::new(n, (cfg.lockstep_silence_ms * 1e6) as u64),
-            lockstep,
-            state_every,
-            wake: Some(publisher_thread.clone()),
+        let mut tick = FleetTick::new(
+            &mut fleet,
+            fronts.iter().map(|f| f.queues.inbox.clone()).collect(),
+            fronts.iter().map(|f| f.queues.events.clone()).collect(),
+            &shared,
+            &batches,
+            &collisions,
             stopper,
-            dropped: FleetDropped::default(),
-            last_progress_ns: super::clock::now_ns(),
-        };
+            lockstep.then_some((cfg.lockstep_silence_ms * 1e6) as u64),
+        );
+        tick.records = csv_q;
+        tick.tape = tape_q;
+        tick.state_every = state_every;
+        tick.wake = Some(publisher_thread.clone());
         let mut schedule = Schedule::new(period_ns);
         if lockstep {
             // The first state, for the controllers to answer.

@@ -321,21 +321,144 @@ impl Queues {
     }
 }
 
+/// Who a lockstep daemon waits for: per vehicle (one for a single daemon, each of a fleet's)
+/// and per controller slot, whether it is a lockstep member and the tick up to which
+/// (exclusive) its answers let the daemon run. The next tick may come once every member of
+/// every vehicle has answered (and there is one); a member that keeps others waiting longer
+/// than the silence limit leaves lockstep.
+pub(crate) struct Lockstep {
+    member: Vec<[bool; MAX_CONTROLLERS]>,
+    answered: Vec<[Option<u64>; MAX_CONTROLLERS]>,
+    /// Per slot: the name of the controller that joined into it, and when (ns, monotonic).
+    names: Vec<[SlotName; MAX_CONTROLLERS]>,
+    joined_ns: Vec<[u64; MAX_CONTROLLERS]>,
+    /// When the wait for the next tick began (someone ready, a member not), ns.
+    wait_start_ns: Option<u64>,
+    /// How long a member may keep others waiting before it leaves lockstep, ns.
+    silence_ns: u64,
+}
+
+impl Lockstep {
+    pub(crate) fn new(vehicles: usize, silence_ns: u64) -> Self {
+        Lockstep {
+            member: vec![[false; MAX_CONTROLLERS]; vehicles],
+            answered: vec![[None; MAX_CONTROLLERS]; vehicles],
+            names: vec![[SlotName::new(""); MAX_CONTROLLERS]; vehicles],
+            joined_ns: vec![[0; MAX_CONTROLLERS]; vehicles],
+            wait_start_ns: None,
+            silence_ns,
+        }
+    }
+
+    pub(crate) fn set_silence_ns(&mut self, ns: u64) {
+        self.silence_ns = ns;
+    }
+
+    /// Controller `slot` of vehicle `i` joined, a member if `member`.
+    pub(crate) fn join(&mut self, i: usize, slot: u8, member: bool, name: SlotName) {
+        let s = usize::from(slot);
+        if s < MAX_CONTROLLERS && i < self.member.len() {
+            self.member[i][s] = member;
+            self.names[i][s] = name;
+            self.joined_ns[i][s] = clock::now_ns();
+        }
+    }
+
+    pub(crate) fn leave(&mut self, i: usize, slot: u8) {
+        let s = usize::from(slot);
+        if s < MAX_CONTROLLERS && i < self.member.len() {
+            self.member[i][s] = false;
+            self.answered[i][s] = None;
+        }
+    }
+
+    /// Every answer forgotten (a new simulation starts).
+    pub(crate) fn clear_answers(&mut self) {
+        for a in &mut self.answered {
+            *a = [None; MAX_CONTROLLERS];
+        }
+    }
+
+    /// A command of vehicle `i`'s `slot` that answers the state of tick `answers` (the front
+    /// checked that it was published) lets the daemon run `period_ticks` past it. No sum of
+    /// peer values can overflow.
+    pub(crate) fn answer(&mut self, i: usize, slot: u8, answers: Option<u64>, period_ticks: u32) {
+        let s = usize::from(slot);
+        if let (Some(k), Some(a)) = (answers, self.answered.get_mut(i).and_then(|v| v.get_mut(s))) {
+            let until = k.saturating_add(u64::from(period_ticks.max(1)));
+            *a = Some(a.map_or(until, |old| old.max(until)));
+        }
+    }
+
+    fn blocks(&self, i: usize, s: usize, tick: u64) -> bool {
+        self.member[i][s] && self.answered[i][s].is_none_or(|until| until <= tick)
+    }
+
+    /// Whether there is a member at all.
+    pub(crate) fn any_member(&self) -> bool {
+        self.member.iter().any(|m| m.iter().any(|&x| x))
+    }
+
+    /// Whether the daemon may take tick `tick + 1`: there is a member and none blocks.
+    pub(crate) fn ready(&self, tick: u64) -> bool {
+        let mut any = false;
+        for i in 0..self.member.len() {
+            for s in 0..MAX_CONTROLLERS {
+                if self.member[i][s] {
+                    any = true;
+                    if self.blocks(i, s, tick) {
+                        return false;
+                    }
+                }
+            }
+        }
+        any
+    }
+
+    /// The daemon took a tick: nobody is waiting.
+    pub(crate) fn progressed(&mut self) {
+        self.wait_start_ns = None;
+    }
+
+    /// The members that have kept someone waiting (an answered member, or `also_waiting`: a
+    /// `srv/step`) longer than the silence limit (from when the waiting began, or from when
+    /// they joined if later) leave lockstep: `left(vehicle, name)` for each. A member nobody
+    /// waits for may take as long as it likes: a learning agent may pause to train.
+    pub(crate) fn expel_silent(
+        &mut self,
+        now_ns: u64,
+        tick: u64,
+        also_waiting: bool,
+        mut left: impl FnMut(usize, SlotName),
+    ) {
+        let someone_waits = also_waiting
+            || (0..self.member.len()).any(|i| {
+                (0..MAX_CONTROLLERS).any(|s| self.member[i][s] && !self.blocks(i, s, tick))
+            });
+        if !someone_waits {
+            self.wait_start_ns = None;
+            return;
+        }
+        let began = *self.wait_start_ns.get_or_insert(now_ns);
+        for i in 0..self.member.len() {
+            for s in 0..MAX_CONTROLLERS {
+                let since = began.max(self.joined_ns[i][s]);
+                if self.blocks(i, s, tick) && now_ns.saturating_sub(since) > self.silence_ns {
+                    self.member[i][s] = false;
+                    left(i, self.names[i][s]);
+                }
+            }
+        }
+    }
+}
+
 /// The tick's own state.
 pub struct TickCore {
     sim: Box<Sim>,
     queues: Queues,
     shared: Arc<Shared>,
-    lockstep_member: [bool; MAX_CONTROLLERS],
-    /// Per slot: the name of the controller that joined into it, and when (ns, monotonic).
-    names: [SlotName; MAX_CONTROLLERS],
-    joined_ns: [u64; MAX_CONTROLLERS],
-    /// How long a lockstep member may keep others waiting before it leaves lockstep, ns.
-    lockstep_silence_ns: u64,
-    /// When the wait for the next lockstep tick began (someone ready, a member not), ns.
-    wait_start_ns: Option<u64>,
-    /// Per lockstep controller: the tick up to which (exclusive) its answers let the daemon run.
-    answered: [Option<u64>; MAX_CONTROLLERS],
+    /// Who lockstep waits for (the one vehicle's controllers).
+    members: Lockstep,
     step_budget: u64,
     wake: Option<Thread>,
     end_tick: Option<u64>,
@@ -355,12 +478,7 @@ impl TickCore {
             sim,
             queues,
             shared,
-            lockstep_member: [false; MAX_CONTROLLERS],
-            names: [SlotName::new(""); MAX_CONTROLLERS],
-            joined_ns: [0; MAX_CONTROLLERS],
-            lockstep_silence_ns: u64::MAX,
-            wait_start_ns: None,
-            answered: [None; MAX_CONTROLLERS],
+            members: Lockstep::new(1, u64::MAX),
             step_budget: 0,
             wake,
             end_tick: None,
@@ -389,7 +507,7 @@ impl TickCore {
     /// How long a lockstep member may keep the others (or a `srv/step`) waiting before it
     /// leaves lockstep, ns.
     pub fn set_lockstep_silence_ns(&mut self, ns: u64) {
-        self.lockstep_silence_ns = ns;
+        self.members.set_silence_ns(ns);
     }
 
     /// Stops the loop once the simulation reaches `tick`.
@@ -430,23 +548,14 @@ impl TickCore {
                             continue;
                         }
                     }
-                    // The front checked that `k` is a tick already published; no sum of peer
-                    // values can overflow.
-                    if let (Some(k), Some(a)) = (answers, self.answered.get_mut(slot as usize)) {
-                        let until = k.saturating_add(u64::from(period_ticks.max(1)));
-                        *a = Some(a.map_or(until, |old| old.max(until)));
-                    }
+                    self.members.answer(0, slot, answers, period_ticks);
                 }
                 Inbound::Join {
                     slot,
                     lockstep,
                     name,
                 } => {
-                    if let Some(m) = self.lockstep_member.get_mut(slot as usize) {
-                        *m = lockstep;
-                        self.names[slot as usize] = name;
-                        self.joined_ns[slot as usize] = clock::now_ns();
-                    }
+                    self.members.join(0, slot, lockstep, name);
                     self.tape(TapeEvent::Join {
                         tick: self.sim.tick(),
                         slot,
@@ -457,8 +566,7 @@ impl TickCore {
                 Inbound::Leave { slot } => {
                     if (slot as usize) < MAX_CONTROLLERS {
                         let tick = self.sim.tick();
-                        self.lockstep_member[slot as usize] = false;
-                        self.answered[slot as usize] = None;
+                        self.members.leave(0, slot);
                         self.tape(TapeEvent::Leave { tick, slot });
                         if let Some(change) = self.sim.release(slot as usize) {
                             self.tape(TapeEvent::Watchdog { tick, change });
@@ -479,7 +587,7 @@ impl TickCore {
                         world: new.source().cloned(),
                     });
                     let old = std::mem::replace(&mut self.sim, new);
-                    self.answered = [None; MAX_CONTROLLERS];
+                    self.members.clear_answers();
                     self.step_budget = 0;
                     if self.queues.graveyard.push(old).is_err() {
                         // Cannot happen while the swapper drains the graveyard before each swap;
@@ -499,50 +607,28 @@ impl TickCore {
     /// answered a state recent enough for its period; with none, a `srv/step` budget. A budget
     /// never overrides a member: it would run the daemon past states the member has not seen.
     pub fn lockstep_ready(&self) -> bool {
-        let any_member = self.lockstep_member.iter().any(|&m| m);
-        if self.step_budget > 0 && !any_member {
+        if self.step_budget > 0 && !self.members.any_member() {
             return true;
         }
-        let now = self.sim.tick();
-        let mut members = 0;
-        for s in 0..MAX_CONTROLLERS {
-            if self.lockstep_member[s] {
-                members += 1;
-                if self.answered[s].is_none_or(|until| until <= now) {
-                    return false;
-                }
-            }
-        }
-        members > 0
-    }
-
-    /// Whether lockstep member `s` holds the next tick back.
-    fn blocks(&self, s: usize) -> bool {
-        self.lockstep_member[s] && self.answered[s].is_none_or(|until| until <= self.sim.tick())
+        self.members.ready(self.sim.tick())
     }
 
     /// Lockstep members that have kept someone waiting (a `srv/step`, or a member that has
-    /// answered) for longer than the silence limit (counted from when the waiting began, or
-    /// from when they joined if later) leave lockstep, each with an event. A member alone, with
-    /// nobody waiting, may take as long as it likes: a learning agent may pause to train.
+    /// answered) for longer than the silence limit leave lockstep, each with an event (see
+    /// [`Lockstep::expel_silent`]).
     fn expel_silent(&mut self, now_ns: u64) {
-        let someone_waits = self.step_budget > 0
-            || (0..MAX_CONTROLLERS).any(|s| self.lockstep_member[s] && !self.blocks(s));
-        if !someone_waits {
-            self.wait_start_ns = None;
-            return;
-        }
-        let began = *self.wait_start_ns.get_or_insert(now_ns);
-        for s in 0..MAX_CONTROLLERS {
-            let since = began.max(self.joined_ns[s]);
-            if self.blocks(s) && now_ns.saturating_sub(since) > self.lockstep_silence_ns {
-                self.lockstep_member[s] = false;
-                self.event(TickEvent::LockstepLeft {
-                    tick: self.sim.tick(),
-                    name: self.names[s],
-                });
-            }
-        }
+        let tick = self.sim.tick();
+        let (queues, shared) = (&self.queues, &self.shared);
+        self.members
+            .expel_silent(now_ns, tick, self.step_budget > 0, |_, name| {
+                if queues
+                    .events
+                    .push(TickEvent::LockstepLeft { tick, name })
+                    .is_err()
+                {
+                    shared.event_dropped.fetch_add(1, Ordering::Relaxed);
+                }
+            });
     }
 
     /// Whether the loop should end.
@@ -659,7 +745,7 @@ impl TickCore {
             self.drain_inbox();
             if self.lockstep_ready() {
                 self.step();
-                self.wait_start_ns = None;
+                self.members.progressed();
                 last_progress = clock::now_ns();
                 continue;
             }
