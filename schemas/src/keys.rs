@@ -184,6 +184,67 @@ pub struct Alive {
     pub session: u64,
 }
 
+/// A daemon's name in a world split over several (`serve --own`): the key segment of its
+/// `secv/fleet/host/<host>/…` keys, which the access control lets only that daemon write.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub struct HostName(String);
+
+impl HostName {
+    /// Checks and wraps a host name (the characters of a vehicle id).
+    pub fn new(name: &str) -> Result<Self, BadName> {
+        check_name(name)?;
+        Ok(HostName(name.to_string()))
+    }
+
+    /// The name as written.
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+
+    /// `secv/fleet/host/<host>/states`: the states of every vehicle this daemon steps, every
+    /// tick, for the other daemons of its world.
+    pub fn states(&self) -> String {
+        format!("{ROOT}/{FLEET}/host/{}/states", self.0)
+    }
+
+    /// `secv/fleet/host/<host>/alive`: the daemon's liveliness token.
+    pub fn alive(&self) -> String {
+        format!("{ROOT}/{FLEET}/host/{}/alive", self.0)
+    }
+
+    /// `secv/fleet/host/<host>/diag`: its loop timing and the age of the others' states.
+    pub fn diag(&self) -> String {
+        format!("{ROOT}/{FLEET}/host/{}/diag", self.0)
+    }
+
+    /// Every host's states.
+    pub fn all_states() -> String {
+        format!("{ROOT}/{FLEET}/host/*/states")
+    }
+
+    /// Every host's liveliness token.
+    pub fn all_alive() -> String {
+        format!("{ROOT}/{FLEET}/host/*/alive")
+    }
+
+    /// The host a key of [`HostName::all_states`] or [`HostName::all_alive`] names, if it is
+    /// one of them and the name is valid.
+    pub fn of_key(key: &str) -> Option<HostName> {
+        let rest = key.strip_prefix(&format!("{ROOT}/{FLEET}/host/"))?;
+        let (name, tail) = rest.split_once('/')?;
+        if tail != "states" && tail != "alive" {
+            return None;
+        }
+        HostName::new(name).ok()
+    }
+}
+
+impl fmt::Display for HostName {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
 /// Checks a controller name for use in keys and messages.
 pub fn check_controller_name(name: &str) -> Result<(), BadName> {
     check_name(name)

@@ -32,5 +32,6 @@ pub use error::{LoadError, Problem};
 /// token and a sequence number; diag counts denials. 4: a tape's world carries the bytes of the
 /// height map its scenario's ground names. 5: each wheel's state carries the ground's height
 /// and friction under it; a tape's world carries the sensors' preset; sensor messages. 6:
-/// `srv/info` lists the vehicles served; a fleet's states in one message.
+/// `srv/info` lists the vehicles served; a fleet's states in one message (a split world's
+/// messages and events since are additions: what version 6 wrote decodes the same).
 pub const SCHEMA_VERSION: u16 = 6;

@@ -148,6 +148,57 @@ pub struct FleetStatesMsg {
     pub states: Vec<StateMsg>,
 }
 
+/// `secv/fleet/host/<host>/states`: every tick, the states of the vehicles one daemon of a
+/// world split over several steps, for the others (their contacts with its vehicles, and the
+/// lockstep barrier: a daemon takes tick t + 1 once it has every other vehicle's state of t).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HostStatesMsg {
+    /// Schema version.
+    pub schema: u16,
+    /// The tick of every state.
+    pub tick: u64,
+    /// In real time, when this daemon proposes the world's tick 0 to start, ns since the Unix
+    /// epoch (0: not yet, it has not heard every other daemon). The world starts at the latest
+    /// proposal of all. 0 in lockstep.
+    pub epoch_unix_ns: u64,
+    /// In real time, whether its clock is running (a daemon that finds the others' clocks
+    /// running does not join: it cannot start a world that has already started); in lockstep,
+    /// whether it has heard every other daemon (the world leaves tick 0 once all have).
+    pub started: bool,
+    /// In lockstep, whether a lockstep controller of one of its vehicles is a member now (a
+    /// split world, like one daemon, waits at its tick until some member somewhere answers).
+    pub members: bool,
+    /// The vehicles' ids.
+    pub ids: Vec<String>,
+    /// Their states, in the same order.
+    pub states: Vec<StateMsg>,
+}
+
+/// `secv/fleet/host/<host>/diag` at 1 Hz: one daemon of a split world, its loop and how old the
+/// other daemons' states were when its tick used them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HostDiagMsg {
+    /// Schema version.
+    pub schema: u16,
+    /// The daemon.
+    pub host: String,
+    /// Its tick.
+    pub tick: u64,
+    /// Its ticks' start lateness, ns: p50, p99, max.
+    pub lateness_ns: [u64; 3],
+    /// Ticks that started more than a period late.
+    pub overruns: u64,
+    /// How late another daemon's state arrived, ns (real time): its arrival on this host's
+    /// clock minus the start of the tick that made it on the world's schedule: p50, p99, max.
+    pub remote_age_ns: [u64; 3],
+    /// How many ticks old the other vehicles' bodies were when a tick met them: p50, p99, max.
+    pub remote_age_ticks: [u64; 3],
+    /// Other daemons' messages refused (undecodable, a vehicle it does not step, not finite).
+    pub remote_rejected: u64,
+    /// The daemons lost now.
+    pub lost: Vec<String>,
+}
+
 /// `secv/<id>/state`: the full vehicle state of one tick.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct StateMsg {
@@ -478,6 +529,23 @@ pub enum EventKind {
     Collision {
         /// The other vehicle's id.
         with: String,
+    },
+    /// In a world split over daemons: the daemon `host` that steps this vehicle went away
+    /// (its liveliness token went, or its link was cut); `by`, the daemon that noticed, goes
+    /// on with the vehicle where it last reported it.
+    VehicleLost {
+        /// The daemon that stepped it.
+        host: String,
+        /// The daemon that says so.
+        by: String,
+    },
+    /// The daemon `host` is back and its states arrive again: `by` meets the vehicle where it
+    /// now is.
+    VehicleBack {
+        /// The daemon that steps it.
+        host: String,
+        /// The daemon that says so.
+        by: String,
     },
 }
 

@@ -48,10 +48,19 @@ pub type CsvFiles = Vec<(PathBuf, BufWriter<std::fs::File>)>;
 
 /// Creates `dir` and one CSV per vehicle of `fleet` in it, each with its header line.
 pub fn csv_files(dir: &Path, fleet: &Fleet) -> anyhow::Result<CsvFiles> {
+    csv_files_of(dir, fleet.ids().iter(), on_ground(fleet))
+}
+
+/// Creates `dir` and one CSV per id in it (with the ground's columns if `ground`), each with
+/// its header line.
+pub fn csv_files_of<'a>(
+    dir: &Path,
+    ids: impl Iterator<Item = &'a secv_schemas::keys::VehicleId>,
+    ground: bool,
+) -> anyhow::Result<CsvFiles> {
     std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
-    let ground = on_ground(fleet);
-    let mut out = Vec::with_capacity(fleet.ids().len());
-    for id in fleet.ids() {
+    let mut out = Vec::new();
+    for id in ids {
         let path = dir.join(format!("{}.csv", id.as_str()));
         let file = std::fs::File::create(&path)
             .with_context(|| format!("{}: cannot create", path.display()))?;

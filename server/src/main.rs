@@ -178,6 +178,17 @@ struct ServeArgs {
     /// tick).
     #[arg(long)]
     state_hz: Option<f64>,
+    /// Serve only these vehicles of a fleet scenario (ids, comma-separated): the others are
+    /// stepped by other daemons of the same world, whose states this one reads.
+    #[arg(long, value_delimiter = ',')]
+    own: Vec<String>,
+    /// This daemon's name among the world's (default: the first id of --own).
+    #[arg(long)]
+    host: Option<String>,
+    /// Connect to this Zenoh endpoint (a router, another daemon; repeatable), besides those of
+    /// --zenoh-config.
+    #[arg(long)]
+    connect: Vec<String>,
 }
 
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
@@ -282,6 +293,9 @@ fn main() -> ExitCode {
             spin_us: 0,
             lockstep_silence_ms: 1000.0,
             state_hz: None,
+            own: Vec::new(),
+            host: None,
+            connect: Vec::new(),
         }),
     };
     match result {
@@ -372,6 +386,9 @@ fn serve(a: ServeArgs) -> anyhow::Result<ExitCode> {
         lockstep_silence_ms: a.lockstep_silence_ms,
         insecure: a.insecure,
         state_hz: a.state_hz,
+        own: a.own,
+        host: a.host,
+        connect: a.connect,
     };
     let fleet = match &cfg.scenario {
         Some(p) => !secv_schemas::scenario::ScenarioFile::load(p)?
@@ -394,12 +411,18 @@ fn serve(a: ServeArgs) -> anyhow::Result<ExitCode> {
             rejected = s.rejected,
             tape_dropped = s.tape_dropped,
             record_dropped = s.record_dropped,
+            remote_rejected = s.remote_rejected,
+            remote_age_p99_us = s.remote_age.p99_ns as f64 / 1e3,
+            remote_age_ticks_p99 = s.remote_age_ticks.p99_ns / 1_000_000,
             "fleet stopped"
         );
         return Ok(ExitCode::SUCCESS);
     }
     if cfg.state_hz.is_some() {
         anyhow::bail!("--state-hz: a single vehicle publishes every tick; it sets a fleet's rate");
+    }
+    if !cfg.own.is_empty() || cfg.host.is_some() {
+        anyhow::bail!("--own, --host: a single vehicle's scenario is not split over daemons");
     }
     let _ = serve_daemon(&cfg)?;
     Ok(ExitCode::SUCCESS)

@@ -3,7 +3,7 @@
 //! named.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use secv_server::sim::fleet::{Fleet, FleetWorld};
+use secv_server::sim::fleet::{Fleet, FleetWorld, RemoteBody};
 use secv_server::sim::world::world_of_text;
 use secv_server::sim::{Sim, StepConfig};
 
@@ -140,6 +140,70 @@ fn one_worker_and_two_give_the_same_bits() {
     for (a, b) in one.sims().iter().zip(two.sims()) {
         assert_eq!(bits(a), bits(b));
     }
+}
+
+#[test]
+fn a_world_split_over_two_fleets_that_trade_bodies_gives_the_same_bits() {
+    // The colliding rows above, every driven vehicle in one fleet and every standing one in
+    // the other: each contact is between the two. Each tick both step, then each tells the
+    // other its vehicles' bodies from their state messages, as two daemons do over Zenoh.
+    let column: String = (0..24)
+        .map(|i| {
+            format!(
+                "[[fleet]]\nid = \"v{i}\"\nstart = [{}, {}, {}]\nexternal = {}\n",
+                -f64::from(i % 6),
+                2.0 * f64::from(i / 6),
+                10.0 * f64::from(i % 3) - 10.0,
+                i % 2 == 1
+            )
+        })
+        .collect();
+    let text = format!("{STRAIGHT}\n{column}");
+    let mut whole = Fleet::from_world(&world(&text), StepConfig::SECV_1KHZ, 2).unwrap();
+    let mine: Vec<bool> = (0..24).map(|i| i % 2 == 0).collect();
+    let theirs: Vec<bool> = mine.iter().map(|m| !m).collect();
+    let mut a = Fleet::from_world(&world(&text), StepConfig::SECV_1KHZ, 1).unwrap();
+    let mut b = Fleet::from_world(&world(&text), StepConfig::SECV_1KHZ, 2).unwrap();
+    a.set_owned(&mine).unwrap();
+    b.set_owned(&theirs).unwrap();
+    let mut onsets = 0;
+    for _ in 0..whole.duration_ticks() {
+        whole.step();
+        a.step();
+        b.step();
+        for i in 0..24 {
+            let (owner, other) = if mine[i] { (&a, &mut b) } else { (&b, &mut a) };
+            assert_eq!(
+                bits(&owner.sims()[i]),
+                bits(&whole.sims()[i]),
+                "v{i} at tick {}",
+                whole.tick()
+            );
+            let body = RemoteBody::of(&owner.sims()[i].state_msg());
+            other.set_remote_body(i, &body).unwrap();
+        }
+        // Each daemon reports the onsets its vehicles take part in.
+        let mut split: Vec<(u32, u32)> = a
+            .collisions()
+            .iter()
+            .chain(b.collisions())
+            .map(|c| (c.a, c.b))
+            .collect();
+        split.sort_unstable();
+        split.dedup();
+        let one: Vec<(u32, u32)> = whole.collisions().iter().map(|c| (c.a, c.b)).collect();
+        assert_eq!(split, one, "tick {}", whole.tick());
+        onsets += one.len();
+    }
+    assert!(onsets > 0, "no contact: the test would show nothing");
+    // A vehicle's own body is not another daemon's to set; nor is a body that is not finite.
+    assert!(a.set_remote_body(0, &RemoteBody::default()).is_err());
+    let nan = RemoteBody {
+        yaw_rad: f64::NAN,
+        ..RemoteBody::default()
+    };
+    assert!(a.set_remote_body(1, &nan).is_err());
+    assert!(a.set_owned(&[true]).is_err());
 }
 
 /// A vehicle driven into one that stands braked, 1.5 m ahead of it.

@@ -11,6 +11,7 @@ mod control_offline;
 mod controllers;
 mod fleet;
 mod hostile;
+mod hosts;
 mod laws;
 mod scenarios;
 mod sensors;

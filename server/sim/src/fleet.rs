@@ -103,6 +103,9 @@ const _: fn() = || {
 pub struct Fleet {
     ids: Vec<VehicleId>,
     sims: Vec<Sim>,
+    /// Whether this fleet steps each vehicle (`false`: another daemon does, and its body
+    /// comes from [`Fleet::set_remote_body`]).
+    owned: Vec<bool>,
     events: Vec<StepEvents>,
     contacts: Contacts,
     pool: Pool,
@@ -185,6 +188,7 @@ impl Fleet {
         let contacts = Contacts::new(&sims, workers);
         Ok(Fleet {
             ids,
+            owned: vec![true; n],
             events: vec![StepEvents::default(); n],
             sims,
             contacts,
@@ -211,6 +215,7 @@ impl Fleet {
         let next = 1 - c.current;
         let job = Job {
             sims: self.sims.as_mut_ptr(),
+            owned: self.owned.as_ptr(),
             events: self.events.as_mut_ptr(),
             next_prints: c.prints[next].as_mut_ptr(),
             found: c.found.as_mut_ptr(),
@@ -228,6 +233,57 @@ impl Fleet {
     /// The vehicles' ids, in the fleet's order.
     pub fn ids(&self) -> &[VehicleId] {
         &self.ids
+    }
+
+    /// Which vehicles this fleet steps, by index (all of them unless [`Fleet::set_owned`]).
+    pub fn owned(&self) -> &[bool] {
+        &self.owned
+    }
+
+    /// Steps only the vehicles marked `true` (one flag per vehicle, in the fleet's order): the
+    /// others belong to other daemons of the same world, and what this fleet knows of them is
+    /// the body each last reported ([`Fleet::set_remote_body`]; until then, where it starts).
+    /// Their contacts with this fleet's vehicles are computed here from those bodies exactly
+    /// as one daemon of the whole world computes them, so that a world split over daemons
+    /// that exchange every tick's bodies gives the same bits as one.
+    pub fn set_owned(&mut self, owned: &[bool]) -> Result<(), String> {
+        if owned.len() != self.sims.len() {
+            return Err(format!(
+                "{} ownership flags for a fleet of {}",
+                owned.len(),
+                self.sims.len()
+            ));
+        }
+        self.owned.copy_from_slice(owned);
+        Ok(())
+    }
+
+    /// The body of vehicle `i`, which another daemon steps, as that daemon's tick left it: it
+    /// meets this fleet's vehicles there at the next tick. Refused for a vehicle this fleet
+    /// steps itself, an index out of range, or a value that is not finite.
+    pub fn set_remote_body(&mut self, i: usize, body: &RemoteBody) -> Result<(), &'static str> {
+        match self.owned.get(i) {
+            None => return Err("no such vehicle"),
+            Some(true) => return Err("a vehicle this fleet steps"),
+            Some(false) => {}
+        }
+        let values = [
+            body.position_m[0],
+            body.position_m[1],
+            body.yaw_rad,
+            body.velocity_mps[0],
+            body.velocity_mps[1],
+            body.yaw_rate_radps,
+        ];
+        if !values.iter().all(|v| v.is_finite()) {
+            return Err("a value that is not finite");
+        }
+        let s = &mut self.contacts.prints[self.contacts.current][i];
+        s.cg = body.position_m;
+        s.yaw = body.yaw_rad;
+        s.uv = body.velocity_mps;
+        s.r = body.yaw_rate_radps;
+        Ok(())
     }
 
     /// The vehicles' simulations, in the fleet's order.
@@ -332,6 +388,33 @@ impl Fleet {
     /// Ticks the scenario lasts (its vehicles share the scenario's duration).
     pub fn duration_ticks(&self) -> u64 {
         self.sims.first().map_or(0, Sim::duration_ticks)
+    }
+}
+
+/// What the contacts read of a vehicle another daemon steps: its mass centre in plan view, its
+/// heading and its velocities, at the end of a tick (the fields of its `StateMsg` of that tick,
+/// bit for bit). Its box is its vehicle file's, which every daemon of the world reads.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct RemoteBody {
+    /// Mass-centre position in the world, x and y, m.
+    pub position_m: [f64; 2],
+    /// Heading, rad.
+    pub yaw_rad: f64,
+    /// Body-frame velocity, forward and left, m/s.
+    pub velocity_mps: [f64; 2],
+    /// Yaw rate, rad/s.
+    pub yaw_rate_radps: f64,
+}
+
+impl RemoteBody {
+    /// The body a state message describes.
+    pub fn of(m: &secv_schemas::wire::StateMsg) -> RemoteBody {
+        RemoteBody {
+            position_m: [m.position_m[0], m.position_m[1]],
+            yaw_rad: m.attitude_rad[2],
+            velocity_mps: [m.velocity_mps[0], m.velocity_mps[1]],
+            yaw_rate_radps: m.rate_radps[2],
+        }
     }
 }
 
@@ -623,6 +706,7 @@ impl Contacts {
 #[derive(Clone, Copy)]
 struct Job {
     sims: *mut Sim,
+    owned: *const bool,
     events: *mut StepEvents,
     contacts: *const Contacts,
     /// The footprints the tick's end writes (the other buffer of `Contacts::prints`).
@@ -650,7 +734,18 @@ unsafe fn part(job: &Job, k: usize, workers: usize) {
     let found_lo = r.start * PAIRS_PER_VEHICLE;
     let found_hi = r.end * PAIRS_PER_VEHICLE;
     let mut found = found_lo;
+    // SAFETY: the function's contract (`owned` is read-only during the tick).
+    let owned = unsafe { std::slice::from_raw_parts(job.owned, job.len) };
     for a in r {
+        if !owned[a] {
+            // Another daemon's vehicle: it stays as it last reported until it reports again.
+            // SAFETY: vehicle `a` is in this worker's range.
+            unsafe {
+                *job.events.add(a) = StepEvents::default();
+                *job.next_prints.add(a) = prints[a];
+            }
+            continue;
+        }
         // SAFETY: vehicle `a` is in this worker's range.
         let sim = unsafe { &mut *job.sims.add(a) };
         if job.len > 1 {
@@ -680,13 +775,17 @@ unsafe fn part(job: &Job, k: usize, workers: usize) {
                         };
                         if a == lo {
                             sim.push_body([-j[0], -j[1]], at);
-                            if found < found_hi {
-                                // SAFETY: slot `found` is in this worker's part of `found`.
-                                unsafe { *job.found.add(found) = (a as u32, b as u32) };
-                                found += 1;
-                            }
                         } else {
                             sim.push_body(j, at);
+                        }
+                        // The pair is reported by the owner of its first vehicle, or of its
+                        // second where another daemon steps the first.
+                        if a == lo || !owned[lo] {
+                            if found < found_hi {
+                                // SAFETY: slot `found` is in this worker's part of `found`.
+                                unsafe { *job.found.add(found) = (lo as u32, hi as u32) };
+                                found += 1;
+                            }
                         }
                     }
                 }

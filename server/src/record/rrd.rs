@@ -808,6 +808,12 @@ fn describe(k: &EventKind) -> (&'static str, String) {
         EventKind::Reset => ("INFO", "reset / new scenario".into()),
         EventKind::RecorderFailed { error } => ("ERROR", format!("recording failed: {error}")),
         EventKind::Collision { with } => ("WARN", format!("collision with {with}")),
+        EventKind::VehicleLost { host, by } => {
+            ("WARN", format!("daemon {host} lost (noticed by {by})"))
+        }
+        EventKind::VehicleBack { host, by } => {
+            ("INFO", format!("daemon {host} back (noticed by {by})"))
+        }
     }
 }
 

@@ -76,12 +76,14 @@ pub struct Batches {
 }
 
 impl Batch {
-    /// Every vehicle's state as the fleet's last tick left it, within the capacity the batch
-    /// was made with (no allocation for a fleet of at most that many).
-    fn fill(&mut self, fleet: &Fleet) {
+    /// The states of the vehicles `which` names (by index, in that order) as the fleet's last
+    /// tick left them, within the capacity the batch was made with (no allocation for at most
+    /// that many).
+    fn fill(&mut self, fleet: &Fleet, which: &[u32]) {
         self.states.clear();
+        let sims = fleet.sims();
         self.states
-            .extend(fleet.sims().iter().map(|s| s.state_msg()));
+            .extend(which.iter().map(|&i| sims[i as usize].state_msg()));
         self.tick = fleet.tick();
         self.sim_time_ns = self.states.first().map_or(0, |m| m.sim_time_ns);
     }
@@ -296,6 +298,14 @@ pub struct FleetTick<'a> {
     pub state_every: u64,
     /// The publisher, woken when a batch is handed over.
     pub wake: Option<std::thread::Thread>,
+    /// The vehicles this daemon steps and publishes, by index (every one but in a world split
+    /// over daemons).
+    pub which: Vec<u32>,
+    /// In a world split over daemons: the other daemons' bodies, and this one's states for
+    /// them.
+    pub link: Option<super::hosts::Link<'a>>,
+    /// The link's publisher, woken when a batch is handed over.
+    pub link_wake: Option<std::thread::Thread>,
     /// Whether the daemon is stopping (a lockstep tick waiting for a free batch gives up).
     pub stopper: &'a Stopper,
     /// What had no room.
@@ -331,6 +341,9 @@ impl<'a> FleetTick<'a> {
             lockstep: lockstep.is_some(),
             state_every: 1,
             wake: None,
+            which: (0..n as u32).collect(),
+            link: None,
+            link_wake: None,
             stopper,
             dropped: FleetDropped::default(),
             last_progress_ns: super::clock::now_ns(),
@@ -350,7 +363,7 @@ impl<'a> FleetTick<'a> {
     /// with no room is dropped and counted; in lockstep, where a controller waits for each
     /// state it answers, the tick waits for the publisher instead.
     pub fn hand_over(&mut self) {
-        let n = self.fleet.ids().len() as u64;
+        let n = self.which.len() as u64;
         let b = loop {
             match self.batches.free.pop() {
                 Some(b) => break Some(b),
@@ -365,7 +378,7 @@ impl<'a> FleetTick<'a> {
         };
         match b {
             Some(mut b) => {
-                b.fill(self.fleet);
+                b.fill(self.fleet, &self.which);
                 if let Err(b) = self.batches.full.push(b) {
                     let _ = self.batches.free.push(b);
                     self.dropped.states += n;
@@ -375,6 +388,49 @@ impl<'a> FleetTick<'a> {
         }
         if let Some(t) = &self.wake {
             t.unpark();
+        }
+    }
+
+    /// This daemon's states of this tick for the other daemons of its world (in lockstep,
+    /// where they wait for them, the tick waits for room rather than drop them).
+    pub fn hand_over_link(&mut self) {
+        let Some(link) = self.link.as_mut() else {
+            return;
+        };
+        let b = loop {
+            match link.batches.free.pop() {
+                Some(b) => break Some(b),
+                None if self.lockstep && !self.stopper.stopped() => {
+                    if let Some(t) = &self.link_wake {
+                        t.unpark();
+                    }
+                    std::thread::park_timeout(Duration::from_micros(100));
+                }
+                None => break None,
+            }
+        };
+        match b {
+            Some(mut b) => {
+                b.fill(self.fleet, &self.which);
+                if let Err(b) = link.batches.full.push(b) {
+                    let _ = link.batches.free.push(b);
+                    link.dropped += 1;
+                }
+            }
+            None => link.dropped += 1,
+        }
+        link.last_sent_ns = super::clock::now_ns();
+        if let Some(t) = &self.link_wake {
+            t.unpark();
+        }
+    }
+
+    /// In a world split over daemons, before a real-time tick: the other vehicles where their
+    /// newest reports put them.
+    pub fn meet_remote(&mut self) {
+        if let Some(link) = self.link.as_mut() {
+            link.absorb(self.fleet.tick(), false);
+            link.apply(self.fleet, false);
         }
     }
 
@@ -432,18 +488,46 @@ impl<'a> FleetTick<'a> {
     /// a sample.
     pub fn lockstep_allows(&mut self, now_ns: u64) -> bool {
         let tick = self.fleet.tick();
-        if self.members.ready(tick) {
+        let others = match self.link.as_mut() {
+            Some(link) => {
+                link.absorb(tick, true);
+                link.ready(self.fleet.owned(), tick)
+            }
+            None => true,
+        };
+        // A daemon of a split world without a member of its own waits only for the others, once
+        // another daemon has one (as one daemon, a split world waits for some member).
+        let own = match self.link.as_ref() {
+            Some(link) => {
+                let mine = self.members.any_member();
+                link.remote.members.store(mine, Ordering::Release);
+                self.members.ready(tick)
+                    || (!mine && link.remote.peer_members.load(Ordering::Acquire))
+            }
+            None => self.members.ready(tick),
+        };
+        if own && others {
+            if let Some(link) = self.link.as_mut() {
+                link.apply(self.fleet, true);
+            }
             self.members.progressed();
             self.last_progress_ns = now_ns;
             return true;
         }
-        let (rings, shared) = (&self.tick_events, self.shared);
-        self.members.expel_silent(now_ns, tick, false, |i, name| {
-            let left = TickEvent::LockstepLeft { tick, name };
-            if rings.get(i).is_some_and(|r| r.push(left).is_err()) {
-                shared.event_dropped.fetch_add(1, Ordering::Relaxed);
-            }
-        });
+        if self.link.as_ref().is_some_and(|l| {
+            now_ns.saturating_sub(l.last_sent_ns) > super::hosts::LINK_REPUBLISH_NS
+        }) {
+            self.hand_over_link();
+        }
+        if !own {
+            let (rings, shared) = (&self.tick_events, self.shared);
+            self.members.expel_silent(now_ns, tick, false, |i, name| {
+                let left = TickEvent::LockstepLeft { tick, name };
+                if rings.get(i).is_some_and(|r| r.push(left).is_err()) {
+                    shared.event_dropped.fetch_add(1, Ordering::Relaxed);
+                }
+            });
+        }
         if now_ns.saturating_sub(self.last_progress_ns) > LOCKSTEP_REPUBLISH_NS {
             self.hand_over();
             self.last_progress_ns = now_ns;
@@ -462,13 +546,14 @@ impl<'a> FleetTick<'a> {
                 self.dropped.collisions += 1;
             }
         }
+        self.hand_over_link();
         if tick.is_multiple_of(self.state_every) {
             self.hand_over();
         }
         if let Some(rec) = self.records {
             match rec.free.pop() {
                 Some(mut b) => {
-                    b.fill(self.fleet);
+                    b.fill(self.fleet, &self.which);
                     if let Err(b) = rec.full.push(b) {
                         let _ = rec.free.push(b);
                         self.dropped.record += 1;
@@ -517,6 +602,12 @@ pub struct FleetServeSummary {
     pub tape_dropped: u64,
     /// Ticks whose states the CSV writer's batches had no room for (rows missing).
     pub record_dropped: u64,
+    /// In a split world: other daemons' messages refused.
+    pub remote_rejected: u64,
+    /// In a split world: how late other daemons' states arrived (real time).
+    pub remote_age: super::clock::Percentiles,
+    /// In a split world: how many ticks old the other vehicles' bodies were when met.
+    pub remote_age_ticks: super::clock::Percentiles,
 }
 
 /// Serves the fleet of `cfg.scenario` until `stopper` says stop or `cfg.duration_s` runs out.
@@ -553,6 +644,28 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
     let workers = std::thread::available_parallelism().map_or(1, |n| n.get());
     let world = fleet_world_of(path)?;
     let mut fleet = Fleet::from_world(&world, StepConfig::SECV_1KHZ, workers)?;
+    // A world split over daemons: the vehicles this one steps.
+    let placement = if cfg.own.is_empty() {
+        if cfg.host.is_some() {
+            anyhow::bail!("--host names this daemon among others: it needs --own");
+        }
+        None
+    } else {
+        for (what, given) in [
+            ("--record", cfg.record.rrd.is_some()),
+            ("--tape", cfg.record.tape.is_some()),
+        ] {
+            if given {
+                anyhow::bail!("{what}: not built for a daemon of a split world (--own) yet");
+            }
+        }
+        let p = super::hosts::Placement::of(fleet.ids(), &cfg.own, cfg.host.as_deref())?;
+        fleet.set_owned(&p.owned).map_err(anyhow::Error::msg)?;
+        Some(p)
+    };
+    let which: Vec<u32> = (0..fleet.ids().len() as u32)
+        .filter(|&i| fleet.owned()[i as usize])
+        .collect();
     let watchdog_s = cfg.watchdog_ms / 1e3;
     for i in 0..fleet.ids().len() {
         if let Some(sim) = fleet.sim_mut(i) {
@@ -575,8 +688,9 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
             .map_or(&world.world.vehicle_toml, |(_, w)| &w.vehicle_toml)
     };
     let n = fleet.ids().len();
-    let (zconfig, access) =
+    let (mut zconfig, access) =
         front::server_config(&cfg.listen, cfg.zenoh_config.as_deref(), cfg.insecure)?;
+    front::add_connect(&mut zconfig, &cfg.connect)?;
     let session = zenoh::open(zconfig).wait().map_err(zerr)?;
     let period_ns = (1e9 / cfg.rate_hz).round() as u64;
     // One set of counters for the whole fleet (each vehicle's would be two histograms each).
@@ -586,10 +700,30 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
     let mut tokens = Vec::new();
     let mut event_rx = Vec::with_capacity(n);
     let mut queryables = Vec::with_capacity(2 * n);
-    let all_ids: Arc<Vec<String>> =
-        Arc::new(fleet.ids().iter().map(|i| i.as_str().to_string()).collect());
+    let all_ids: Arc<Vec<String>> = Arc::new(
+        which
+            .iter()
+            .map(|&i| fleet.ids()[i as usize].as_str().to_string())
+            .collect(),
+    );
     let ground = scenario.ground.describe();
     for (i, (id, sim)) in fleet.ids().iter().zip(fleet.sims()).enumerate() {
+        let (tx, rx) = mpsc::sync_channel(front::EVENT_QUEUE);
+        let f = Arc::new(Front {
+            id: id.clone(),
+            queues: Queues::for_fleet(),
+            shared: shared.clone(),
+            registry: Registry::new(),
+            limits: Mutex::new(Limits::of(sim.vehicle().params())),
+            events: tx,
+            tick_thread: Mutex::new(None),
+        });
+        event_rx.push((id.clone(), rx));
+        fronts.push(f.clone());
+        if !fleet.owned()[i] {
+            // Another daemon's vehicle: its keys are that daemon's.
+            continue;
+        }
         // `srv/info`: this vehicle, the daemon's rate and clock, the scenario and its ground,
         // the tick now, and every vehicle served.
         let (vehicles, tick_of) = (all_ids.clone(), shared.clone());
@@ -635,16 +769,6 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
                 .wait()
                 .map_err(zerr)?,
         );
-        let (tx, rx) = mpsc::sync_channel(front::EVENT_QUEUE);
-        let f = Arc::new(Front {
-            id: id.clone(),
-            queues: Queues::for_fleet(),
-            shared: shared.clone(),
-            registry: Registry::new(),
-            limits: Mutex::new(Limits::of(sim.vehicle().params())),
-            events: tx,
-            tick_thread: Mutex::new(None),
-        });
         keep.push(front::declare_inputs(&session, &f)?);
         tokens.push(
             session
@@ -653,8 +777,6 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
                 .wait()
                 .map_err(zerr)?,
         );
-        event_rx.push((id.clone(), rx));
-        fronts.push(f);
     }
     tracing::info!(vehicles = n, listen = %cfg.listen, state_hz, workers, "serving a fleet");
     if access == front::Access::LocalOpen {
@@ -671,9 +793,9 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
     // Collisions the tick saw, as (vehicle, vehicle, tick), for the event thread to publish.
     let collisions: crossbeam_queue::ArrayQueue<(u32, u32, u64)> =
         crossbeam_queue::ArrayQueue::new(COLLISION_QUEUE);
-    let lateness = Histogram::new(period_ns);
-    let mut overruns = 0u64;
-    let batches = Batches::new(n, BATCHES);
+    let lateness = &shared.lateness;
+    let mine = which.len();
+    let batches = Batches::new(mine, BATCHES);
     // The recordings: the tape (every input, each vehicle's by its index) and one CSV per
     // vehicle (every tick's states, in batches of their own), written by one thread.
     let tape_writer = match &cfg.record.tape {
@@ -688,7 +810,11 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
         .then(|| crossbeam_queue::ArrayQueue::<(u32, TapeEvent)>::new(TAPE_QUEUE));
     let tape_q = tape_queue.as_ref();
     let csv_files = match &cfg.record.csv {
-        Some(dir) => Some(crate::fleet_run::csv_files(dir, &fleet)?),
+        Some(dir) => Some(crate::fleet_run::csv_files_of(
+            dir,
+            which.iter().map(|&i| &fleet.ids()[i as usize]),
+            crate::fleet_run::on_ground(&fleet),
+        )?),
         None => None,
     };
     let rrd: Option<FleetRecording> = match &cfg.record.rrd {
@@ -707,12 +833,23 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
         None => None,
     };
     let csv_batches =
-        (csv_files.is_some() || rrd.is_some()).then(|| Batches::new(n, record_batches(n)));
+        (csv_files.is_some() || rrd.is_some()).then(|| Batches::new(mine, record_batches(mine)));
     let csv_q = csv_batches.as_ref();
     let ground = crate::fleet_run::on_ground(&fleet);
     let mut dropped = FleetDropped::default();
-    let ids: Vec<String> = fleet.ids().iter().map(|i| i.as_str().to_string()).collect();
-    let outputs = Outputs::declare(&session, &fronts)?;
+    let ids: Vec<String> = all_ids.to_vec();
+    let own_fronts: Vec<Arc<Front>> = which.iter().map(|&i| fronts[i as usize].clone()).collect();
+    let outputs = Outputs::declare(&session, &own_fronts)?;
+    // The link to the other daemons of a split world: their states in, this one's out.
+    let remote = placement
+        .as_ref()
+        .map(|p| Arc::new(super::hosts::Remote::new(&fleet, p, period_ns, lockstep)));
+    let age_ticks = Histogram::new(period_ns);
+    let link_batches = Batches::new(mine, BATCHES);
+    let link_io = match (&remote, &placement) {
+        (Some(r), Some(p)) => Some(super::hosts::declare(&session, r, &p.host)?),
+        _ => None,
+    };
     let (ticks, fleet_collisions) = std::thread::scope(|scope| -> anyhow::Result<(u64, u64)> {
         let publisher = scope.spawn(|| {
             publish(
@@ -725,6 +862,13 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
             )
         });
         let publisher_thread = publisher.thread().clone();
+        let link_publisher = match (&link_io, &remote) {
+            (Some(io), Some(r)) => {
+                let (ids, b, fin) = (&ids, &link_batches, &shared.finished);
+                Some(scope.spawn(move || super::hosts::publish_link(&io.publisher, r, ids, b, fin)))
+            }
+            _ => None,
+        };
         let recorder = (tape_writer.is_some() || csv_q.is_some()).then(|| {
             let out = csv_q.is_some().then(|| StatesOut {
                 files: csv_files.unwrap_or_default(),
@@ -737,6 +881,16 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
         });
         let (session_ref, shared_ref, collisions_ref) = (&session, &shared, &collisions);
         let fronts_ref = &fronts;
+        let hosts = remote
+            .as_ref()
+            .zip(link_io.as_ref())
+            .map(|(r, io)| HostsWatch {
+                remote: r,
+                diag: &io.diag,
+                age_ticks: &age_ticks,
+                period_ns,
+            });
+        let owned_ref = fleet.owned().to_vec();
         let events = scope.spawn(move || {
             events_loop(
                 session_ref,
@@ -744,6 +898,8 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
                 fronts_ref,
                 collisions_ref,
                 shared_ref,
+                &owned_ref,
+                hosts,
             )
         });
         // A command or a join wakes the tick waiting in lockstep.
@@ -777,7 +933,26 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
         tick.tape = tape_q;
         tick.state_every = state_every;
         tick.wake = Some(publisher_thread.clone());
+        tick.which = which.clone();
+        if let Some(r) = &remote {
+            tick.link = Some(super::hosts::Link::new(r, &link_batches, &age_ticks, n));
+            tick.link_wake = link_publisher.as_ref().map(|p| p.thread().clone());
+            let _ = r.waker.set(std::thread::current());
+        }
         let mut schedule = Schedule::new(period_ns);
+        if let Some(r) = &remote {
+            // The world's start: every other daemon heard, and in real time the instant of
+            // tick 0 agreed.
+            match super::hosts::start(&mut tick, r, lockstep, stopper) {
+                Ok(Some(t0_ns)) => schedule = Schedule::starting_at(t0_ns, period_ns),
+                Ok(None) => {}
+                Err(e) => {
+                    // (The other threads end once the tick has finished.)
+                    shared.finished.store(true, Ordering::SeqCst);
+                    return Err(e);
+                }
+            }
+        }
         if lockstep {
             // The first state, for the controllers to answer.
             tick.hand_over();
@@ -786,7 +961,10 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
             if !lockstep {
                 let start = schedule.wait(cfg.spin_us * 1000);
                 lateness.record(start.late_ns);
-                overruns += u64::from(start.overrun);
+                shared
+                    .overruns
+                    .fetch_add(u64::from(start.overrun), Ordering::Relaxed);
+                tick.meet_remote();
             }
             tick.drain_inboxes();
             if lockstep && !tick.lockstep_allows(super::clock::now_ns()) {
@@ -811,6 +989,10 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
         publisher
             .join()
             .map_err(|_| anyhow!("the fleet's publisher panicked"))??;
+        if let Some(p) = link_publisher {
+            p.join()
+                .map_err(|_| anyhow!("the link's publisher panicked"))??;
+        }
         events
             .join()
             .map_err(|_| anyhow!("the fleet's event thread panicked"))??;
@@ -836,12 +1018,13 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
     drop(tokens);
     drop(queryables);
     drop(keep);
+    drop(link_io);
     session.close().wait().map_err(zerr)?;
     Ok(FleetServeSummary {
         ticks,
-        vehicles: n,
+        vehicles: mine,
         lateness: lateness.percentiles(),
-        overruns,
+        overruns: shared.overruns.load(Ordering::Relaxed),
         states_published: states_published.load(Ordering::Relaxed),
         vehicle_states_put: put_each.load(Ordering::Relaxed),
         states_dropped: dropped.states,
@@ -854,6 +1037,13 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
             .sum(),
         tape_dropped: dropped.tape,
         record_dropped: dropped.record,
+        remote_rejected: remote
+            .as_ref()
+            .map_or(0, |r| r.rejected.load(Ordering::Relaxed)),
+        remote_age: remote
+            .as_ref()
+            .map_or_else(Default::default, |r| r.age.percentiles()),
+        remote_age_ticks: age_ticks.percentiles(),
     })
 }
 
@@ -977,12 +1167,24 @@ fn publish(
 
 /// Publishes each vehicle's events on `secv/<id>/event`: controllers joining and leaving, and
 /// each collision on both vehicles' keys.
+/// What the event thread of a daemon of a split world watches: the other daemons (lost, back)
+/// and its `diag`.
+struct HostsWatch<'a> {
+    remote: &'a super::hosts::Remote,
+    diag: &'a zenoh::pubsub::Publisher<'static>,
+    age_ticks: &'a Histogram,
+    period_ns: u64,
+}
+
+#[allow(clippy::too_many_arguments)]
 fn events_loop(
     session: &zenoh::Session,
     rx: Vec<(VehicleId, mpsc::Receiver<secv_schemas::wire::EventKind>)>,
     fronts: &[Arc<Front>],
     collisions: &crossbeam_queue::ArrayQueue<(u32, u32, u64)>,
     shared: &Shared,
+    owned: &[bool],
+    hosts: Option<HostsWatch<'_>>,
 ) -> anyhow::Result<()> {
     use secv_schemas::wire::{EventKind, EventMsg};
     let publishers = rx
@@ -1001,18 +1203,57 @@ fn events_loop(
             .map_err(zerr)
             .context("an event")
     };
+    let mut next_diag = super::clock::now_ns();
     loop {
         // (Read before the queues are drained: a collision of the last tick goes out too.)
         let finished = shared.finished.load(Ordering::SeqCst);
         let mut any = false;
+        if let Some(h) = &hosts {
+            let now = super::clock::now_ns();
+            for c in h.remote.watch(now) {
+                any = true;
+                let tick = shared.tick.load(Ordering::Relaxed);
+                if c.lost {
+                    tracing::warn!(host = %c.host, vehicles = c.vehicles.len(), tick, "a daemon of the world is lost");
+                } else {
+                    tracing::info!(host = %c.host, vehicles = c.vehicles.len(), tick, "a daemon of the world is back");
+                }
+                for &v in &c.vehicles {
+                    put(
+                        v as usize,
+                        tick,
+                        super::hosts::change_event(&c, &h.remote.host),
+                    )?;
+                }
+            }
+            if now >= next_diag {
+                next_diag = now + 1_000_000_000;
+                let msg = super::hosts::diag(
+                    h.remote,
+                    shared.tick.load(Ordering::Relaxed),
+                    &shared.lateness,
+                    shared.overruns.load(Ordering::Relaxed),
+                    h.age_ticks,
+                    h.period_ns,
+                );
+                if let Err(e) = h.diag.put(wire::encode(&msg)).wait() {
+                    tracing::warn!("the host's diag: {e}");
+                }
+            }
+        }
         while let Some((a, b, tick)) = collisions.pop() {
             any = true;
             let (a, b) = (a as usize, b as usize);
             let id = |i: usize| rx.get(i).map_or("?", |(v, _)| v.as_str()).to_string();
             tracing::info!(a = %id(a), b = %id(b), tick, "collision");
+            // (In a split world each daemon speaks for its own vehicles.)
             if a < rx.len() && b < rx.len() {
-                put(a, tick, EventKind::Collision { with: id(b) })?;
-                put(b, tick, EventKind::Collision { with: id(a) })?;
+                if owned[a] {
+                    put(a, tick, EventKind::Collision { with: id(b) })?;
+                }
+                if owned[b] {
+                    put(b, tick, EventKind::Collision { with: id(a) })?;
+                }
             }
         }
         for (i, f) in fronts.iter().enumerate() {

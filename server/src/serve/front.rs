@@ -449,6 +449,26 @@ pub fn server_config(
     Ok((c, access))
 }
 
+/// Adds `endpoints` to the configuration's `connect/endpoints` (`serve --connect`).
+pub fn add_connect(c: &mut zenoh::Config, endpoints: &[String]) -> anyhow::Result<()> {
+    if endpoints.is_empty() {
+        return Ok(());
+    }
+    let mut all: Vec<String> = c
+        .get_json("connect/endpoints")
+        .ok()
+        .and_then(|j| serde_json::from_str(&j).ok())
+        .unwrap_or_default();
+    for e in endpoints {
+        let ep: zenoh::config::EndPoint = e
+            .parse()
+            .map_err(|err| anyhow!("--connect {e:?}: not one Zenoh endpoint ({err})"))?;
+        all.push(ep.to_string());
+    }
+    c.insert_json5("connect/endpoints", &serde_json::to_string(&all)?)
+        .map_err(|e| anyhow!("--connect: {e}"))
+}
+
 /// A publisher of the daemon's output (states, sensors, a fleet's poses): dropped under
 /// congestion, a stale state being worth less than the next.
 pub fn state_publisher(

@@ -27,6 +27,7 @@ pub mod clock;
 pub mod confine;
 pub mod fleet;
 pub mod front;
+pub mod hosts;
 pub mod log;
 pub mod rt;
 pub mod tick;
@@ -88,6 +89,12 @@ pub struct ServeConfig {
     /// A fleet's state rate per vehicle, Hz (`None`: [`fleet::FLEET_STATE_HZ`]); a single
     /// vehicle publishes every tick.
     pub state_hz: Option<f64>,
+    /// In a world split over daemons: the vehicles of the fleet this daemon steps (empty: all).
+    pub own: Vec<String>,
+    /// Its name among the world's daemons (`None`: the first of `own`).
+    pub host: Option<String>,
+    /// Zenoh endpoints to connect to (a router, another daemon), besides the configuration's.
+    pub connect: Vec<String>,
 }
 
 impl ServeConfig {
@@ -109,6 +116,9 @@ impl ServeConfig {
             lockstep_silence_ms: 1000.0,
             insecure: false,
             state_hz: None,
+            own: Vec::new(),
+            host: None,
+            connect: Vec::new(),
         }
     }
 
@@ -399,8 +409,9 @@ impl Daemon {
         let shared = Arc::new(Shared::new(period_ns));
         // Every Zenoh declaration comes before the first thread, so that a refusal leaves
         // nothing running.
-        let (zenoh_config, access) =
+        let (mut zenoh_config, access) =
             front::server_config(&cfg.listen, cfg.zenoh_config.as_deref(), cfg.insecure)?;
+        front::add_connect(&mut zenoh_config, &cfg.connect)?;
         let session = zenoh::open(zenoh_config).wait().map_err(zerr)?;
         let (events_tx, events_rx) = mpsc::sync_channel::<EventKind>(front::EVENT_QUEUE);
         let front = Arc::new(Front {

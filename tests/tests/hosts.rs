@@ -1,0 +1,128 @@
+//! One world split over several daemons (`serve --own`): in lockstep the split world gives the
+//! bytes of the same fleet in one daemon; a daemon refuses another's claim to its vehicles; a
+//! daemon that goes away is announced on its vehicles' keys and the others go on.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use secv_client::Vehicle;
+use secv_schemas::wire::{ClockMode, SpeedCmd, WireSteeringMode};
+use secv_server::serve::fleet::FleetServeSummary;
+use secv_server::serve::rt::RtMode;
+use secv_server::serve::{ServeConfig, Stopper};
+use secv_tests::{client, scenarios_dir};
+
+type Daemon = std::thread::JoinHandle<anyhow::Result<FleetServeSummary>>;
+
+fn serve(cfg: ServeConfig, stopper: &Stopper) -> Daemon {
+    let stop = stopper.clone();
+    std::thread::spawn(move || secv_server::serve::fleet::serve_fleet(&cfg, &stop))
+}
+
+/// A lockstep daemon of the convoy on `listen`, connected to `connect`, owning `own` (all if
+/// empty), writing its vehicles' CSVs into `csv`.
+fn daemon(listen: &str, connect: &[&str], own: &[&str], csv: &Path) -> ServeConfig {
+    let mut cfg = ServeConfig::defaults(scenarios_dir().join("convoy-4-dlc-2kmh.toml"));
+    cfg.listen = listen.into();
+    cfg.connect = connect.iter().map(|c| c.to_string()).collect();
+    cfg.own = own.iter().map(|o| o.to_string()).collect();
+    cfg.rt = RtMode::Off;
+    cfg.clock = ClockMode::Lockstep;
+    cfg.record.csv = Some(csv.to_path_buf());
+    cfg
+}
+
+/// f1's lockstep controller on `endpoint`: 1 m/s straight on (it catches the leader, which
+/// drives at 2 km/h 0.3 m ahead of it, and pushes it), answering every state up to `last`.
+fn drive_f1(endpoint: &str, last: u64) {
+    let f1 = Vehicle::connect(&client("lockstep-f1", endpoint, true), "f1").unwrap();
+    f1.wait_for_server(Duration::from_secs(20)).unwrap();
+    // (A world that stops moving fails the test rather than hang it: a waiting daemon sends
+    // its state again every 200 ms.)
+    let (mut seen, mut same) = (u64::MAX, 0);
+    loop {
+        let s = f1.recv_state(Duration::from_secs(20)).unwrap();
+        if s.tick >= last {
+            break;
+        }
+        same = if s.tick == seen { same + 1 } else { 0 };
+        seen = s.tick;
+        assert!(same < 100, "the world stands at tick {seen}");
+        f1.send_driver(
+            SpeedCmd::TargetMps(1.0),
+            0.0,
+            WireSteeringMode::FrontTwoAxle,
+            Some(s.tick),
+        )
+        .unwrap();
+    }
+}
+
+/// The header and the first `rows` rows of a CSV.
+fn head(path: &Path, rows: usize) -> String {
+    let text = std::fs::read_to_string(path).unwrap();
+    let lines: Vec<&str> = text.lines().take(rows + 1).collect();
+    assert_eq!(lines.len(), rows + 1, "{}: fewer rows", path.display());
+    lines.join("\n")
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+#[test]
+fn a_lockstep_world_split_over_two_daemons_gives_one_daemons_bytes() {
+    secv_server::serve::log::init();
+    let last = 2500;
+    // The whole fleet in one daemon.
+    let one = tmp("hosts-one");
+    let stopper = Stopper::polled();
+    let d = serve(daemon("tcp/127.0.0.1:17701", &[], &[], &one), &stopper);
+    drive_f1("tcp/127.0.0.1:17701", last);
+    stopper.stop("done");
+    let whole = d.join().unwrap().unwrap();
+    // The same world over two daemons: a owns the leader and f2, b owns f1 and f3 (so that f1
+    // pushing the leader is a contact between daemons); f1's controller joins b.
+    let (dir_a, dir_b) = (tmp("hosts-a"), tmp("hosts-b"));
+    let stopper = Stopper::polled();
+    let a = serve(
+        daemon("tcp/127.0.0.1:17702", &[], &["lead", "f2"], &dir_a),
+        &stopper,
+    );
+    let b = serve(
+        daemon(
+            "tcp/127.0.0.1:17703",
+            &["tcp/127.0.0.1:17702"],
+            &["f1", "f3"],
+            &dir_b,
+        ),
+        &stopper,
+    );
+    drive_f1("tcp/127.0.0.1:17703", last);
+    stopper.stop("done");
+    let (a, b) = (a.join().unwrap().unwrap(), b.join().unwrap().unwrap());
+    assert_eq!((a.vehicles, b.vehicles), (2, 2));
+    assert_eq!(a.remote_rejected + b.remote_rejected, 0);
+    assert!(whole.collisions >= 1, "f1 never reached the leader");
+    assert!(
+        a.collisions >= 1 && b.collisions >= 1,
+        "both daemons see the contact"
+    );
+    for (id, dir) in [
+        ("lead", &dir_a),
+        ("f2", &dir_a),
+        ("f1", &dir_b),
+        ("f3", &dir_b),
+    ] {
+        let file = format!("{id}.csv");
+        assert!(
+            head(&dir.join(&file), last as usize) == head(&one.join(&file), last as usize),
+            "{id}: the split world's CSV differs from one daemon's"
+        );
+    }
+    // Each daemon wrote only its own vehicles.
+    assert!(!dir_a.join("f1.csv").exists() && !dir_b.join("lead.csv").exists());
+}
