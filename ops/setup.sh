@@ -7,6 +7,7 @@
 #     hashed ops/requirements.txt: the Rerun viewer and command line (rerun-sdk of the rerun
 #     crate's version), mcap, numpy, gymnasium, pytest and maturin. Nothing is installed into
 #     the system's Python; pip's download cache (outside the clone) makes a rebuild cheap;
+#   - zenohd, the Zenoh router of Cargo.lock's Zenoh version (ops/zenohd.sh, outside the tree);
 #   - the crates of Cargo.lock (cargo fetch);
 #   - the `secv` wheel, built from this tree in the tests' profile, installed into `.venv/`.
 # Every step succeeds or prints one line naming what failed and what to do, and exits 1.
@@ -74,6 +75,9 @@ if [ "$want" != "$have" ] || ! "$venv/bin/python" -c '' 2>/dev/null; then
   "$venv/bin/rerun" analytics disable >/dev/null || fail "$venv/bin/rerun analytics disable failed"
   echo "$want" > "$venv/requirements.sha256"
 fi
+
+# The Zenoh router of the pinned Zenoh version, for the tests of a world split over hosts.
+bash ops/zenohd.sh >/dev/null || fail "zenohd did not install (ops/zenohd.sh)"
 
 cargo fetch --locked >/dev/null 2>&1 || fail "cargo fetch --locked failed: run it by hand to see why (offline, or Cargo.lock out of date?)"
 

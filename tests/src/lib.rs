@@ -5,6 +5,7 @@ use std::path::PathBuf;
 
 pub mod attack;
 pub mod fleet_bench;
+pub mod hosts_bench;
 
 /// What the benchmark programs share: their argument reader and the machine's description.
 pub mod bench {

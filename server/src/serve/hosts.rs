@@ -674,9 +674,17 @@ pub fn declare(
 ) -> anyhow::Result<LinkIo> {
     use super::front::zerr;
     use zenoh::Wait;
+    // In lockstep a daemon one tick ahead does not send the tick before again: a state lost
+    // there would hold the world for ever, so the link blocks rather than drop one. In real
+    // time a newer state replaces a lost one.
+    let congestion = if remote.lockstep {
+        zenoh::qos::CongestionControl::Block
+    } else {
+        zenoh::qos::CongestionControl::Drop
+    };
     let publisher = session
         .declare_publisher(host.states())
-        .congestion_control(zenoh::qos::CongestionControl::Drop)
+        .congestion_control(congestion)
         .priority(zenoh::qos::Priority::RealTime)
         .express(true)
         .wait()
@@ -776,11 +784,24 @@ pub fn start(
                 remote.started.store(true, Ordering::Release);
                 tracing::info!(host = %remote.host, in_ms = (epoch as i64 - unix as i64) / 1_000_000, "the world's tick 0 agreed");
                 let mono = now_ns();
-                return Ok(Some(if epoch >= unix {
+                let t0 = if epoch >= unix {
                     mono + (epoch - unix)
                 } else {
                     mono.saturating_sub(unix - epoch)
-                }));
+                };
+                // Until then, the others must not take this daemon's silence for a loss.
+                while now_ns() + 2_000_000 < t0 && !stopper.stopped() {
+                    if tick.link.as_ref().is_some_and(|l| {
+                        now_ns().saturating_sub(l.last_sent_ns) > LINK_REPUBLISH_NS
+                    }) {
+                        tick.hand_over_link();
+                    }
+                    if let Some(link) = tick.link.as_mut() {
+                        link.absorb(0, false);
+                    }
+                    std::thread::sleep(std::time::Duration::from_millis(1));
+                }
+                return Ok(Some(t0));
             }
         }
         if now.saturating_sub(said) > 5_000_000_000 {

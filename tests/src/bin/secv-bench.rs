@@ -23,6 +23,11 @@
 //! `secv/fleet/states` (`fleet`, the default) or on each vehicle's `secv/<id>/state` (`each`)
 //! (see `secv_tests::fleet_bench`).
 //!
+//! `secv-bench hosts-drive --connect EP --vehicle ID --until TICK` is a lockstep controller of
+//! one vehicle (how fast the world went, as JSON) and `secv-bench hosts-diag --connect EP
+//! [--seconds 3]` the last diag of every daemon of a split world: what `ops/hosts.sh bench`
+//! runs in its namespaces.
+//!
 //! `secv-bench [--seconds 60] [--rt auto|on|off] [--port 17500]`,
 //! `secv-bench sensors [--seconds 20] [--rounds 2] [--rt auto|on|off] [--port 17510]`
 
@@ -45,6 +50,26 @@ fn main() -> anyhow::Result<()> {
     match args.get(1).map(String::as_str) {
         Some("client") => return client(&args),
         Some("pong") => return pong(&args),
+        Some("hosts-drive") => {
+            let out = secv_tests::hosts_bench::drive(
+                &arg(&args, "--connect", "tcp/127.0.0.1:7447".to_string()),
+                Some(arg(&args, "--zenoh-config", String::new()))
+                    .filter(|c| !c.is_empty())
+                    .as_deref(),
+                &arg(&args, "--vehicle", "f1".to_string()),
+                arg(&args, "--until", 5000),
+            )?;
+            println!("{}", serde_json::to_string(&out)?);
+            return Ok(());
+        }
+        Some("hosts-diag") => {
+            let out = secv_tests::hosts_bench::diag(
+                &arg(&args, "--connect", "tcp/127.0.0.1:7447".to_string()),
+                arg(&args, "--seconds", 3),
+            )?;
+            println!("{}", serde_json::to_string(&out)?);
+            return Ok(());
+        }
         Some("fleet-sub") => {
             let endpoint: String = arg(&args, "--endpoint", "tcp/127.0.0.1:17520".to_string());
             let listen =

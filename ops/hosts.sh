@@ -1,0 +1,206 @@
+#!/usr/bin/env bash
+# The multi-host lab: four network namespaces secv-h1..secv-h4 joined by veth links to one
+# bridge in a fifth, secv-sw (addresses 10.77.0.1-4/24; nothing leaves the sandbox), a Zenoh
+# router (zenohd of the pinned version, ops/zenohd.sh) in each, and in each a daemon serving its
+# quarter of a fleet (serve --own), connected to its own router, so that a state crosses two
+# routers from one daemon to another. Needs root (ip netns).
+#   ops/hosts.sh up | down
+#   ops/hosts.sh cut K SECONDS      take host K's link down for SECONDS, then up again
+#   ops/hosts.sh lockstep OUT       the 16-vehicle convoy in lockstep, f1 driven by a lockstep
+#                                   controller in secv-h2, once over the four daemons and once in
+#                                   one daemon: every vehicle's CSV compared byte for byte
+#   ops/hosts.sh realtime OUT [S]   the convoy in real time for S seconds (default 40), the
+#                                   platoon controller in secv-h1, host 3's link cut for 2 s at
+#                                   S/3; the daemons' figures and the cut's events in OUT
+#   ops/hosts.sh check              up, lockstep (1500 ticks), realtime (12 s), down: exits 1 if
+#                                   any check fails (tests/tests/hosts.rs runs it)
+# SECV_SERVER and SECV_BENCH name the binaries (default target/debug/...).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+N=4
+SW=secv-sw
+NET=10.77.0
+SCENARIO=scenarios/convoy-16-dlc-2kmh.toml
+target=${CARGO_TARGET_DIR:-$PWD/target}
+SERVER=${SECV_SERVER:-$target/debug/secv-server}
+BENCH=${SECV_BENCH:-$target/debug/secv-bench}
+PLATOON=${SECV_PLATOON:-$target/debug/examples/platoon}
+say() { echo "ops/hosts.sh: $*" >&2; }
+die() {
+  say "FAILED: $*"
+  exit 1
+}
+ns() { echo "secv-h$1"; }
+# Vehicles of host K: every fourth of the column, so that each follower's predecessor is on
+# another host and its controller's commands and its states all cross routers.
+own() {
+  local k=$1 ids=() i
+  for i in $(seq 0 15); do
+    if [ $((i % N + 1)) -eq "$k" ]; then
+      if [ "$i" -eq 0 ]; then ids+=(lead); else ids+=("f$i"); fi
+    fi
+  done
+  local IFS=,
+  echo "${ids[*]}"
+}
+
+down() {
+  for k in $(seq 1 $N); do
+    ip netns pids "$(ns "$k")" 2>/dev/null | xargs -r kill 2>/dev/null || true
+    ip netns del "$(ns "$k")" 2>/dev/null || true
+  done
+  ip netns del $SW 2>/dev/null || true
+}
+
+up() {
+  down
+  ip netns add $SW
+  ip -n $SW link set lo up
+  ip -n $SW link add br0 type bridge
+  ip -n $SW link set br0 up
+  for k in $(seq 1 $N); do
+    local h
+    h=$(ns "$k")
+    ip netns add "$h"
+    ip -n "$h" link set lo up
+    ip link add "v$k" netns $SW type veth peer name eth0 netns "$h"
+    ip -n $SW link set "v$k" master br0 up
+    ip -n "$h" addr add "$NET.$k/24" dev eth0
+    ip -n "$h" link set eth0 up
+  done
+}
+
+cut() {
+  ip -n $SW link set "v$1" down
+  sleep "$2"
+  ip -n $SW link set "v$1" up
+}
+
+# routers OUT: zenohd in every namespace, each connected to those before it.
+routers() {
+  local out=$1 zenohd k j
+  zenohd=$(bash ops/zenohd.sh)
+  for k in $(seq 1 $N); do
+    local connect=()
+    for j in $(seq 1 $((k - 1))); do connect+=(-e "tcp/$NET.$j:7447"); done
+    ip netns exec "$(ns "$k")" env RUST_LOG=warn "$zenohd" -c ops/zenoh/router-lab.json5 \
+      --no-multicast-scouting "${connect[@]}" >"$out/router-h$k.log" 2>&1 &
+  done
+  sleep 1
+}
+
+# daemons OUT CLOCK SECONDS [one]: a daemon per host (or, with `one`, the whole fleet in host 1).
+daemons() {
+  local out=$1 clock=$2 secs=$3 k
+  if [ "${4:-}" = one ]; then
+    ip netns exec "$(ns 1)" env RUST_LOG=info,zenoh=warn "$SERVER" serve --scenario $SCENARIO \
+      --clock "$clock" --listen tcp/127.0.0.1:7448 --connect tcp/127.0.0.1:7447 \
+      --duration-s "$secs" --csv "$out/one" >"$out/daemon-one.log" 2>&1 &
+    return
+  fi
+  for k in $(seq 1 $N); do
+    ip netns exec "$(ns "$k")" env RUST_LOG=info,zenoh=warn "$SERVER" serve --scenario $SCENARIO \
+      --own "$(own "$k")" --host "h$k" --clock "$clock" --listen tcp/127.0.0.1:7448 \
+      --connect tcp/127.0.0.1:7447 --duration-s "$secs" --csv "$out/h$k" \
+      >"$out/daemon-h$k.log" 2>&1 &
+  done
+}
+
+# stop_all: every process of every namespace (the daemons end on their own; routers do not).
+stop_all() {
+  local k
+  for k in $(seq 1 $N); do
+    ip netns pids "$(ns "$k")" 2>/dev/null | xargs -r kill -INT 2>/dev/null || true
+  done
+  sleep 1
+  for k in $(seq 1 $N); do
+    ip netns pids "$(ns "$k")" 2>/dev/null | xargs -r kill 2>/dev/null || true
+  done
+}
+
+# lockstep OUT [TICKS]
+lockstep() {
+  local out=$1 ticks=${2:-3000} run
+  mkdir -p "$out"
+  for run in split one; do
+    routers "$out"
+    if [ $run = one ]; then daemons "$out" lockstep 1000 one; else daemons "$out" lockstep 1000; fi
+    ip netns exec "$(ns 2)" "$BENCH" hosts-drive --connect tcp/127.0.0.1:7447 \
+      --zenoh-config ops/zenoh/client-lab.json5 --vehicle f1 \
+      --until "$ticks" >"$out/drive-$run.json" || die "the lockstep controller ($run) failed"
+    stop_all
+  done
+  local id bad=0 h
+  for i in $(seq 0 15); do
+    if [ "$i" -eq 0 ]; then id=lead; else id="f$i"; fi
+    h="h$((i % N + 1))"
+    if ! cmp -s <(head -n "$((ticks + 1))" "$out/$h/$id.csv") <(head -n "$((ticks + 1))" "$out/one/$id.csv"); then
+      say "$id: the split world's CSV ($h) differs from one daemon's in its first $ticks rows"
+      bad=1
+    fi
+  done
+  [ $bad = 0 ] || die "lockstep: the split world is not the one daemon's bytes"
+  say "lockstep: 16 vehicles' CSVs, $ticks rows each, equal over 4 daemons and in one: $(cat "$out/drive-split.json") against $(cat "$out/drive-one.json")"
+}
+
+# realtime OUT SECONDS
+realtime() {
+  local out=$1 secs=${2:-40}
+  mkdir -p "$out"
+  routers "$out"
+  daemons "$out" realtime "$secs"
+  ip netns exec "$(ns 1)" "$PLATOON" --connect tcp/127.0.0.1:7447 \
+    --zenoh-config ops/zenoh/client-lab.json5 \
+    --followers "$(seq -s, -f 'f%g' 1 15)" >"$out/platoon.log" 2>&1 &
+  local at=$((secs / 3))
+  sleep "$at"
+  say "cutting host 3's link for 2 s"
+  cut 3 2
+  sleep $((secs - at - 2 + 3))
+  ip netns exec "$(ns 1)" "$BENCH" hosts-diag --connect tcp/127.0.0.1:7447 --seconds 2 \
+    >"$out/diag.json" 2>/dev/null || true
+  wait_daemons "$out" "$((secs + 30))"
+  stop_all
+  grep -h "fleet stopped\|lost\|back\|FAILED\|Error" "$out"/daemon-h*.log | sed 's/\x1b\[[0-9;]*m//g' >"$out/summary.txt" || true
+  cat "$out/summary.txt" >&2
+}
+
+# wait_daemons OUT SECONDS: until every daemon's log says it stopped.
+wait_daemons() {
+  local out=$1 limit=$2 t=0 k done_
+  while [ $t -lt "$limit" ]; do
+    done_=0
+    for k in $(seq 1 $N); do grep -q "fleet stopped" "$out/daemon-h$k.log" 2>/dev/null && done_=$((done_ + 1)); done
+    [ $done_ = $N ] && return 0
+    sleep 1
+    t=$((t + 1))
+  done
+  die "the daemons did not stop within $limit s"
+}
+
+check() {
+  local out
+  out=$(mktemp -d "${TMPDIR:-/tmp}/secv-hosts.XXXXXX")
+  trap 'stop_all; down' EXIT
+  up
+  lockstep "$out/lockstep" 1500
+  realtime "$out/realtime" 12
+  local k
+  for k in 1 2 4; do
+    grep -q "daemon of the world is lost.*host=h3" <(sed 's/\x1b\[[0-9;]*m//g' "$out/realtime/daemon-h$k.log") \
+      || die "host $k did not announce host 3 lost"
+    grep -q "daemon of the world is back.*host=h3" <(sed 's/\x1b\[[0-9;]*m//g' "$out/realtime/daemon-h$k.log") \
+      || die "host $k did not see host 3 back"
+  done
+  say "check passed ($out)"
+}
+
+case "${1:-}" in
+  up) up ;;
+  down) down ;;
+  cut) cut "$2" "$3" ;;
+  lockstep) trap 'stop_all' EXIT; lockstep "$2" "${3:-3000}" ;;
+  realtime) trap 'stop_all' EXIT; realtime "$2" "${3:-40}" ;;
+  check) check ;;
+  *) die "usage: ops/hosts.sh up|down|cut K S|lockstep OUT [TICKS]|realtime OUT [S]|check" ;;
+esac

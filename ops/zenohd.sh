@@ -1,0 +1,24 @@
+#!/usr/bin/env bash
+# Installs zenohd, the Zenoh router, of the Zenoh version Cargo.lock pins: from crates.io, by
+# name and version (`cargo install --locked`, the router's own lock file), never a downloaded
+# binary. It goes into $SECV_TOOLS (default ~/.cache/secv/tools), outside the tree, so that a
+# second run, or a scratch copy of the tree, installs nothing. Built in cargo's debug profile:
+# 3 minutes cold on the 2-core VM (a router for the lab's namespaces, not for production, where
+# the release build of the same crate is the one to install).
+#   ops/zenohd.sh          install (if missing) and print the router's path
+set -euo pipefail
+cd "$(dirname "$0")/.."
+fail() {
+  echo "ops/zenohd.sh: $*" >&2
+  exit 1
+}
+version=$(awk '/^name = "zenoh"$/ { getline; gsub(/version = |"/, ""); print; exit }' Cargo.lock)
+[ -n "$version" ] || fail "Cargo.lock pins no zenoh"
+tools=${SECV_TOOLS:-$HOME/.cache/secv/tools}
+bin=$tools/bin/zenohd
+if [ ! -x "$bin" ] || ! "$bin" --version 2>/dev/null | grep -q "zenohd v$version "; then
+  echo "ops/zenohd.sh: building zenohd $version into $tools (about 3 minutes)" >&2
+  cargo install --locked --debug --quiet zenohd --version "=$version" --root "$tools" --force \
+    || fail "cargo install zenohd $version failed: run it by hand to see why (offline?)"
+fi
+echo "$bin"
