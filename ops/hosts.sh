@@ -14,6 +14,8 @@
 #                                   S/3; the daemons' figures and the cut's events in OUT
 #   ops/hosts.sh check              up, lockstep (1500 ticks), realtime (12 s), down: exits 1 if
 #                                   any check fails (tests/tests/hosts.rs runs it)
+# SECV_LINK_HZ sets the real-time daemons' --link-hz (default 1000; check: 250),
+# SECV_ZENOHD the router (default: ops/zenohd.sh's).
 # SECV_SERVER and SECV_BENCH name the binaries (default target/debug/...).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -79,7 +81,7 @@ cut() {
 # routers OUT: zenohd in every namespace, each connected to those before it.
 routers() {
   local out=$1 zenohd k j
-  zenohd=$(bash ops/zenohd.sh)
+  zenohd=${SECV_ZENOHD:-$(bash ops/zenohd.sh)}
   for k in $(seq 1 $N); do
     local connect=()
     for j in $(seq 1 $((k - 1))); do connect+=(-e "tcp/$NET.$j:7447"); done
@@ -98,10 +100,12 @@ daemons() {
       --duration-s "$secs" --csv "$out/one" >"$out/daemon-one.log" 2>&1 &
     return
   fi
+  local link=""
+  [ "$clock" = realtime ] && link="--link-hz ${SECV_LINK_HZ:-1000}"
   for k in $(seq 1 $N); do
     ip netns exec "$(ns "$k")" env RUST_LOG=info,zenoh=warn "$SERVER" serve --scenario $SCENARIO \
       --own "$(own "$k")" --host "h$k" --clock "$clock" --listen tcp/127.0.0.1:7448 \
-      --connect tcp/127.0.0.1:7447 --duration-s "$secs" --csv "$out/h$k" \
+      --connect tcp/127.0.0.1:7447 --duration-s "$secs" --csv "$out/h$k" $link \
       >"$out/daemon-h$k.log" 2>&1 &
   done
 }
@@ -152,11 +156,12 @@ realtime() {
   ip netns exec "$(ns 1)" "$PLATOON" --connect tcp/127.0.0.1:7447 \
     --zenoh-config ops/zenoh/client-lab.json5 \
     --followers "$(seq -s, -f 'f%g' 1 15)" >"$out/platoon.log" 2>&1 &
-  local at=$((secs / 3))
+  # (The daemons start about 1.5 s after they are launched: the start they agree on.)
+  local at=$((secs / 3 + 2))
   sleep "$at"
   say "cutting host 3's link for 2 s"
   cut 3 2
-  sleep $((secs - at - 2 + 3))
+  sleep $((secs - at - 2 - 2))
   ip netns exec "$(ns 1)" "$BENCH" hosts-diag --connect tcp/127.0.0.1:7447 --seconds 2 \
     >"$out/diag.json" 2>/dev/null || true
   wait_daemons "$out" "$((secs + 30))"
@@ -182,10 +187,19 @@ check() {
   local out
   out=$(mktemp -d "${TMPDIR:-/tmp}/secv-hosts.XXXXXX")
   trap 'stop_all; down' EXIT
+  # (Four daemons, four routers and a controller share this machine's CPUs: states at 250 Hz.)
+  export SECV_LINK_HZ=${SECV_LINK_HZ:-250}
   up
   lockstep "$out/lockstep" 1500
   realtime "$out/realtime" 12
   local k
+  for k in $(seq 1 $N); do
+    local rows want=$((12 * 1000 + 1)) f
+    for f in "$out/realtime/h$k"/*.csv; do
+      rows=$(wc -l <"$f")
+      [ "$rows" = $want ] || die "$f: $rows lines, not $want (a tick's row lost)"
+    done
+  done
   for k in 1 2 4; do
     grep -q "daemon of the world is lost.*host=h3" <(sed 's/\x1b\[[0-9;]*m//g' "$out/realtime/daemon-h$k.log") \
       || die "host $k did not announce host 3 lost"

@@ -189,6 +189,10 @@ struct ServeArgs {
     /// --zenoh-config.
     #[arg(long)]
     connect: Vec<String>,
+    /// With --own in real time: send this daemon's states to the others at this rate, Hz
+    /// (default: every tick).
+    #[arg(long)]
+    link_hz: Option<f64>,
 }
 
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
@@ -296,6 +300,7 @@ fn main() -> ExitCode {
             own: Vec::new(),
             host: None,
             connect: Vec::new(),
+            link_hz: None,
         }),
     };
     match result {
@@ -389,6 +394,7 @@ fn serve(a: ServeArgs) -> anyhow::Result<ExitCode> {
         own: a.own,
         host: a.host,
         connect: a.connect,
+        link_hz: a.link_hz,
     };
     let fleet = match &cfg.scenario {
         Some(p) => !secv_schemas::scenario::ScenarioFile::load(p)?

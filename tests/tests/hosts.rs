@@ -126,3 +126,47 @@ fn a_lockstep_world_split_over_two_daemons_gives_one_daemons_bytes() {
     // Each daemon wrote only its own vehicles.
     assert!(!dir_a.join("f1.csv").exists() && !dir_b.join("lead.csv").exists());
 }
+
+/// Whether this machine lets the test make network namespaces (root, and `ip netns` allowed).
+fn namespaces_allowed() -> Result<(), String> {
+    let probe = "secv-probe";
+    let made = std::process::Command::new("ip")
+        .args(["netns", "add", probe])
+        .output()
+        .map_err(|e| format!("no `ip` command ({e})"))?;
+    if !made.status.success() {
+        return Err(String::from_utf8_lossy(&made.stderr).trim().to_string());
+    }
+    let _ = std::process::Command::new("ip")
+        .args(["netns", "del", probe])
+        .status();
+    Ok(())
+}
+
+#[test]
+fn four_namespaces_through_routers_keep_lockstep_bytes_and_survive_a_cut_link() {
+    // ops/hosts.sh check: four namespaces on a private bridge, a zenohd and a daemon in each,
+    // the 16-vehicle convoy: in lockstep every CSV equals the one-daemon run's; in real time a
+    // cut of host 3's link for 2 s is announced by the others, who see it back after, and every
+    // daemon's CSV has every tick.
+    if let Err(why) = namespaces_allowed() {
+        eprintln!(
+            "SKIPPED: this machine refuses network namespaces ({why}); ops/hosts.sh needs them"
+        );
+        return;
+    }
+    let _rt = secv_tests::REALTIME
+        .lock()
+        .unwrap_or_else(|p| p.into_inner());
+    let repo = scenarios_dir().join("..");
+    let out = std::process::Command::new("bash")
+        .arg("ops/hosts.sh")
+        .arg("check")
+        .env("SECV_BENCH", env!("CARGO_BIN_EXE_secv-bench"))
+        .current_dir(&repo)
+        .output()
+        .unwrap();
+    let said = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "ops/hosts.sh check failed:\n{said}");
+    assert!(said.contains("check passed"), "{said}");
+}

@@ -54,6 +54,10 @@ pub const CONTACT_DAMPING_NS_PER_M: f64 = 1.0e3;
 /// enforced).
 pub const CONTACT_MAX_CLOSING_MPS: f64 = 50.0;
 
+/// Where an absent body is put, m (on both axes: farther than any course; only other daemons'
+/// vehicles are put there, and their contacts with each other are not computed).
+pub const ABSENT_M: f64 = 1.0e9;
+
 /// Most collisions one tick reports (the rest are counted in [`Fleet::collisions_dropped`]).
 pub const MAX_COLLISIONS_PER_TICK: usize = 64;
 
@@ -255,6 +259,23 @@ impl Fleet {
             ));
         }
         self.owned.copy_from_slice(owned);
+        Ok(())
+    }
+
+    /// Takes vehicle `i`, which another daemon steps, out of this fleet's contacts until its
+    /// next [`Fleet::set_remote_body`] (its daemon is lost: where it is now is not known, and a
+    /// body frozen where it was last seen would be run into). Its body is put beyond any
+    /// other's reach. Refused for a vehicle this fleet steps or an index out of range.
+    pub fn set_remote_absent(&mut self, i: usize) -> Result<(), &'static str> {
+        match self.owned.get(i) {
+            None => return Err("no such vehicle"),
+            Some(true) => return Err("a vehicle this fleet steps"),
+            Some(false) => {}
+        }
+        let s = &mut self.contacts.prints[self.contacts.current][i];
+        s.cg = [ABSENT_M, ABSENT_M];
+        s.uv = [0.0, 0.0];
+        s.r = 0.0;
         Ok(())
     }
 

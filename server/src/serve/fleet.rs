@@ -306,6 +306,8 @@ pub struct FleetTick<'a> {
     pub link: Option<super::hosts::Link<'a>>,
     /// The link's publisher, woken when a batch is handed over.
     pub link_wake: Option<std::thread::Thread>,
+    /// The link's states go out every this many ticks.
+    pub link_every: u64,
     /// Whether the daemon is stopping (a lockstep tick waiting for a free batch gives up).
     pub stopper: &'a Stopper,
     /// What had no room.
@@ -344,6 +346,7 @@ impl<'a> FleetTick<'a> {
             which: (0..n as u32).collect(),
             link: None,
             link_wake: None,
+            link_every: 1,
             stopper,
             dropped: FleetDropped::default(),
             last_progress_ns: super::clock::now_ns(),
@@ -546,7 +549,9 @@ impl<'a> FleetTick<'a> {
                 self.dropped.collisions += 1;
             }
         }
-        self.hand_over_link();
+        if tick.is_multiple_of(self.link_every) {
+            self.hand_over_link();
+        }
         if tick.is_multiple_of(self.state_every) {
             self.hand_over();
         }
@@ -646,8 +651,8 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
     let mut fleet = Fleet::from_world(&world, StepConfig::SECV_1KHZ, workers)?;
     // A world split over daemons: the vehicles this one steps.
     let placement = if cfg.own.is_empty() {
-        if cfg.host.is_some() {
-            anyhow::bail!("--host names this daemon among others: it needs --own");
+        if cfg.host.is_some() || cfg.link_hz.is_some() {
+            anyhow::bail!("--host and --link-hz are for a daemon among others: they need --own");
         }
         None
     } else {
@@ -658,6 +663,14 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
             if given {
                 anyhow::bail!("{what}: not built for a daemon of a split world (--own) yet");
             }
+        }
+        if let Some(hz) = cfg.link_hz
+            && (lockstep || !(hz.is_finite() && hz > 0.0 && hz <= cfg.rate_hz))
+        {
+            anyhow::bail!(
+                "--link-hz {hz}: in real time it must lie in (0, {}]; lockstep sends every tick",
+                cfg.rate_hz
+            );
         }
         let p = super::hosts::Placement::of(fleet.ids(), &cfg.own, cfg.host.as_deref())?;
         fleet.set_owned(&p.owned).map_err(anyhow::Error::msg)?;
@@ -934,6 +947,9 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
         tick.state_every = state_every;
         tick.wake = Some(publisher_thread.clone());
         tick.which = which.clone();
+        tick.link_every = cfg
+            .link_hz
+            .map_or(1, |hz| (cfg.rate_hz / hz).round().max(1.0) as u64);
         if let Some(r) = &remote {
             tick.link = Some(super::hosts::Link::new(r, &link_batches, &age_ticks, n));
             tick.link_wake = link_publisher.as_ref().map(|p| p.thread().clone());

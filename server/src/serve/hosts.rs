@@ -473,6 +473,8 @@ pub struct Link<'a> {
     /// Batches of this daemon's vehicles' states, every tick, for the link's publisher.
     pub batches: &'a super::fleet::Batches,
     pending: Vec<[Option<(u64, RemoteBody)>; 2]>,
+    /// Vehicles taken out of the contacts (their daemon lost).
+    absent: Vec<bool>,
     /// How many ticks old the bodies a tick met were, as ns (ticks × period).
     pub age_ticks: &'a Histogram,
     /// Batches the link's publisher had no room for.
@@ -494,6 +496,7 @@ impl<'a> Link<'a> {
             remote,
             batches,
             pending: vec![[None, None]; n],
+            absent: vec![false; n],
             age_ticks,
             dropped: 0,
             period_ns: remote.period_ns,
@@ -550,10 +553,18 @@ impl<'a> Link<'a> {
     }
 
     /// Puts the bodies into the fleet before its tick: in lockstep those of tick `now`, in real
-    /// time the newest of each (its age recorded).
+    /// time the newest of each (its age recorded); in real time a vehicle whose daemon is lost
+    /// leaves the contacts until it reports again.
     pub fn apply(&mut self, fleet: &mut Fleet, lockstep: bool) {
         let now = fleet.tick();
         for i in 0..self.pending.len() {
+            let live = self.remote.live[i].load(Ordering::Acquire);
+            if !lockstep && !live && !self.absent[i] && fleet.set_remote_absent(i).is_ok() {
+                self.absent[i] = true;
+            }
+            if self.pending[i].iter().any(Option::is_some) {
+                self.absent[i] = false;
+            }
             for s in &mut self.pending[i] {
                 let Some((t, body)) = *s else { continue };
                 if lockstep && t != now {

@@ -95,6 +95,9 @@ pub struct ServeConfig {
     pub host: Option<String>,
     /// Zenoh endpoints to connect to (a router, another daemon), besides the configuration's.
     pub connect: Vec<String>,
+    /// In a world split over daemons, in real time: how often this daemon's states go to the
+    /// others, Hz (`None`: every tick; lockstep always sends every tick).
+    pub link_hz: Option<f64>,
 }
 
 impl ServeConfig {
@@ -119,6 +122,7 @@ impl ServeConfig {
             own: Vec::new(),
             host: None,
             connect: Vec::new(),
+            link_hz: None,
         }
     }
 
