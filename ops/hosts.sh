@@ -16,7 +16,8 @@
 #                                   any check fails (tests/tests/hosts.rs runs it)
 # SECV_LINK_HZ sets the real-time daemons' --link-hz (default 1000; check: 250),
 # SECV_ZENOHD the router (default: ops/zenohd.sh's).
-# SECV_SERVER and SECV_BENCH name the binaries (default target/debug/...).
+# SECV_SERVER, SECV_BENCH and SECV_PLATOON name the binaries (default target/debug/...;
+# SECV_PLATOON=none: no controllers).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 N=4
@@ -153,9 +154,11 @@ realtime() {
   mkdir -p "$out"
   routers "$out"
   daemons "$out" realtime "$secs"
-  ip netns exec "$(ns 1)" "$PLATOON" --connect tcp/127.0.0.1:7447 \
-    --zenoh-config ops/zenoh/client-lab.json5 \
-    --followers "$(seq -s, -f 'f%g' 1 15)" >"$out/platoon.log" 2>&1 &
+  if [ "$PLATOON" != none ]; then
+    ip netns exec "$(ns 1)" "$PLATOON" --connect tcp/127.0.0.1:7447 \
+      --zenoh-config ops/zenoh/client-lab.json5 \
+      --followers "$(seq -s, -f 'f%g' 1 15)" >"$out/platoon.log" 2>&1 &
+  fi
   # (The daemons start about 1.5 s after they are launched: the start they agree on.)
   local at=$((secs / 3 + 2))
   sleep "$at"
