@@ -24,7 +24,7 @@ struct Cli {
 #[derive(Subcommand, Debug)]
 enum Command {
     /// The daemon: the model at a fixed rate, state and commands over Zenoh.
-    Serve(ServeArgs),
+    Serve(Box<ServeArgs>),
     /// Run a scenario offline, as fast as the CPU allows, with its built-in driver.
     Run {
         /// Scenario file.
@@ -275,7 +275,7 @@ fn main() -> ExitCode {
         Some(Command::Params {
             command: ParamsCommand::Check { file },
         }) => check(&file),
-        Some(Command::Serve(a)) => serve(a),
+        Some(Command::Serve(a)) => serve(*a),
         None => serve(ServeArgs {
             scenario: None,
             scenario_root: None,

@@ -67,10 +67,10 @@ pub fn diag(endpoint: &str, seconds: u64) -> anyhow::Result<serde_json::Value> {
     let mut last: BTreeMap<String, HostDiagMsg> = BTreeMap::new();
     let end = Instant::now() + Duration::from_secs(seconds);
     while let Some(left) = end.checked_duration_since(Instant::now()) {
-        if let Ok(Some(sample)) = sub.recv_timeout(left) {
-            if let Ok(m) = wire::decode::<HostDiagMsg>(&sample.payload().to_bytes()) {
-                last.insert(m.host.clone(), m);
-            }
+        if let Ok(Some(sample)) = sub.recv_timeout(left)
+            && let Ok(m) = wire::decode::<HostDiagMsg>(&sample.payload().to_bytes())
+        {
+            last.insert(m.host.clone(), m);
         }
     }
     let hosts: Vec<serde_json::Value> = last

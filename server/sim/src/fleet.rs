@@ -801,12 +801,10 @@ unsafe fn part(job: &Job, k: usize, workers: usize) {
                         }
                         // The pair is reported by the owner of its first vehicle, or of its
                         // second where another daemon steps the first.
-                        if a == lo || !owned[lo] {
-                            if found < found_hi {
-                                // SAFETY: slot `found` is in this worker's part of `found`.
-                                unsafe { *job.found.add(found) = (lo as u32, hi as u32) };
-                                found += 1;
-                            }
+                        if (a == lo || !owned[lo]) && found < found_hi {
+                            // SAFETY: slot `found` is in this worker's part of `found`.
+                            unsafe { *job.found.add(found) = (lo as u32, hi as u32) };
+                            found += 1;
                         }
                     }
                 }
