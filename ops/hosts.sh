@@ -12,7 +12,9 @@
 #   ops/hosts.sh realtime OUT [S]   the convoy in real time for S seconds (default 40), the
 #                                   platoon controller in secv-h1, host 3's link cut for 2 s at
 #                                   S/3; the daemons' figures and the cut's events in OUT
-#   ops/hosts.sh check              up, lockstep (1500 ticks), realtime (12 s), down: exits 1 if
+#   ops/hosts.sh restart OUT        host 3's daemon killed in a real-time run and started again:
+#                                   the others announce it lost, the new one refuses to join
+#   ops/hosts.sh check              up, lockstep (1500 ticks), restart, realtime (12 s), down: exits 1 if
 #                                   any check fails (tests/tests/hosts.rs runs it)
 # SECV_LINK_HZ sets the real-time daemons' --link-hz (default 1000; check: 250),
 # SECV_ZENOHD the router (default: ops/zenohd.sh's).
@@ -186,6 +188,34 @@ wait_daemons() {
   die "the daemons did not stop within $limit s"
 }
 
+# restart OUT: the convoy in real time (no controllers, 10 s); host 3's daemon killed at 4 s and
+# started again at 5 s: the others announce host 3 lost, and the new daemon refuses to join the
+# running world, saying why, and exits non-zero.
+restart() {
+  local out=$1 k pid rc=0
+  mkdir -p "$out"
+  routers "$out"
+  daemons "$out" realtime 10
+  sleep 5.5
+  pid=$(ip netns pids "$(ns 3)" | while read -r p; do
+    grep -qa "secv-server" "/proc/$p/cmdline" 2>/dev/null && echo "$p"; done | head -1)
+  [ -n "$pid" ] || die "restart: no daemon in host 3"
+  kill -9 "$pid"
+  sleep 1
+  ip netns exec "$(ns 3)" env RUST_LOG=info,zenoh=warn "$SERVER" serve --scenario $SCENARIO \
+    --own "$(own 3)" --host h3 --listen tcp/127.0.0.1:7448 --connect tcp/127.0.0.1:7447 \
+    --duration-s 10 --link-hz "${SECV_LINK_HZ:-1000}" >"$out/daemon-h3-again.log" 2>&1 || rc=$?
+  [ $rc != 0 ] || die "restart: host 3's new daemon joined a running world"
+  grep -q "cannot join a world after its start" "$out/daemon-h3-again.log" \
+    || die "restart: host 3's new daemon did not say why it cannot join"
+  for k in 1 2 4; do
+    grep -q "daemon of the world is lost.*host=h3" <(sed 's/\x1b\[[0-9;]*m//g' "$out/daemon-h$k.log") \
+      || die "restart: host $k did not announce host 3 lost"
+  done
+  stop_all
+  say "restart: host 3's daemon, killed and started again, refused: $(grep -o 'the world is already running[^;]*' "$out/daemon-h3-again.log" | head -1)"
+}
+
 check() {
   local out
   out=$(mktemp -d "${TMPDIR:-/tmp}/secv-hosts.XXXXXX")
@@ -194,6 +224,7 @@ check() {
   export SECV_LINK_HZ=${SECV_LINK_HZ:-250}
   up
   lockstep "$out/lockstep" 1500
+  SECV_PLATOON=none restart "$out/restart"
   realtime "$out/realtime" 12
   local k
   for k in $(seq 1 $N); do
@@ -218,6 +249,7 @@ case "${1:-}" in
   cut) cut "$2" "$3" ;;
   lockstep) trap 'stop_all' EXIT; lockstep "$2" "${3:-3000}" ;;
   realtime) trap 'stop_all' EXIT; realtime "$2" "${3:-40}" ;;
+  restart) trap 'stop_all' EXIT; restart "$2" ;;
   check) check ;;
-  *) die "usage: ops/hosts.sh up|down|cut K S|lockstep OUT [TICKS]|realtime OUT [S]|check" ;;
+  *) die "usage: ops/hosts.sh up|down|cut K S|lockstep OUT [TICKS]|restart OUT|realtime OUT [S]|check" ;;
 esac

@@ -90,3 +90,69 @@ pub fn diag(endpoint: &str, seconds: u64) -> anyhow::Result<serde_json::Value> {
         .collect();
     Ok(serde_json::json!({ "hosts": hosts }))
 }
+
+/// `secv-bench hosts`: `ops/hosts.sh` (run from the repository's root; root and network
+/// namespaces needed) in lockstep, the 16-vehicle convoy for `ticks` over four daemons and in
+/// one, and in real time for `seconds` with no controllers at `link_hz`: ticks per second of
+/// both, their ratio, and every daemon's last diag (lateness, the others' states' age).
+pub fn run_lab(ticks: u64, seconds: u64, link_hz: f64) -> anyhow::Result<serde_json::Value> {
+    use anyhow::Context;
+    let script = std::path::Path::new("ops/hosts.sh");
+    anyhow::ensure!(
+        script.exists(),
+        "secv-bench hosts runs ops/hosts.sh: start it from the repository's root"
+    );
+    let out = std::env::temp_dir().join(format!("secv-bench-hosts-{}", std::process::id()));
+    let sh = |args: &[&str], env: &[(&str, String)]| -> anyhow::Result<()> {
+        let mut c = std::process::Command::new("bash");
+        c.arg(script).args(args);
+        for (k, v) in env {
+            c.env(k, v);
+        }
+        let st = c
+            .status()
+            .with_context(|| format!("ops/hosts.sh {args:?}"))?;
+        anyhow::ensure!(st.success(), "ops/hosts.sh {args:?} failed");
+        Ok(())
+    };
+    let read = |p: std::path::PathBuf| -> anyhow::Result<serde_json::Value> {
+        let text = std::fs::read_to_string(&p).with_context(|| p.display().to_string())?;
+        Ok(serde_json::from_str(&text)?)
+    };
+    sh(&["up"], &[])?;
+    let result = (|| -> anyhow::Result<serde_json::Value> {
+        let lock = out.join("lockstep");
+        sh(
+            &["lockstep", &lock.display().to_string(), &ticks.to_string()],
+            &[],
+        )?;
+        let rt = out.join("realtime");
+        sh(
+            &["realtime", &rt.display().to_string(), &seconds.to_string()],
+            &[
+                ("SECV_PLATOON", "none".to_string()),
+                ("SECV_LINK_HZ", link_hz.to_string()),
+            ],
+        )?;
+        let (split, one) = (
+            read(lock.join("drive-split.json"))?,
+            read(lock.join("drive-one.json"))?,
+        );
+        let rate = |v: &serde_json::Value| v["ticks_per_s"].as_f64().unwrap_or(0.0);
+        Ok(serde_json::json!({
+            "lockstep": {
+                "ticks": ticks,
+                "four_daemons_ticks_per_s": rate(&split),
+                "one_daemon_ticks_per_s": rate(&one),
+                "four_over_one": rate(&split) / rate(&one).max(1e-9),
+            },
+            "realtime": {
+                "seconds": seconds,
+                "link_hz": link_hz,
+                "diag": read(rt.join("diag.json"))?,
+            },
+        }))
+    })();
+    sh(&["down"], &[])?;
+    result
+}

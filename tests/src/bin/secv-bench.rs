@@ -25,8 +25,10 @@
 //!
 //! `secv-bench hosts-drive --connect EP --vehicle ID --until TICK` is a lockstep controller of
 //! one vehicle (how fast the world went, as JSON) and `secv-bench hosts-diag --connect EP
-//! [--seconds 3]` the last diag of every daemon of a split world: what `ops/hosts.sh bench`
-//! runs in its namespaces.
+//! [--seconds 3]` the last diag of every daemon of a split world: what `ops/hosts.sh` runs in
+//! its namespaces. `secv-bench hosts [--ticks 3000] [--seconds 20] [--link-hz 250]` (from the
+//! repository's root, as root) runs the lab: lockstep ticks per second over four daemons and in
+//! one, and each daemon's lateness and the age of the others' states in real time.
 //!
 //! `secv-bench [--seconds 60] [--rt auto|on|off] [--port 17500]`,
 //! `secv-bench sensors [--seconds 20] [--rounds 2] [--rt auto|on|off] [--port 17510]`
@@ -60,6 +62,16 @@ fn main() -> anyhow::Result<()> {
                 arg(&args, "--until", 5000),
             )?;
             println!("{}", serde_json::to_string(&out)?);
+            return Ok(());
+        }
+        Some("hosts") => {
+            let mut out = secv_tests::hosts_bench::run_lab(
+                arg(&args, "--ticks", 3000),
+                arg(&args, "--seconds", 20),
+                arg(&args, "--link-hz", 250.0),
+            )?;
+            out["machine"] = machine();
+            println!("{}", serde_json::to_string_pretty(&out)?);
             return Ok(());
         }
         Some("hosts-diag") => {
