@@ -4,7 +4,7 @@
 # router (zenohd of the pinned version, ops/zenohd.sh) in each, and in each a daemon serving its
 # quarter of a fleet (serve --own), connected to its own router, so that a state crosses two
 # routers from one daemon to another. Needs root (ip netns).
-#   ops/hosts.sh up | down
+#   ops/hosts.sh probe | up | down   (probe: exit 3 if this machine refuses the lab)
 #   ops/hosts.sh cut K SECONDS      take host K's link down for SECONDS, then up again
 #   ops/hosts.sh lockstep OUT       the 16-vehicle convoy in lockstep, f1 driven by a lockstep
 #                                   controller in secv-h2, once over the four daemons and once in
@@ -47,6 +47,20 @@ own() {
   done
   local IFS=,
   echo "${ids[*]}"
+}
+
+# probe: whether this machine lets the lab be built (a namespace, a bridge, a veth pair into it);
+# exit 3, saying what was refused, if not.
+probe() {
+  local p=secv-probe why
+  ip netns del $p 2>/dev/null || true
+  if ! why=$( { ip netns add $p && ip -n $p link add br0 type bridge \
+    && ip link add secv-pv netns $p type veth peer name secv-pw netns $p; } 2>&1); then
+    ip netns del $p 2>/dev/null || true
+    echo "ops/hosts.sh: this machine refuses the lab's namespaces, bridge or veth links: ${why:-not root?}" >&2
+    exit 3
+  fi
+  ip netns del $p
 }
 
 down() {
@@ -244,6 +258,7 @@ check() {
 }
 
 case "${1:-}" in
+  probe) probe ;;
   up) up ;;
   down) down ;;
   cut) cut "$2" "$3" ;;
@@ -251,5 +266,5 @@ case "${1:-}" in
   realtime) trap 'stop_all' EXIT; realtime "$2" "${3:-40}" ;;
   restart) trap 'stop_all' EXIT; restart "$2" ;;
   check) check ;;
-  *) die "usage: ops/hosts.sh up|down|cut K S|lockstep OUT [TICKS]|restart OUT|realtime OUT [S]|check" ;;
+  *) die "usage: ops/hosts.sh probe|up|down|cut K S|lockstep OUT [TICKS]|restart OUT|realtime OUT [S]|check" ;;
 esac

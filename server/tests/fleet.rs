@@ -109,10 +109,9 @@ fn a_vehicle_nothing_touches_steps_as_it_does_alone() {
     assert!(across.abs() < 0.05, "off its line {across} m");
 }
 
-#[test]
-fn one_worker_and_two_give_the_same_bits() {
-    // Rows of six, 1 m apart along x (0.2 m between bodies), every other one standing braked
-    // and some turned by 10 degrees: the driven ones run into the standing ones, at angles.
+/// Rows of six, 1 m apart along x (0.2 m between bodies), every other one standing braked
+/// and some turned by 10 degrees: the driven ones run into the standing ones, at angles.
+fn colliding_rows() -> String {
     let column: String = (0..24)
         .map(|i| {
             format!(
@@ -124,7 +123,12 @@ fn one_worker_and_two_give_the_same_bits() {
             )
         })
         .collect();
-    let text = format!("{STRAIGHT}\n{column}");
+    format!("{STRAIGHT}\n{column}")
+}
+
+#[test]
+fn one_worker_and_two_give_the_same_bits() {
+    let text = colliding_rows();
     let mut one = Fleet::from_world(&world(&text), StepConfig::SECV_1KHZ, 1).unwrap();
     let mut two = Fleet::from_world(&world(&text), StepConfig::SECV_1KHZ, 2).unwrap();
     assert_eq!(two.workers(), 2);
@@ -147,18 +151,7 @@ fn a_world_split_over_two_fleets_that_trade_bodies_gives_the_same_bits() {
     // The colliding rows above, every driven vehicle in one fleet and every standing one in
     // the other: each contact is between the two. Each tick both step, then each tells the
     // other its vehicles' bodies from their state messages, as two daemons do over Zenoh.
-    let column: String = (0..24)
-        .map(|i| {
-            format!(
-                "[[fleet]]\nid = \"v{i}\"\nstart = [{}, {}, {}]\nexternal = {}\n",
-                -f64::from(i % 6),
-                2.0 * f64::from(i / 6),
-                10.0 * f64::from(i % 3) - 10.0,
-                i % 2 == 1
-            )
-        })
-        .collect();
-    let text = format!("{STRAIGHT}\n{column}");
+    let text = colliding_rows();
     let mut whole = Fleet::from_world(&world(&text), StepConfig::SECV_1KHZ, 2).unwrap();
     let mine: Vec<bool> = (0..24).map(|i| i % 2 == 0).collect();
     let theirs: Vec<bool> = mine.iter().map(|m| !m).collect();

@@ -1,6 +1,7 @@
 //! One world split over several daemons (`serve --own`): in lockstep the split world gives the
-//! bytes of the same fleet in one daemon; a daemon refuses another's claim to its vehicles; a
-//! daemon that goes away is announced on its vehicles' keys and the others go on.
+//! bytes of the same fleet in one daemon (two daemons on loopback; four in network namespaces
+//! through routers, `ops/hosts.sh check`), a daemon that goes away is announced and the others
+//! go on, and a daemon restarted into a running world refuses to join.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use std::path::{Path, PathBuf};
@@ -127,38 +128,28 @@ fn a_lockstep_world_split_over_two_daemons_gives_one_daemons_bytes() {
     assert!(!dir_a.join("f1.csv").exists() && !dir_b.join("lead.csv").exists());
 }
 
-/// Whether this machine lets the test make network namespaces (root, and `ip netns` allowed).
-fn namespaces_allowed() -> Result<(), String> {
-    let probe = "secv-probe";
-    let made = std::process::Command::new("ip")
-        .args(["netns", "add", probe])
-        .output()
-        .map_err(|e| format!("no `ip` command ({e})"))?;
-    if !made.status.success() {
-        return Err(String::from_utf8_lossy(&made.stderr).trim().to_string());
-    }
-    let _ = std::process::Command::new("ip")
-        .args(["netns", "del", probe])
-        .status();
-    Ok(())
-}
-
 #[test]
 fn four_namespaces_through_routers_keep_lockstep_bytes_and_survive_a_cut_link() {
     // ops/hosts.sh check: four namespaces on a private bridge, a zenohd and a daemon in each,
     // the 16-vehicle convoy: in lockstep every CSV equals the one-daemon run's; in real time a
-    // cut of host 3's link for 2 s is announced by the others, who see it back after, and every
-    // daemon's CSV has every tick.
-    if let Err(why) = namespaces_allowed() {
-        eprintln!(
-            "SKIPPED: this machine refuses network namespaces ({why}); ops/hosts.sh needs them"
-        );
+    // daemon killed and started again refuses the running world and says why, and a cut of
+    // host 3's link for 2 s is announced by the others, who see it back after, and every
+    // daemon's CSV has every tick. (Skipped where the machine refuses the lab: ops/hosts.sh
+    // probe exits 3.)
+    let repo = scenarios_dir().join("..");
+    let probe = std::process::Command::new("bash")
+        .args(["ops/hosts.sh", "probe"])
+        .current_dir(&repo)
+        .output()
+        .unwrap();
+    if probe.status.code() == Some(3) {
+        eprintln!("SKIPPED: {}", String::from_utf8_lossy(&probe.stderr).trim());
         return;
     }
+    assert!(probe.status.success(), "ops/hosts.sh probe: {probe:?}");
     let _rt = secv_tests::REALTIME
         .lock()
         .unwrap_or_else(|p| p.into_inner());
-    let repo = scenarios_dir().join("..");
     let out = std::process::Command::new("bash")
         .arg("ops/hosts.sh")
         .arg("check")

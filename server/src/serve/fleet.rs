@@ -367,30 +367,17 @@ impl<'a> FleetTick<'a> {
     /// state it answers, the tick waits for the publisher instead.
     pub fn hand_over(&mut self) {
         let n = self.which.len() as u64;
-        let b = loop {
-            match self.batches.free.pop() {
-                Some(b) => break Some(b),
-                None if self.lockstep && !self.stopper.stopped() => {
-                    if let Some(t) = &self.wake {
-                        t.unpark();
-                    }
-                    std::thread::park_timeout(Duration::from_micros(100));
-                }
-                None => break None,
-            }
-        };
-        match b {
-            Some(mut b) => {
-                b.fill(self.fleet, &self.which);
-                if let Err(b) = self.batches.full.push(b) {
-                    let _ = self.batches.free.push(b);
-                    self.dropped.states += n;
-                }
-            }
-            None => self.dropped.states += n,
-        }
-        if let Some(t) = &self.wake {
-            t.unpark();
+        let (lockstep, stopper) = (self.lockstep, self.stopper);
+        let handed = hand(
+            self.batches,
+            lockstep,
+            stopper,
+            self.wake.as_ref(),
+            self.fleet,
+            &self.which,
+        );
+        if !handed {
+            self.dropped.states += n;
         }
     }
 
@@ -400,32 +387,18 @@ impl<'a> FleetTick<'a> {
         let Some(link) = self.link.as_mut() else {
             return;
         };
-        let b = loop {
-            match link.batches.free.pop() {
-                Some(b) => break Some(b),
-                None if self.lockstep && !self.stopper.stopped() => {
-                    if let Some(t) = &self.link_wake {
-                        t.unpark();
-                    }
-                    std::thread::park_timeout(Duration::from_micros(100));
-                }
-                None => break None,
-            }
-        };
-        match b {
-            Some(mut b) => {
-                b.fill(self.fleet, &self.which);
-                if let Err(b) = link.batches.full.push(b) {
-                    let _ = link.batches.free.push(b);
-                    link.dropped += 1;
-                }
-            }
-            None => link.dropped += 1,
+        let handed = hand(
+            link.batches,
+            self.lockstep,
+            self.stopper,
+            self.link_wake.as_ref(),
+            self.fleet,
+            &self.which,
+        );
+        if !handed {
+            link.dropped += 1;
         }
         link.last_sent_ns = super::clock::now_ns();
-        if let Some(t) = &self.link_wake {
-            t.unpark();
-        }
     }
 
     /// In a world split over daemons, before a real-time tick: the other vehicles where their
@@ -571,6 +544,48 @@ impl<'a> FleetTick<'a> {
             self.tape_input(FLEET_WIDE, TapeEvent::Progress { tick });
         }
     }
+}
+
+/// The states of the vehicles `which` names into a free batch of `batches` for its reader
+/// (`wake`, woken), `false` if none was free or the reader's queue had no room. In lockstep,
+/// where a reader waits for each state, it waits for a free batch (until `stopper` stops).
+fn hand(
+    batches: &Batches,
+    lockstep: bool,
+    stopper: &Stopper,
+    wake: Option<&std::thread::Thread>,
+    fleet: &Fleet,
+    which: &[u32],
+) -> bool {
+    let b = loop {
+        match batches.free.pop() {
+            Some(b) => break Some(b),
+            None if lockstep && !stopper.stopped() => {
+                if let Some(t) = wake {
+                    t.unpark();
+                }
+                std::thread::park_timeout(Duration::from_micros(100));
+            }
+            None => break None,
+        }
+    };
+    let handed = match b {
+        Some(mut b) => {
+            b.fill(fleet, which);
+            match batches.full.push(b) {
+                Ok(()) => true,
+                Err(b) => {
+                    let _ = batches.free.push(b);
+                    false
+                }
+            }
+        }
+        None => false,
+    };
+    if let Some(t) = wake {
+        t.unpark();
+    }
+    handed
 }
 
 /// Rate of `secv/fleet/poses`, Hz.

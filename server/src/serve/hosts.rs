@@ -182,17 +182,7 @@ pub struct Remote {
     pub waker: std::sync::OnceLock<std::thread::Thread>,
 }
 
-/// `CLOCK_REALTIME`, ns since the Unix epoch (the one clock daemons on several hosts share,
-/// as well as their clocks are set).
-pub fn unix_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: `ts` is a valid, writable timespec; CLOCK_REALTIME always exists on Linux.
-    unsafe { libc::clock_gettime(libc::CLOCK_REALTIME, &mut ts) };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-}
+pub use super::clock::unix_ns;
 
 impl Remote {
     /// The table for a fleet placed as `placement`, at `period_ns` a tick.
@@ -255,6 +245,16 @@ impl Remote {
         let mut peers = self.peers.lock().unwrap_or_else(|p| p.into_inner());
         let me = match peers.iter().position(|p| p.name == host.as_str()) {
             Some(k) => k,
+            // A daemon first heard must claim a vehicle no other has: every peer holds one at
+            // least, so a sender naming ever new hosts grows nothing.
+            None if !msg.ids.iter().any(|id| {
+                self.index.get(id).is_some_and(|&i| {
+                    !self.owned[i as usize] && !peers.iter().any(|p| p.vehicles.contains(&i))
+                })
+            }) =>
+            {
+                return self.reject("a new daemon that claims no free vehicle", host.as_str());
+            }
             None => {
                 peers.push(Peer {
                     name: host.as_str().to_string(),
