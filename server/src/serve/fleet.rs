@@ -22,7 +22,10 @@
 //! `srv/info` (with every vehicle served). With `--clock lockstep` the fleet takes its next tick
 //! once every lockstep controller of every vehicle has answered its state (every tick's states
 //! are sent by default). Not built yet, and refused by name: the other services (`reset`,
-//! `scenario`, `step`), recordings, the tape and sensors of a fleet.
+//! `scenario`, `step`), the live viewer and sensors of a fleet.
+//!
+//! With `--own ID,…` the daemon steps only those vehicles of the world and trades every tick's
+//! states with the daemons that step the others ([`super::hosts`]).
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, mpsc};
