@@ -823,3 +823,83 @@ pub fn start(
     }
     Ok(None)
 }
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use crate::sim::StepConfig;
+
+    fn convoy() -> Fleet {
+        let scenario = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../scenarios/convoy-4-dlc-2kmh.toml");
+        Fleet::load(&scenario, StepConfig::SECV_1KHZ, 1).unwrap()
+    }
+
+    /// A message of `host` with the tick-0 states of the vehicles `ids` (`fleet`'s).
+    fn msg(fleet: &Fleet, ids: &[&str], tick: u64) -> Vec<u8> {
+        let states = ids
+            .iter()
+            .map(|id| {
+                let i = fleet.ids().iter().position(|v| v.as_str() == *id).unwrap();
+                let mut s = fleet.sims()[i].state_msg();
+                s.tick = tick;
+                s
+            })
+            .collect();
+        wire::encode(&HostStatesMsg {
+            schema: SCHEMA_VERSION,
+            tick,
+            epoch_unix_ns: 0,
+            started: false,
+            members: false,
+            ids: ids.iter().map(|s| s.to_string()).collect(),
+            states,
+        })
+    }
+
+    #[test]
+    fn another_daemons_states_are_taken_only_for_what_it_may_claim() {
+        let fleet = convoy();
+        let p = Placement::of(fleet.ids(), &["lead".into(), "f2".into()], Some("a")).unwrap();
+        let r = Remote::new(&fleet, &p, 1_000_000, true);
+        let key = |h: &str| HostName::new(h).unwrap().states();
+        // b claims f1 and f3: both bodies arrive.
+        r.take(&key("b"), &msg(&fleet, &["f1", "f3"], 0));
+        assert_eq!((r.ring.len(), r.rejected.load(Ordering::Relaxed)), (2, 0));
+        assert!(r.all_heard());
+        // c claims f1 (b's) and lead (this daemon's): both refused; and, holding no free
+        // vehicle, c is not even remembered.
+        r.take(&key("c"), &msg(&fleet, &["f1", "lead"], 0));
+        assert_eq!(r.ring.len(), 2);
+        assert_eq!(r.rejected.load(Ordering::Relaxed), 1);
+        assert_eq!(r.peers.lock().unwrap().len(), 1);
+        // b again: a body not finite, a state of another tick, garbage, a key of no host.
+        let mut bad: HostStatesMsg = wire::decode(&msg(&fleet, &["f1"], 5)).unwrap();
+        bad.states[0].position_m[0] = f64::NAN;
+        r.take(&key("b"), &wire::encode(&bad));
+        bad.states[0].position_m[0] = 0.0;
+        bad.states[0].tick = 4;
+        r.take(&key("b"), &wire::encode(&bad));
+        r.take(&key("b"), b"not a message");
+        r.take("secv/fleet/host", &msg(&fleet, &["f1"], 0));
+        assert_eq!(r.ring.len(), 2, "nothing bad reached the tick");
+        assert_eq!(r.rejected.load(Ordering::Relaxed), 5);
+        // This daemon's own key is its own echo: ignored, not counted.
+        r.take(&key("a"), &msg(&fleet, &["lead"], 0));
+        assert_eq!(r.rejected.load(Ordering::Relaxed), 5);
+    }
+
+    #[test]
+    fn a_placement_names_the_fleets_vehicles_once_and_leaves_some_to_others() {
+        let fleet = convoy();
+        let own = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+        assert!(Placement::of(fleet.ids(), &own(&["lead", "f9"]), None).is_err());
+        assert!(Placement::of(fleet.ids(), &own(&["lead", "lead"]), None).is_err());
+        assert!(Placement::of(fleet.ids(), &own(&["lead", "f1", "f2", "f3"]), None).is_err());
+        assert!(Placement::of(fleet.ids(), &own(&["f1"]), Some("a/b")).is_err());
+        let p = Placement::of(fleet.ids(), &own(&["f2"]), None).unwrap();
+        assert_eq!(p.host.as_str(), "f2");
+        assert_eq!(p.owned, vec![false, false, true, false]);
+    }
+}
