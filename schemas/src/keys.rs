@@ -222,6 +222,11 @@ impl HostName {
         format!("{ROOT}/{FLEET}/host/*/states")
     }
 
+    /// Every host's diag.
+    pub fn all_diag() -> String {
+        format!("{ROOT}/{FLEET}/host/*/diag")
+    }
+
     /// Every host's liveliness token.
     pub fn all_alive() -> String {
         format!("{ROOT}/{FLEET}/host/*/alive")

@@ -41,7 +41,7 @@ pub fn drive(
         }
         same = if s.tick == seen { same + 1 } else { 0 };
         seen = s.tick;
-        anyhow::ensure!(same < 150, "the world stands at tick {seen}");
+        anyhow::ensure!(same < 100, "the world stands at tick {seen}");
         v.send_driver(
             SpeedCmd::TargetMps(1.0),
             0.0,
@@ -53,15 +53,12 @@ pub fn drive(
 
 /// Every host's last `secv/fleet/host/<host>/diag` heard on `endpoint` within `seconds`.
 pub fn diag(endpoint: &str, seconds: u64) -> anyhow::Result<serde_json::Value> {
-    let mut c = zenoh::Config::default();
+    let mut c = secv_client::Config::new("hosts-diag");
+    c.connect = endpoint.to_string();
     let json = |e: zenoh::Error| anyhow::anyhow!("{e}");
-    c.insert_json5("scouting/multicast/enabled", "false")
-        .map_err(json)?;
-    c.insert_json5("connect/endpoints", &serde_json::to_string(&[endpoint])?)
-        .map_err(json)?;
-    let s = zenoh::open(c).wait().map_err(json)?;
+    let s = zenoh::open(c.zenoh()?).wait().map_err(json)?;
     let sub = s
-        .declare_subscriber(HostName::all_states().replace("/states", "/diag"))
+        .declare_subscriber(HostName::all_diag())
         .wait()
         .map_err(json)?;
     let mut last: BTreeMap<String, HostDiagMsg> = BTreeMap::new();

@@ -5,14 +5,12 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use std::path::{Path, PathBuf};
-use std::time::Duration;
 
-use secv_client::Vehicle;
-use secv_schemas::wire::{ClockMode, SpeedCmd, WireSteeringMode};
+use secv_schemas::wire::ClockMode;
 use secv_server::serve::fleet::FleetServeSummary;
 use secv_server::serve::rt::RtMode;
 use secv_server::serve::{ServeConfig, Stopper};
-use secv_tests::{client, scenarios_dir};
+use secv_tests::scenarios_dir;
 
 type Daemon = std::thread::JoinHandle<anyhow::Result<FleetServeSummary>>;
 
@@ -35,29 +33,10 @@ fn daemon(listen: &str, connect: &[&str], own: &[&str], csv: &Path) -> ServeConf
 }
 
 /// f1's lockstep controller on `endpoint`: 1 m/s straight on (it catches the leader, which
-/// drives at 2 km/h 0.3 m ahead of it, and pushes it), answering every state up to `last`.
+/// drives at 2 km/h 0.3 m ahead of it, and pushes it), answering every state up to `last` (a
+/// world that stops moving fails the test rather than hang it).
 fn drive_f1(endpoint: &str, last: u64) {
-    let f1 = Vehicle::connect(&client("lockstep-f1", endpoint, true), "f1").unwrap();
-    f1.wait_for_server(Duration::from_secs(20)).unwrap();
-    // (A world that stops moving fails the test rather than hang it: a waiting daemon sends
-    // its state again every 200 ms.)
-    let (mut seen, mut same) = (u64::MAX, 0);
-    loop {
-        let s = f1.recv_state(Duration::from_secs(20)).unwrap();
-        if s.tick >= last {
-            break;
-        }
-        same = if s.tick == seen { same + 1 } else { 0 };
-        seen = s.tick;
-        assert!(same < 100, "the world stands at tick {seen}");
-        f1.send_driver(
-            SpeedCmd::TargetMps(1.0),
-            0.0,
-            WireSteeringMode::FrontTwoAxle,
-            Some(s.tick),
-        )
-        .unwrap();
-    }
+    secv_tests::hosts_bench::drive(endpoint, None, "f1", last).unwrap();
 }
 
 /// The header and the first `rows` rows of a CSV.

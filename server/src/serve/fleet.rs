@@ -404,12 +404,23 @@ impl<'a> FleetTick<'a> {
         link.last_sent_ns = super::clock::now_ns();
     }
 
+    /// While this daemon waits (for the world's start, or in lockstep for the others): its
+    /// link's states again once [`super::hosts::LINK_REPUBLISH_NS`] has passed since the last
+    /// went out, for a daemon that joined late or lost one.
+    pub fn republish_link(&mut self, now_ns: u64) {
+        if self.link.as_ref().is_some_and(|l| {
+            now_ns.saturating_sub(l.last_sent_ns) > super::hosts::LINK_REPUBLISH_NS
+        }) {
+            self.hand_over_link();
+        }
+    }
+
     /// In a world split over daemons, before a real-time tick: the other vehicles where their
     /// newest reports put them.
     pub fn meet_remote(&mut self) {
         if let Some(link) = self.link.as_mut() {
-            link.absorb(self.fleet.tick(), false);
-            link.apply(self.fleet, false);
+            link.absorb(self.fleet.tick());
+            link.apply(self.fleet);
         }
     }
 
@@ -469,7 +480,7 @@ impl<'a> FleetTick<'a> {
         let tick = self.fleet.tick();
         let others = match self.link.as_mut() {
             Some(link) => {
-                link.absorb(tick, true);
+                link.absorb(tick);
                 link.ready(self.fleet.owned(), tick)
             }
             None => true,
@@ -487,17 +498,13 @@ impl<'a> FleetTick<'a> {
         };
         if own && others {
             if let Some(link) = self.link.as_mut() {
-                link.apply(self.fleet, true);
+                link.apply(self.fleet);
             }
             self.members.progressed();
             self.last_progress_ns = now_ns;
             return true;
         }
-        if self.link.as_ref().is_some_and(|l| {
-            now_ns.saturating_sub(l.last_sent_ns) > super::hosts::LINK_REPUBLISH_NS
-        }) {
-            self.hand_over_link();
-        }
+        self.republish_link(now_ns);
         if !own {
             let (rings, shared) = (&self.tick_events, self.shared);
             self.members.expel_silent(now_ns, tick, false, |i, name| {
@@ -969,7 +976,7 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
             .link_hz
             .map_or(1, |hz| (cfg.rate_hz / hz).round().max(1.0) as u64);
         if let Some(r) = &remote {
-            tick.link = Some(super::hosts::Link::new(r, &link_batches, &age_ticks, n));
+            tick.link = Some(super::hosts::Link::new(r, &link_batches, &age_ticks));
             tick.link_wake = link_publisher.as_ref().map(|p| p.thread().clone());
             let _ = r.waker.set(std::thread::current());
         }

@@ -479,19 +479,18 @@ pub struct Link<'a> {
     pub age_ticks: &'a Histogram,
     /// Batches the link's publisher had no room for.
     pub dropped: u64,
-    period_ns: u64,
     /// When the link's states last went out (for the republish while waiting).
     pub last_sent_ns: u64,
 }
 
 impl<'a> Link<'a> {
-    /// The link of a fleet of `n` vehicles.
+    /// The link of the fleet `remote` was made for.
     pub fn new(
         remote: &'a Remote,
         batches: &'a super::fleet::Batches,
         age_ticks: &'a Histogram,
-        n: usize,
     ) -> Link<'a> {
+        let n = remote.live.len();
         Link {
             remote,
             batches,
@@ -499,14 +498,14 @@ impl<'a> Link<'a> {
             absent: vec![false; n],
             age_ticks,
             dropped: 0,
-            period_ns: remote.period_ns,
             last_sent_ns: 0,
         }
     }
 
     /// Takes the ring's bodies: in lockstep keeps those of tick `now` and later (the two
     /// newest), in real time the newest.
-    pub fn absorb(&mut self, now: u64, lockstep: bool) {
+    pub fn absorb(&mut self, now: u64) {
+        let lockstep = self.remote.lockstep;
         while let Some(a) = self.remote.ring.pop() {
             let Some(slots) = self.pending.get_mut(a.vehicle as usize) else {
                 continue;
@@ -555,12 +554,15 @@ impl<'a> Link<'a> {
     /// Puts the bodies into the fleet before its tick: in lockstep those of tick `now`, in real
     /// time the newest of each (its age recorded); in real time a vehicle whose daemon is lost
     /// leaves the contacts until it reports again.
-    pub fn apply(&mut self, fleet: &mut Fleet, lockstep: bool) {
-        let now = fleet.tick();
+    pub fn apply(&mut self, fleet: &mut Fleet) {
+        let (now, lockstep) = (fleet.tick(), self.remote.lockstep);
         for i in 0..self.pending.len() {
+            if fleet.owned()[i] {
+                continue;
+            }
             let live = self.remote.live[i].load(Ordering::Acquire);
-            if !lockstep && !live && !self.absent[i] && fleet.set_remote_absent(i).is_ok() {
-                self.absent[i] = true;
+            if !lockstep && !live && !self.absent[i] {
+                self.absent[i] = fleet.set_remote_absent(i).is_ok();
             }
             if self.pending[i].iter().any(Option::is_some) {
                 self.absent[i] = false;
@@ -575,7 +577,7 @@ impl<'a> Link<'a> {
                 }
                 if !lockstep {
                     self.age_ticks
-                        .record(now.saturating_sub(t).saturating_mul(self.period_ns));
+                        .record(now.saturating_sub(t).saturating_mul(self.remote.period_ns));
                 }
                 *s = None;
             }
@@ -752,22 +754,19 @@ pub fn start(
     stopper: &super::Stopper,
 ) -> anyhow::Result<Option<u64>> {
     use super::clock::now_ns;
+    // A round of waiting: this daemon's tick-0 states again when due, the others' taken (in
+    // lockstep kept for the barrier; in real time the fleet already stands them there).
+    let idle = |tick: &mut super::fleet::FleetTick<'_>| {
+        tick.republish_link(now_ns());
+        if let Some(link) = tick.link.as_mut() {
+            link.absorb(0);
+        }
+    };
     let mut heard = false;
     let mut said = now_ns();
     while !stopper.stopped() {
         let now = now_ns();
-        if tick
-            .link
-            .as_ref()
-            .is_some_and(|l| now.saturating_sub(l.last_sent_ns) > LINK_REPUBLISH_NS)
-        {
-            tick.hand_over_link();
-        }
-        if let Some(link) = tick.link.as_mut() {
-            // (Bodies of tick 0 are where the fleet already stands them; in lockstep they are
-            // kept for the barrier.)
-            link.absorb(0, lockstep);
-        }
+        idle(tick);
         if !heard && remote.all_heard() {
             heard = true;
             remote.all_live();
@@ -802,14 +801,7 @@ pub fn start(
                 };
                 // Until then, the others must not take this daemon's silence for a loss.
                 while now_ns() + 2_000_000 < t0 && !stopper.stopped() {
-                    if tick.link.as_ref().is_some_and(|l| {
-                        now_ns().saturating_sub(l.last_sent_ns) > LINK_REPUBLISH_NS
-                    }) {
-                        tick.hand_over_link();
-                    }
-                    if let Some(link) = tick.link.as_mut() {
-                        link.absorb(0, false);
-                    }
+                    idle(tick);
                     std::thread::sleep(std::time::Duration::from_millis(1));
                 }
                 return Ok(Some(t0));
