@@ -14,7 +14,10 @@
 #                                   S/3; the daemons' figures and the cut's events in OUT
 #   ops/hosts.sh restart OUT        host 3's daemon killed in a real-time run and started again:
 #                                   the others announce it lost, the new one refuses to join
-#   ops/hosts.sh check              up, lockstep (1500 ticks), restart, realtime (12 s), down: exits 1 if
+#   ops/hosts.sh acl OUT            routers and daemons under access control (logins, the routers'
+#                                   links by mutual TLS): only the controller granted f1 acts on it
+#                                   through two routers
+#   ops/hosts.sh check              up, lockstep (1500 ticks), restart, acl, realtime (12 s), down: exits 1 if
 #                                   any check fails (tests/tests/hosts.rs runs it)
 # SECV_LINK_HZ sets the real-time daemons' --link-hz (default 1000; check: 250),
 # SECV_ZENOHD the router (default: ops/zenohd.sh's).
@@ -26,6 +29,8 @@ N=4
 SW=secv-sw
 NET=10.77.0
 SCENARIO=scenarios/convoy-16-dlc-2kmh.toml
+# The routers' links to each other under access control (acl): tls or quic.
+LAB_PROTO=${SECV_LAB_PROTO:-tls}
 target=${CARGO_TARGET_DIR:-$PWD/target}
 SERVER=${SECV_SERVER:-$target/debug/secv-server}
 BENCH=${SECV_BENCH:-$target/debug/secv-bench}
@@ -95,20 +100,33 @@ cut() {
   ip -n $SW link set "v$1" up
 }
 
-# routers OUT: zenohd in every namespace, each connected to those before it.
+# routers OUT [acl]: zenohd in every namespace, each connected to those before it (with acl: under
+# access control, ops/zenoh/router-lab-acl.json5, the routers linked by mutual TLS, the
+# certificates and passwords in OUT/certs).
 routers() {
-  local out=$1 zenohd k j
+  local out=$1 zenohd k j proto=tcp cfg
   zenohd=${SECV_ZENOHD:-$(bash ops/zenohd.sh)}
+  [ "${2:-}" = acl ] && proto=$LAB_PROTO
   for k in $(seq 1 $N); do
     local connect=()
-    for j in $(seq 1 $((k - 1))); do connect+=(-e "tcp/$NET.$j:7447"); done
-    ip netns exec "$(ns "$k")" env RUST_LOG=warn "$zenohd" -c ops/zenoh/router-lab.json5 \
+    for j in $(seq 1 $((k - 1))); do connect+=(-e "$proto/$NET.$j:7447"); done
+    cfg=ops/zenoh/router-lab.json5
+    if [ "${2:-}" = acl ]; then
+      cfg=$out/router-h$k.json5
+      sed -e "s|CERTS|$out/certs|g" -e "s|ROUTER|router-h$k|g" -e "s|PROTO|$proto|g" \
+        -e "s|PASSWORD|$(password "$out" "router-h$k")|" ops/zenoh/router-lab-acl.json5 >"$cfg"
+    fi
+    ip netns exec "$(ns "$k")" env RUST_LOG=warn "$zenohd" -c "$cfg" \
       --no-multicast-scouting "${connect[@]}" >"$out/router-h$k.log" 2>&1 &
   done
   sleep 1
 }
 
-# daemons OUT CLOCK SECONDS [one]: a daemon per host (or, with `one`, the whole fleet in host 1).
+# password OUT USER: USER's password in OUT/certs/users.txt.
+password() { awk -F: -v u="$2" '$1 == u { print $2 }' "$1/certs/users.txt"; }
+
+# daemons OUT CLOCK SECONDS [one|acl]: a daemon per host (or, with `one`, the whole fleet in
+# host 1; with `acl`, each logged in to its router under access control, daemon-lab-acl.json5).
 daemons() {
   local out=$1 clock=$2 secs=$3 k
   if [ "${4:-}" = one ]; then
@@ -117,13 +135,20 @@ daemons() {
       --duration-s "$secs" --csv "$out/one" >"$out/daemon-one.log" 2>&1 &
     return
   fi
-  local link=""
-  [ "$clock" = realtime ] && link="--link-hz ${SECV_LINK_HZ:-1000}"
+  local link=() net=(--listen tcp/127.0.0.1:7448 --connect tcp/127.0.0.1:7447)
+  [ "$clock" = realtime ] && link=(--link-hz "${SECV_LINK_HZ:-1000}")
   for k in $(seq 1 $N); do
+    if [ "${4:-}" = acl ]; then
+      echo "admin-h$k:$(openssl rand -hex 16)" >"$out/certs/daemon-h$k.txt"
+      sed -e "s|CERTS|$out/certs|g" -e "s|DAEMON|daemon-h$k|g" \
+        -e "s|PASSWORD|$(password "$out" "daemon-h$k")|" ops/zenoh/daemon-lab-acl.json5 \
+        >"$out/daemon-h$k.json5"
+      net=(--zenoh-config "$out/daemon-h$k.json5" --listen tcp/127.0.0.1:7448
+        --connect tcp/127.0.0.1:7446)
+    fi
     ip netns exec "$(ns "$k")" env RUST_LOG=info,zenoh=warn "$SERVER" serve --scenario $SCENARIO \
-      --own "$(own "$k")" --host "h$k" --clock "$clock" --listen tcp/127.0.0.1:7448 \
-      --connect tcp/127.0.0.1:7447 --duration-s "$secs" --csv "$out/h$k" $link \
-      >"$out/daemon-h$k.log" 2>&1 &
+      --own "$(own "$k")" --host "h$k" --clock "$clock" "${net[@]}" --duration-s "$secs" \
+      --csv "$out/h$k" "${link[@]}" ${SECV_DAEMON_ARGS:-} >"$out/daemon-h$k.log" 2>&1 &
   done
 }
 
@@ -181,7 +206,8 @@ realtime() {
   say "cutting host 3's link for 2 s"
   cut 3 2
   sleep $((secs - at - 2 - 2))
-  ip netns exec "$(ns 1)" "$BENCH" hosts-diag --connect tcp/127.0.0.1:7447 --seconds 2 \
+  ip netns exec "$(ns 1)" "$BENCH" hosts-diag --connect tcp/127.0.0.1:7447 \
+    --zenoh-config ops/zenoh/client-lab.json5 --seconds 2 \
     >"$out/diag.json" 2>/dev/null || true
   wait_daemons "$out" "$((secs + 30))"
   stop_all
@@ -230,6 +256,41 @@ restart() {
   say "restart: host 3's daemon, killed and started again, refused: $(grep -o 'the world is already running[^;]*' "$out/daemon-h3-again.log" | head -1)"
 }
 
+# acl OUT: the convoy in real time behind routers under access control (ops/zenoh/router-lab-acl.json5:
+# daemons and controllers log in to their router, the routers link by mutual TLS), and in host 1,
+# two routers away from f1's daemon (host 2): a session with no password, ctl-f2 (granted f2 only)
+# under its own name and under ctl-f1's, then ctl-f1 (granted f1) all command f1; only ctl-f1's
+# commands may act (secv-bench hosts-acl says which acted, and fails otherwise).
+acl() {
+  local out=$1 k name names=()
+  mkdir -p "$out/clients" "$out/certs"
+  for k in $(seq 1 $N); do names+=("router-h$k=IP:$NET.$k"); done
+  bash ops/make-test-certs.sh -d "$out/certs" "${names[@]}" >/dev/null
+  (
+    umask 077
+    for name in observer ctl-f1 ctl-f2 $(seq -f 'router-h%g' 1 $N) $(seq -f 'daemon-h%g' 1 $N); do
+      echo "$name:$(openssl rand -hex 16)"
+    done >"$out/certs/users.txt"
+  )
+  for name in observer ctl-f1 ctl-f2; do
+    sed -e "s|NAME|$name|g" -e "s|PASSWORD|$(password "$out" "$name")|" \
+      ops/zenoh/client-lab-acl.json5 >"$out/clients/$name.json5"
+  done
+  # The stranger: a client that does not log in.
+  sed -e '/auth:/d' ops/zenoh/client-lab-acl.json5 >"$out/clients/stranger.json5"
+  routers "$out" acl
+  daemons "$out" realtime 30 acl
+  ip netns exec "$(ns 1)" "$BENCH" hosts-acl --connect tcp/127.0.0.1:7446 \
+    --configs "$out/clients" --vehicle f1 --granted ctl-f1 --intruder ctl-f2 \
+    >"$out/acl.json" 2>"$out/acl.log" || { cat "$out/acl.log" >&2; stop_all; die "acl: $(tail -1 "$out/acl.log")"; }
+  stop_all
+  # Of the four sessions that announced themselves on f1's keys, only ctl-f1's token reached its daemon.
+  local joined
+  joined=$(sed 's/\x1b\[[0-9;]*m//g' "$out/daemon-h2.log" | grep "controller joined" | grep -o 'controller=[^ ]*' | tr '\n' ' ')
+  [ "$joined" = "controller=ctl-f1 " ] || die "acl: host 2's daemon saw controllers join: '$joined' (only ctl-f1 may)"
+  say "acl: only ctl-f1's commands acted on f1 through two routers: $(cat "$out/acl.json")"
+}
+
 check() {
   local out
   out=$(mktemp -d "${TMPDIR:-/tmp}/secv-hosts.XXXXXX")
@@ -239,6 +300,7 @@ check() {
   up
   lockstep "$out/lockstep" 1500
   SECV_PLATOON=none restart "$out/restart"
+  acl "$out/acl"
   realtime "$out/realtime" 12
   local k
   for k in $(seq 1 $N); do
@@ -265,6 +327,7 @@ case "${1:-}" in
   lockstep) trap 'stop_all' EXIT; lockstep "$2" "${3:-3000}" ;;
   realtime) trap 'stop_all' EXIT; realtime "$2" "${3:-40}" ;;
   restart) trap 'stop_all' EXIT; restart "$2" ;;
+  acl) trap 'stop_all' EXIT; acl "$2" ;;
   check) check ;;
-  *) die "usage: ops/hosts.sh probe|up|down|cut K S|lockstep OUT [TICKS]|restart OUT|realtime OUT [S]|check" ;;
+  *) die "usage: ops/hosts.sh probe|up|down|cut K S|lockstep OUT [TICKS]|restart OUT|acl OUT|realtime OUT [S]|check" ;;
 esac

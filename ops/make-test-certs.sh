@@ -3,10 +3,12 @@
 # (ops/zenoh/daemon-mtls.json5, ops/zenoh/peer-mtls.json5) in DIR (default ./certs):
 #   ca.pem, ca-key.pem            the authority (keep ca-key.pem off the machines)
 #   daemon.pem, daemon-key.pem    the daemon's, for 127.0.0.1, localhost and any SAN given
-#   <name>.pem, <name>-key.pem    one per peer NAME, common name NAME (the ACL's subject)
+#   <name>.pem, <name>-key.pem    one per peer NAME, common name NAME (the ACL's subject);
+#                                 NAME=SAN[,SAN]... adds the addresses it is reached at
 # For a test bench or a lab LAN; a deployment's authority is its own.
-#   usage: ops/make-test-certs.sh [-d DIR] [-s SAN]... NAME...
+#   usage: ops/make-test-certs.sh [-d DIR] [-s SAN]... NAME[=SAN,...]...
 #   e.g.   ops/make-test-certs.sh -d certs -s IP:192.0.2.10 driver tvc observer operator
+#          ops/make-test-certs.sh -d certs router-h1=IP:10.77.0.1,IP:127.0.0.1 daemon-h1
 set -euo pipefail
 dir=certs
 sans="IP:127.0.0.1,DNS:localhost"
@@ -39,7 +41,18 @@ sign() {
   chmod 600 "$name-key.pem"
 }
 sign daemon "$sans" serverAuth,clientAuth
-for name in "$@"; do
-  sign "$name" "DNS:$name" clientAuth,serverAuth
+names=()
+for arg in "$@"; do
+  name=${arg%%=*}
+  case "$name" in
+    "" | *[!A-Za-z0-9._-]*)
+      echo "$0: '$name': a name is letters, digits, '.', '_' and '-'" >&2
+      exit 2
+      ;;
+  esac
+  san="DNS:$name"
+  [ "$arg" = "$name" ] || san="$san,${arg#*=}"
+  sign "$name" "$san" clientAuth,serverAuth
+  names+=("$name")
 done
-echo "certificates in $(pwd): ca.pem daemon.pem $(printf '%s.pem ' "$@")"
+echo "certificates in $(pwd): ca.pem daemon.pem $(printf '%s.pem ' "${names[@]}")"

@@ -51,10 +51,16 @@ pub fn drive(
     }
 }
 
-/// Every host's last `secv/fleet/host/<host>/diag` heard on `endpoint` within `seconds`.
-pub fn diag(endpoint: &str, seconds: u64) -> anyhow::Result<serde_json::Value> {
+/// Every host's last `secv/fleet/host/<host>/diag` heard on `endpoint` within `seconds` (with
+/// the Zenoh configuration file `config` if given: behind a router, a client's).
+pub fn diag(
+    endpoint: &str,
+    config: Option<&str>,
+    seconds: u64,
+) -> anyhow::Result<serde_json::Value> {
     let mut c = secv_client::Config::new("hosts-diag");
     c.connect = endpoint.to_string();
+    c.zenoh_config = config.map(std::path::PathBuf::from);
     let json = |e: zenoh::Error| anyhow::anyhow!("{e}");
     let s = zenoh::open(c.zenoh()?).wait().map_err(json)?;
     let sub = s
@@ -152,4 +158,118 @@ pub fn run_lab(ticks: u64, seconds: u64, link_hz: f64) -> anyhow::Result<serde_j
     })();
     sh(&["down"], &[])?;
     result
+}
+
+/// `secv-bench hosts-acl`: who acts on `vehicle` through a router under access control
+/// (`ops/hosts.sh acl`). `configs` holds a Zenoh client configuration per login (`<login>.json5`)
+/// and `stranger.json5`, a session that does not log in. An observer watches the vehicle's
+/// states; first the stranger, the login `intruder` under its own controller name and the same
+/// login under `granted`'s name each send driver commands with a steering of their own, one per
+/// state seen; after 100 more states the controller `granted` sends its commands until a state
+/// shows them. Fails if a state ever carries an intruder's steering, or the granted controller
+/// never acts within 5000 states. (Commands that took the same two routers' links first would
+/// have acted before the granted one's.)
+pub fn acl(
+    endpoint: &str,
+    configs: &std::path::Path,
+    vehicle: &str,
+    granted: &str,
+    intruder: &str,
+) -> anyhow::Result<serde_json::Value> {
+    let join = |config: &str, name: &str| -> anyhow::Result<Vehicle> {
+        let mut c = secv_client::Config::new(name);
+        c.connect = endpoint.to_string();
+        c.zenoh_config = Some(configs.join(format!("{config}.json5")));
+        Ok(Vehicle::connect(&c, vehicle)?)
+    };
+    let observer = join("observer", "observer")?;
+    observer.wait_for_server(Duration::from_secs(60))?;
+    let first = observer.recv_state(Duration::from_secs(30))?;
+    eprintln!(
+        "hosts-acl: the observer sees {vehicle} at tick {}",
+        first.tick
+    );
+    let bad = [
+        ("stranger", "stranger", 0.10),
+        (intruder, intruder, 0.40),
+        (intruder, granted, 0.30),
+    ];
+    // A client's session opens only once its router took it: the stranger's is refused at the
+    // handshake (it stays in the list, as None, to say so).
+    let mut refused = Vec::new();
+    let mut intruders = Vec::new();
+    for (config, name, _) in &bad {
+        match join(config, name) {
+            Ok(v) => intruders.push(Some(v)),
+            Err(e) if *config == "stranger" => {
+                refused.push(format!("{name}: {e}"));
+                intruders.push(None);
+            }
+            Err(e) => return Err(e),
+        }
+    }
+    let drive = |v: &Vehicle, steer: f64| {
+        v.send_driver(
+            SpeedCmd::TargetMps(0.5),
+            steer,
+            WireSteeringMode::FrontTwoAxle,
+            None,
+        )
+    };
+    let mut seen = 0u64;
+    let mut taken: Vec<String> = Vec::new();
+    let mut watch = |s: &wire::StateMsg, taken: &mut Vec<String>| {
+        seen += 1;
+        for (config, name, steer) in &bad {
+            if (s.steering_wheel_rad - steer).abs() < 1e-9 {
+                taken.push(format!(
+                    "tick {}: the steering {steer} of {name} (logged in as {config})",
+                    s.tick
+                ));
+            }
+        }
+    };
+    eprintln!("hosts-acl: refused at the handshake: {refused:?}");
+    for _ in 0..30 {
+        for (v, (_, _, steer)) in intruders.iter().zip(&bad) {
+            if let Some(v) = v {
+                drive(v, *steer)?;
+            }
+        }
+        let s = observer.recv_state(Duration::from_secs(30))?;
+        watch(&s, &mut taken);
+    }
+    for _ in 0..100 {
+        let s = observer.recv_state(Duration::from_secs(30))?;
+        watch(&s, &mut taken);
+    }
+    eprintln!("hosts-acl: 130 states watched since the intruders began; now {granted}");
+    let ours = join(granted, granted)?;
+    let mut acted = None;
+    for _ in 0..5000 {
+        drive(&ours, 0.25)?;
+        let s = observer.recv_state(Duration::from_secs(30))?;
+        watch(&s, &mut taken);
+        if s.watchdog == wire::Watchdog::Fed && (s.steering_wheel_rad - 0.25).abs() < 1e-9 {
+            acted = Some(s.tick);
+            break;
+        }
+    }
+    anyhow::ensure!(
+        taken.is_empty(),
+        "commands without their grant acted on {vehicle} in {} states, first: {}",
+        taken.len(),
+        taken[..taken.len().min(3)].join("; ")
+    );
+    let acted =
+        acted.ok_or_else(|| anyhow::anyhow!("{granted}'s commands never acted on {vehicle}"))?;
+    Ok(serde_json::json!({
+        "vehicle": vehicle,
+        "first_state_tick": first.tick,
+        "states_seen": seen,
+        "denied": bad.iter().map(|(c, n, _)| format!("{n} (logged in as {c})")).collect::<Vec<_>>(),
+        "refused_at_handshake": refused,
+        "granted": granted,
+        "granted_acted_at_tick": acted,
+    }))
 }

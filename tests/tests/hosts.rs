@@ -111,7 +111,8 @@ fn a_lockstep_world_split_over_two_daemons_gives_one_daemons_bytes() {
 fn four_namespaces_through_routers_keep_lockstep_bytes_and_survive_a_cut_link() {
     // ops/hosts.sh check: four namespaces on a private bridge, a zenohd and a daemon in each,
     // the 16-vehicle convoy: in lockstep every CSV equals the one-daemon run's; in real time a
-    // daemon killed and started again refuses the running world and says why, and a cut of
+    // daemon killed and started again refuses the running world and says why; under the routers'
+    // access control only the controller granted f1 acts on it from two routers away; a cut of
     // host 3's link for 2 s is announced by the others, who see it back after, and every
     // daemon's CSV has every tick. (Skipped where the machine refuses the lab: ops/hosts.sh
     // probe exits 3.)

@@ -430,7 +430,7 @@ pub fn server_config(
     let mtls = c
         .get_json("transport/link/tls/enable_mtls")
         .is_ok_and(|v| v == "true")
-        && listen.starts_with("tls/");
+        && (listen.starts_with("tls/") || listen.starts_with("quic/"));
     let access = if mtls {
         Access::Authenticated("client certificate (mTLS)")
     } else if usrpwd {

@@ -25,8 +25,10 @@
 //!
 //! `secv-bench hosts-drive --connect EP --vehicle ID --until TICK` is a lockstep controller of
 //! one vehicle (how fast the world went, as JSON) and `secv-bench hosts-diag --connect EP
-//! [--seconds 3]` the last diag of every daemon of a split world: what `ops/hosts.sh` runs in
-//! its namespaces. `secv-bench hosts [--ticks 3000] [--seconds 20] [--link-hz 250]` (from the
+//! [--zenoh-config F] [--seconds 3]` the last diag of every daemon of a split world: what `ops/hosts.sh` runs in
+//! its namespaces; `secv-bench hosts-acl --connect EP --configs DIR [--vehicle f1] [--granted
+//! ctl-f1] [--intruder ctl-f2]` checks that only the granted controller acts through a router
+//! under access control (`ops/hosts.sh acl`). `secv-bench hosts [--ticks 3000] [--seconds 20] [--link-hz 250]` (from the
 //! repository's root, as root) runs the lab: lockstep ticks per second over four daemons and in
 //! one, and each daemon's lateness and the age of the others' states in real time.
 //!
@@ -74,9 +76,23 @@ fn main() -> anyhow::Result<()> {
             println!("{}", serde_json::to_string_pretty(&out)?);
             return Ok(());
         }
+        Some("hosts-acl") => {
+            let out = secv_tests::hosts_bench::acl(
+                &arg(&args, "--connect", "tls/127.0.0.1:7447".to_string()),
+                std::path::Path::new(&arg(&args, "--configs", ".".to_string())),
+                &arg(&args, "--vehicle", "f1".to_string()),
+                &arg(&args, "--granted", "ctl-f1".to_string()),
+                &arg(&args, "--intruder", "ctl-f2".to_string()),
+            )?;
+            println!("{}", serde_json::to_string(&out)?);
+            return Ok(());
+        }
         Some("hosts-diag") => {
             let out = secv_tests::hosts_bench::diag(
                 &arg(&args, "--connect", "tcp/127.0.0.1:7447".to_string()),
+                Some(arg(&args, "--zenoh-config", String::new()))
+                    .filter(|c| !c.is_empty())
+                    .as_deref(),
                 arg(&args, "--seconds", 3),
             )?;
             println!("{}", serde_json::to_string(&out)?);
