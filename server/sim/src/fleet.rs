@@ -845,6 +845,9 @@ struct Shared {
     /// The tick's job: written by the calling thread before `epoch` moves on (release), read
     /// by the workers after they see it move (acquire).
     job: std::cell::UnsafeCell<Option<Job>>,
+    /// The thread that runs the ticks, which the last worker to finish wakes: written, as
+    /// `job`, before `epoch` moves on, and only when another thread calls.
+    caller: std::cell::UnsafeCell<Option<Thread>>,
 }
 
 // SAFETY: `job` is written only while no worker reads it (between ticks, before the epoch's
@@ -874,6 +877,7 @@ impl Pool {
             stop: AtomicBool::new(false),
             spins: AtomicU32::new(SPINS),
             job: std::cell::UnsafeCell::new(None),
+            caller: std::cell::UnsafeCell::new(None),
         });
         let mut handles = Vec::new();
         for k in 1..workers {
@@ -914,8 +918,15 @@ impl Pool {
             return;
         }
         let sh = &self.shared;
-        // SAFETY: no worker reads `job` until the epoch moves on below.
-        unsafe { *sh.job.get() = Some(job) };
+        // SAFETY: no worker reads `job` or `caller` until the epoch moves on below.
+        unsafe {
+            *sh.job.get() = Some(job);
+            let caller = &mut *sh.caller.get();
+            let me = std::thread::current();
+            if caller.as_ref().map(Thread::id) != Some(me.id()) {
+                *caller = Some(me);
+            }
+        }
         sh.remaining.store(workers - 1, Ordering::Relaxed);
         sh.epoch.fetch_add(1, Ordering::Release);
         for t in &self.threads {
@@ -923,13 +934,19 @@ impl Pool {
         }
         // SAFETY: part 0 is this thread's; the workers take the others.
         unsafe { part(&job, 0, workers) };
+        // Spin as the workers do, then sleep until the last of them wakes this thread. Not
+        // `yield_now`: under SCHED_FIFO a yield gives the core to no thread of lower priority,
+        // and four daemons of the multi-host lab, each waiting so for a worker queued behind
+        // another's waiting tick on two cores, all ran 15-20 ms late for seconds together
+        // (ops/hosts.sh realtime with the platoon: 1600 overruns in 30 000 ticks).
+        let spin_for = sh.spins.load(Ordering::Relaxed);
         let mut spins = 0u32;
         while sh.remaining.load(Ordering::Acquire) != 0 {
-            if spins < SPINS {
+            if spins < spin_for {
                 std::hint::spin_loop();
                 spins += 1;
             } else {
-                std::thread::yield_now();
+                std::thread::park();
             }
         }
         if sh.poisoned.load(Ordering::Acquire) {
@@ -950,7 +967,14 @@ impl Drop for PartDone<'_> {
         if std::thread::panicking() {
             self.0.poisoned.store(true, Ordering::Release);
         }
-        self.0.remaining.fetch_sub(1, Ordering::Release);
+        // SAFETY: `caller` is not written again before `remaining` reaches zero, so it is read
+        // (and its handle cloned) before this part counts as done.
+        let caller = unsafe { (*self.0.caller.get()).clone() };
+        if self.0.remaining.fetch_sub(1, Ordering::AcqRel) == 1
+            && let Some(t) = caller
+        {
+            t.unpark();
+        }
     }
 }
 
