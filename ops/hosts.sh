@@ -9,9 +9,10 @@
 #   ops/hosts.sh lockstep OUT       the 16-vehicle convoy in lockstep, f1 driven by a lockstep
 #                                   controller in secv-h2, once over the four daemons and once in
 #                                   one daemon: every vehicle's CSV compared byte for byte
-#   ops/hosts.sh realtime OUT [S]   the convoy in real time for S seconds (default 40), the
-#                                   platoon controller in secv-h1, host 3's link cut for 2 s at
-#                                   S/3; the daemons' figures and the cut's events in OUT
+#   ops/hosts.sh realtime OUT [S] [nocut]  the convoy in real time for S seconds (default
+#                                   40), the platoon controller in secv-h1, host 3's link cut for
+#                                   2 s at S/3 (not with nocut); the daemons' figures and the
+#                                   cut's events in OUT
 #   ops/hosts.sh restart OUT        host 3's daemon killed in a real-time run and started again:
 #                                   the others announce it lost, the new one refuses to join
 #   ops/hosts.sh acl OUT            routers and daemons under access control (logins, the routers'
@@ -189,9 +190,9 @@ lockstep() {
   say "lockstep: 16 vehicles' CSVs, $ticks rows each, equal over 4 daemons and in one: $(cat "$out/drive-split.json") against $(cat "$out/drive-one.json")"
 }
 
-# realtime OUT SECONDS
+# realtime OUT SECONDS [nocut]
 realtime() {
-  local out=$1 secs=${2:-40}
+  local out=$1 secs=${2:-40} cut_link=${3:-cut}
   mkdir -p "$out"
   routers "$out"
   daemons "$out" realtime "$secs"
@@ -202,10 +203,16 @@ realtime() {
   fi
   # (The daemons start about 1.5 s after they are launched: the start they agree on.)
   local at=$((secs / 3 + 2))
-  sleep "$at"
-  say "cutting host 3's link for 2 s"
-  cut 3 2
-  sleep $((secs - at - 2 - 2))
+  if [ "$cut_link" = nocut ]; then
+    sleep $((secs - 2))
+  else
+    sleep "$at"
+    say "cutting host 3's link for 2 s"
+    date -u +"down %H:%M:%S.%N" >"$out/cut.txt"
+    cut 3 2
+    date -u +"up %H:%M:%S.%N" >>"$out/cut.txt"
+    sleep $((secs - at - 2 - 2))
+  fi
   ip netns exec "$(ns 1)" "$BENCH" hosts-diag --connect tcp/127.0.0.1:7447 \
     --zenoh-config ops/zenoh/client-lab.json5 --seconds 2 \
     >"$out/diag.json" 2>/dev/null || true
@@ -316,7 +323,9 @@ check() {
     grep -q "daemon of the world is back.*host=h3" <(sed 's/\x1b\[[0-9;]*m//g' "$out/realtime/daemon-h$k.log") \
       || die "host $k did not see host 3 back"
   done
-  say "check passed ($out)"
+  # (Its CSVs are most of a gigabyte: kept only when a check fails.)
+  rm -rf "$out"
+  say "check passed"
 }
 
 case "${1:-}" in
@@ -325,9 +334,9 @@ case "${1:-}" in
   down) down ;;
   cut) cut "$2" "$3" ;;
   lockstep) trap 'stop_all' EXIT; lockstep "$2" "${3:-3000}" ;;
-  realtime) trap 'stop_all' EXIT; realtime "$2" "${3:-40}" ;;
+  realtime) trap 'stop_all' EXIT; realtime "$2" "${3:-40}" "${4:-cut}" ;;
   restart) trap 'stop_all' EXIT; restart "$2" ;;
   acl) trap 'stop_all' EXIT; acl "$2" ;;
   check) check ;;
-  *) die "usage: ops/hosts.sh probe|up|down|cut K S|lockstep OUT [TICKS]|restart OUT|acl OUT|realtime OUT [S]|check" ;;
+  *) die "usage: ops/hosts.sh probe|up|down|cut K S|lockstep OUT [TICKS]|restart OUT|acl OUT|realtime OUT [S] [nocut]|check" ;;
 esac

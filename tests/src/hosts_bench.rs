@@ -96,8 +96,9 @@ pub fn diag(
 
 /// `secv-bench hosts`: `ops/hosts.sh` (run from the repository's root; root and network
 /// namespaces needed) in lockstep, the 16-vehicle convoy for `ticks` over four daemons and in
-/// one, and in real time for `seconds` with no controllers at `link_hz`: ticks per second of
-/// both, their ratio, and every daemon's last diag (lateness, the others' states' age).
+/// one, and in real time for `seconds` with the platoon controller of its 15 followers, states
+/// between daemons at `link_hz`: ticks per second of both, their ratio, every daemon's last diag
+/// (lateness, the others' states' age) and its overruns and collisions.
 pub fn run_lab(ticks: u64, seconds: u64, link_hz: f64) -> anyhow::Result<serde_json::Value> {
     use anyhow::Context;
     let script = std::path::Path::new("ops/hosts.sh");
@@ -131,12 +132,38 @@ pub fn run_lab(ticks: u64, seconds: u64, link_hz: f64) -> anyhow::Result<serde_j
         )?;
         let rt = out.join("realtime");
         sh(
-            &["realtime", &rt.display().to_string(), &seconds.to_string()],
             &[
-                ("SECV_PLATOON", "none".to_string()),
-                ("SECV_LINK_HZ", link_hz.to_string()),
+                "realtime",
+                &rt.display().to_string(),
+                &seconds.to_string(),
+                "nocut",
             ],
+            &[("SECV_LINK_HZ", link_hz.to_string())],
         )?;
+        // Each daemon's last line: its ticks, overruns and collisions over the whole run.
+        let mut stopped = serde_json::Map::new();
+        for k in 1..=4 {
+            let log = strip_ansi(&std::fs::read_to_string(
+                rt.join(format!("daemon-h{k}.log")),
+            )?);
+            let line = log
+                .lines()
+                .rev()
+                .find(|l| l.contains("fleet stopped"))
+                .unwrap_or("");
+            let field = |name: &str| -> Option<u64> {
+                let at = line.find(&format!(" {name}="))? + name.len() + 2;
+                line[at..].split(' ').next()?.parse().ok()
+            };
+            stopped.insert(
+                format!("h{k}"),
+                serde_json::json!({
+                    "ticks": field("ticks"),
+                    "overruns": field("overruns"),
+                    "collisions": field("collisions"),
+                }),
+            );
+        }
         let (split, one) = (
             read(lock.join("drive-split.json"))?,
             read(lock.join("drive-one.json"))?,
@@ -152,11 +179,15 @@ pub fn run_lab(ticks: u64, seconds: u64, link_hz: f64) -> anyhow::Result<serde_j
             "realtime": {
                 "seconds": seconds,
                 "link_hz": link_hz,
+                "controllers": "the 15 followers' platoon (client-sdk/examples/platoon.rs) in host 1",
                 "diag": read(rt.join("diag.json"))?,
+                "daemons": stopped,
             },
         }))
     })();
     sh(&["down"], &[])?;
+    // The runs' CSVs are most of a gigabyte; what the bench reports is in `result`.
+    let _ = std::fs::remove_dir_all(&out);
     result
 }
 
@@ -272,4 +303,23 @@ pub fn acl(
         "granted": granted,
         "granted_acted_at_tick": acted,
     }))
+}
+
+/// `text` without its terminal colour sequences (`ESC [ ... m`), as a log written to a file by
+/// a daemon on a terminal has them.
+fn strip_ansi(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    let mut chars = text.chars();
+    while let Some(c) = chars.next() {
+        if c == '\u{1b}' {
+            for d in chars.by_ref() {
+                if d.is_ascii_alphabetic() {
+                    break;
+                }
+            }
+        } else {
+            out.push(c);
+        }
+    }
+    out
 }
