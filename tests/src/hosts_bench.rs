@@ -239,14 +239,7 @@ pub fn acl(
             Err(e) => return Err(e),
         }
     }
-    let drive = |v: &Vehicle, steer: f64| {
-        v.send_driver(
-            SpeedCmd::TargetMps(0.5),
-            steer,
-            WireSteeringMode::FrontTwoAxle,
-            None,
-        )
-    };
+    let drive = crate::steer_at;
     let mut seen = 0u64;
     let mut taken: Vec<String> = Vec::new();
     let mut watch = |s: &wire::StateMsg, taken: &mut Vec<String>| {

@@ -168,6 +168,18 @@ pub fn client(name: &str, endpoint: &str, lockstep: bool) -> secv_client::Config
     c
 }
 
+/// A driver command at 0.5 m/s with the front two axles steered to `steer_rad` (of the
+/// steering wheel): what the access-control tests send, their steering telling whose command
+/// acted.
+pub fn steer_at(v: &secv_client::Vehicle, steer_rad: f64) -> secv_client::Result<()> {
+    v.send_driver(
+        secv_schemas::wire::SpeedCmd::TargetMps(0.5),
+        steer_rad,
+        secv_schemas::wire::WireSteeringMode::FrontTwoAxle,
+        None,
+    )
+}
+
 /// The controller named by the first `LockstepLeft` event on `events` (a subscriber to a
 /// vehicle's `event` key) within 5 s, skipping the other events.
 pub fn lockstep_left(

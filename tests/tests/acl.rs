@@ -337,15 +337,7 @@ fn a_controller_granted_car3_is_denied_on_car4() {
         peer("operator", "pw-operator"),
     );
     assert_eq!(operator.step(50).unwrap(), 50);
-    let drive = |v: &Vehicle, steer: f64| {
-        v.send_driver(
-            SpeedCmd::TargetMps(0.5),
-            steer,
-            WireSteeringMode::FrontTwoAxle,
-            None,
-        )
-        .unwrap()
-    };
+    let drive = |v: &Vehicle, steer: f64| secv_tests::steer_at(v, steer).unwrap();
     // car3's controller, authenticated, on car4: its token and its commands are refused.
     let car3 = joined_to(
         "car4",
