@@ -489,6 +489,54 @@ fn a_fleet_is_recorded_with_an_entity_per_vehicle() {
     rerun_verify(&rrd, true);
 }
 
+/// A world split over two daemons (`serve --own`), one of them recording: its recording has
+/// its own vehicles, each posed every 10 ticks, and none of the other daemon's.
+#[test]
+fn a_daemon_of_a_split_world_records_its_own_vehicles() {
+    use secv_server::serve::rt::RtMode;
+    use secv_server::serve::{ServeConfig, Stopper};
+    let dir = out_dir("split-fleet");
+    let rrd = dir.join("a.rrd");
+    let daemon = |listen: &str, connect: &[&str], own: &[&str]| {
+        let mut cfg = ServeConfig::defaults(common::scenarios_dir().join("convoy-4-dlc-2kmh.toml"));
+        cfg.listen = listen.into();
+        cfg.connect = connect.iter().map(|c| c.to_string()).collect();
+        cfg.own = own.iter().map(|o| o.to_string()).collect();
+        cfg.rt = RtMode::Off;
+        cfg.duration_s = Some(0.5);
+        cfg
+    };
+    let mut a = daemon("tcp/127.0.0.1:17594", &[], &["lead", "f2"]);
+    a.record.rrd = Some(rrd.clone());
+    let b = daemon(
+        "tcp/127.0.0.1:17595",
+        &["tcp/127.0.0.1:17594"],
+        &["f1", "f3"],
+    );
+    let stopper = Stopper::polled();
+    let run = |cfg: ServeConfig| {
+        let stop = stopper.clone();
+        std::thread::spawn(move || secv_server::serve::fleet::serve_fleet(&cfg, &stop))
+    };
+    let (a, b) = (run(a), run(b));
+    let (a, b) = (a.join().unwrap().unwrap(), b.join().unwrap().unwrap());
+    assert_eq!((a.ticks, b.ticks), (500, 500));
+    let ents = read_rrd(&rrd).unwrap();
+    for id in ["lead", "f2"] {
+        let e = &ents[&format!("world/fleet/{id}")];
+        assert_eq!(e.rows, 50, "{id}: poses");
+        assert_eq!(e.tick, Some((10, 500)), "{id}: ticks");
+        assert_eq!(ents[&format!("world/fleet/{id}/body")].static_rows, 1);
+    }
+    for id in ["f1", "f3"] {
+        assert!(
+            !ents.keys().any(|k| k.contains(&format!("/{id}"))),
+            "the other daemon's {id} is in this one's recording"
+        );
+    }
+    rerun_verify(&rrd, true);
+}
+
 #[test]
 fn a_served_fleet_and_its_replay_record_an_entity_per_vehicle() {
     use secv_server::serve::rt::RtMode;

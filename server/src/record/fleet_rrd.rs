@@ -49,7 +49,11 @@ struct Rows {
 /// A fleet's recording, being written.
 pub struct FleetRrd {
     rec: RecordingStream,
+    /// Every vehicle's id, in the fleet's order (a collision names two).
     ids: Vec<String>,
+    /// The ids of the vehicles recorded, in the fleet's order: the fleet's own
+    /// ([`Fleet::owned`]; in a world split over daemons, another daemon records the others).
+    recorded: Vec<String>,
     pose_every: u64,
     ticks: Vec<i64>,
     times_s: Vec<f64>,
@@ -65,7 +69,9 @@ struct Pose {
 }
 
 impl FleetRrd {
-    /// Creates `file` and logs the fleet's static scene; `record_hz` lowers the pose rate.
+    /// Creates `file` and logs the fleet's static scene, of the vehicles the fleet owns
+    /// ([`Fleet::owned`]: all but in a world split over daemons); `record_hz` lowers the pose
+    /// rate.
     pub fn create(
         file: &std::path::Path,
         name: &str,
@@ -73,7 +79,7 @@ impl FleetRrd {
         record_hz: Option<f64>,
     ) -> anyhow::Result<FleetRrd> {
         let rate_hz = fleet.sims().first().map_or(1000.0, |s| s.config().rate_hz);
-        let n = fleet.ids().len().max(1) as u64;
+        let n = fleet.owned().iter().filter(|&&o| o).count().max(1) as u64;
         let mut pose_every = POSE_EVERY_MIN.max((n * rate_hz as u64).div_ceil(POSES_PER_S));
         if let Some(hz) = record_hz {
             if !(hz.is_finite() && hz > 0.0 && hz <= rate_hz) {
@@ -101,7 +107,15 @@ impl FleetRrd {
         rec.log_static("world", &ViewCoordinates::RIGHT_HAND_Z_UP())
             .map_err(rerr)?;
         let ids: Vec<String> = fleet.ids().iter().map(|i| i.as_str().to_string()).collect();
-        for (id, sim) in ids.iter().zip(fleet.sims()) {
+        let own = || {
+            ids.iter()
+                .zip(fleet.sims())
+                .zip(fleet.owned())
+                .filter(|(_, o)| **o)
+                .map(|(v, _)| v)
+        };
+        let recorded: Vec<String> = own().map(|(id, _)| id.clone()).collect();
+        for (id, sim) in own() {
             let p = sim.vehicle().params();
             let [l, w, h] = p.body_size_m.map(|v| v as f32);
             let cx = (p.body_front_x_m - 0.5 * p.body_size_m[0]) as f32;
@@ -146,7 +160,7 @@ impl FleetRrd {
             )
             .map_err(rerr)?;
         }
-        let rows = ids
+        let rows = recorded
             .iter()
             .map(|_| Rows {
                 at: Vec::with_capacity(BATCH_ROWS),
@@ -158,6 +172,7 @@ impl FleetRrd {
         Ok(FleetRrd {
             rec,
             ids,
+            recorded,
             pose_every,
             ticks: Vec::with_capacity(BATCH_ROWS),
             times_s: Vec::with_capacity(BATCH_ROWS),
@@ -174,7 +189,8 @@ impl FleetRrd {
     /// collisions that tick began.
     pub fn push(&mut self, fleet: &Fleet) -> anyhow::Result<()> {
         let dt = fleet.sims().first().map_or(1e-3, |s| s.config().dt_s());
-        let poses = fleet.sims().iter().map(|sim| {
+        let own = fleet.sims().iter().zip(fleet.owned()).filter(|(_, o)| **o);
+        let poses = own.map(|(sim, _)| {
             let s = sim.vehicle().state();
             Pose {
                 position_m: s.position_m.into(),
@@ -187,8 +203,8 @@ impl FleetRrd {
         self.push_parts(fleet.tick(), dt, collisions, poses)
     }
 
-    /// Takes every vehicle's state of tick `tick` (`dt_s` a tick), in the fleet's order, as a
-    /// served fleet's recorder has them (its collisions are events on the network).
+    /// Takes the state of tick `tick` (`dt_s` a tick) of every vehicle recorded, in the fleet's
+    /// order, as a served fleet's recorder has them (its collisions are events on the network).
     pub fn push_states(
         &mut self,
         tick: u64,
@@ -250,7 +266,7 @@ impl FleetRrd {
                 TimeColumn::new_duration_secs("sim_time", self.times_s.iter().copied()),
             ]
         };
-        for (id, r) in self.ids.iter().zip(&self.rows) {
+        for (id, r) in self.recorded.iter().zip(&self.rows) {
             let transforms = Transform3D::update_fields()
                 .with_many_translation(r.at.iter().copied())
                 .with_many_quaternion(r.q.iter().copied())

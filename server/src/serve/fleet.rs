@@ -681,13 +681,9 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
         }
         None
     } else {
-        for (what, given) in [
-            ("--record", cfg.record.rrd.is_some()),
-            ("--tape", cfg.record.tape.is_some()),
-        ] {
-            if given {
-                anyhow::bail!("{what}: not built for a daemon of a split world (--own) yet");
-            }
+        if cfg.record.tape.is_some() {
+            // (A replay would need every other daemon's states as it used them.)
+            anyhow::bail!("--tape: not built for a daemon of a split world (--own) yet");
         }
         if let Some(hz) = cfg.link_hz
             && (lockstep || !(hz.is_finite() && hz > 0.0 && hz <= cfg.rate_hz))
