@@ -130,10 +130,12 @@ const TAPE_PROGRESS_TICKS: u64 = 1000;
 /// The vehicle index of a tape event of the whole fleet (its `Progress`).
 const FLEET_WIDE: usize = u32::MAX as usize;
 
-/// Batches of every tick's states for the CSV writer: a quarter of a second of them, or fewer
-/// for a large fleet (at most about 64 MB of states held).
+/// Batches of every tick's states for the CSV writer: four seconds of them, or fewer for a
+/// large fleet (at most about 64 MB of states held). A quarter of a second was too little on a
+/// busy machine: in a CI run of `ops/hosts.sh check` two of the four daemons' writers fell
+/// 589 and 718 ticks behind (rows lost, counted as `record_dropped`).
 fn record_batches(vehicles: usize) -> usize {
-    (64_000 / vehicles.max(1)).clamp(8, 256)
+    (64_000 / vehicles.max(1)).clamp(8, 4096)
 }
 
 /// A served fleet's Rerun recording (none in a build without Rerun).
