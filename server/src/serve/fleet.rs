@@ -1243,7 +1243,13 @@ fn events_loop(
             .context("an event")
     };
     let mut next_diag = super::clock::now_ns();
+    let mut reported = [false; secv_schemas::wire::RejectReason::ALL.len()];
     loop {
+        // A fleet's rejections are counted fleet-wide, not by vehicle: each reason is said
+        // once here, and the summary counts them all.
+        for r in shared.newly_rejected(&mut reported) {
+            tracing::warn!(reason = ?r, "a command rejected (reported once per reason)");
+        }
         // (Read before the queues are drained: a collision of the last tick goes out too.)
         let finished = shared.finished.load(Ordering::SeqCst);
         let mut any = false;

@@ -623,17 +623,12 @@ pub fn diag_loop(
         while let Ok(kind) = events_rx.try_recv() {
             send_event(shared.tick.load(Ordering::Relaxed), kind);
         }
-        let rejected: [u64; RejectReason::ALL.len()] =
-            std::array::from_fn(|i| shared.rejected[i].load(Ordering::Relaxed));
-        for (i, r) in RejectReason::ALL.iter().enumerate() {
-            if rejected[i] > 0 && !reported[i] {
-                reported[i] = true;
-                tracing::warn!(reason = ?r, "command rejected (reported once per reason; counts in diag)");
-                send_event(
-                    shared.tick.load(Ordering::Relaxed),
-                    EventKind::CommandRejected { reason: *r },
-                );
-            }
+        for r in shared.newly_rejected(&mut reported) {
+            tracing::warn!(reason = ?r, "command rejected (reported once per reason; counts in diag)");
+            send_event(
+                shared.tick.load(Ordering::Relaxed),
+                EventKind::CommandRejected { reason: r },
+            );
         }
         if Instant::now() >= next_diag || done {
             next_diag += Duration::from_millis(100);
@@ -647,7 +642,7 @@ pub fn diag_loop(
                 lateness_p99_ns: p.p99_ns,
                 lateness_max_ns: p.max_ns,
                 overruns: shared.overruns.load(Ordering::Relaxed),
-                rejected,
+                rejected: std::array::from_fn(|i| shared.rejected[i].load(Ordering::Relaxed)),
                 watchdog: shared.watchdog(),
                 rt,
                 state_dropped: shared.state_dropped.load(Ordering::Relaxed),

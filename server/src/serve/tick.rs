@@ -223,6 +223,22 @@ pub struct Shared {
 pub const STAMPS: usize = 4096;
 
 impl Shared {
+    /// The reasons of rejection counted since the daemon started that `reported` has not
+    /// marked yet, now marked (for a log line and an event once per reason, off the tick).
+    pub fn newly_rejected(
+        &self,
+        reported: &mut [bool; RejectReason::ALL.len()],
+    ) -> Vec<RejectReason> {
+        let mut new = Vec::new();
+        for (i, r) in RejectReason::ALL.iter().enumerate() {
+            if !reported[i] && self.rejected[i].load(Ordering::Relaxed) > 0 {
+                reported[i] = true;
+                new.push(*r);
+            }
+        }
+        new
+    }
+
     /// Fresh counters for a loop of period `period_ns`.
     pub fn new(period_ns: u64) -> Self {
         Shared {
