@@ -218,7 +218,7 @@ realtime() {
     >"$out/diag.json" 2>/dev/null || true
   wait_daemons "$out" "$((secs + 30))"
   stop_all
-  grep -h "fleet stopped\|lost\|back\|FAILED\|Error" "$out"/daemon-h*.log | sed 's/\x1b\[[0-9;]*m//g' >"$out/summary.txt" || true
+  grep -h "fleet stopped\|lost\|back\|FAILED\|Error" "$out"/daemon-h*.log >"$out/summary.txt" || true
   cat "$out/summary.txt" >&2
 }
 
@@ -256,7 +256,7 @@ restart() {
   grep -q "cannot join a world after its start" "$out/daemon-h3-again.log" \
     || die "restart: host 3's new daemon did not say why it cannot join"
   for k in 1 2 4; do
-    grep -q "daemon of the world is lost.*host=h3" <(sed 's/\x1b\[[0-9;]*m//g' "$out/daemon-h$k.log") \
+    grep -q "daemon of the world is lost.*host=h3" "$out/daemon-h$k.log" \
       || die "restart: host $k did not announce host 3 lost"
   done
   stop_all
@@ -293,7 +293,7 @@ acl() {
   stop_all
   # Of the four sessions that announced themselves on f1's keys, only ctl-f1's token reached its daemon.
   local joined
-  joined=$(sed 's/\x1b\[[0-9;]*m//g' "$out/daemon-h2.log" | grep "controller joined" | grep -o 'controller=[^ ]*' | tr '\n' ' ')
+  joined=$(grep "controller joined" "$out/daemon-h2.log" | grep -o 'controller=[^ ]*' | tr '\n' ' ')
   [ "$joined" = "controller=ctl-f1 " ] || die "acl: host 2's daemon saw controllers join: '$joined' (only ctl-f1 may)"
   say "acl: only ctl-f1's commands acted on f1 through two routers: $(cat "$out/acl.json")"
 }
@@ -318,9 +318,9 @@ check() {
     done
   done
   for k in 1 2 4; do
-    grep -q "daemon of the world is lost.*host=h3" <(sed 's/\x1b\[[0-9;]*m//g' "$out/realtime/daemon-h$k.log") \
+    grep -q "daemon of the world is lost.*host=h3" "$out/realtime/daemon-h$k.log" \
       || die "host $k did not announce host 3 lost"
-    grep -q "daemon of the world is back.*host=h3" <(sed 's/\x1b\[[0-9;]*m//g' "$out/realtime/daemon-h$k.log") \
+    grep -q "daemon of the world is back.*host=h3" "$out/realtime/daemon-h$k.log" \
       || die "host $k did not see host 3 back"
   done
   # (Its CSVs are most of a gigabyte: kept only when a check fails.)

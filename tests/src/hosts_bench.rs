@@ -143,9 +143,7 @@ pub fn run_lab(ticks: u64, seconds: u64, link_hz: f64) -> anyhow::Result<serde_j
         // Each daemon's last line: its ticks, overruns and collisions over the whole run.
         let mut stopped = serde_json::Map::new();
         for k in 1..=4 {
-            let log = strip_ansi(&std::fs::read_to_string(
-                rt.join(format!("daemon-h{k}.log")),
-            )?);
+            let log = std::fs::read_to_string(rt.join(format!("daemon-h{k}.log")))?;
             let line = log
                 .lines()
                 .rev()
@@ -296,23 +294,4 @@ pub fn acl(
         "granted": granted,
         "granted_acted_at_tick": acted,
     }))
-}
-
-/// `text` without its terminal colour sequences (`ESC [ ... m`), as a log written to a file by
-/// a daemon on a terminal has them.
-fn strip_ansi(text: &str) -> String {
-    let mut out = String::with_capacity(text.len());
-    let mut chars = text.chars();
-    while let Some(c) = chars.next() {
-        if c == '\u{1b}' {
-            for d in chars.by_ref() {
-                if d.is_ascii_alphabetic() {
-                    break;
-                }
-            }
-        } else {
-            out.push(c);
-        }
-    }
-    out
 }

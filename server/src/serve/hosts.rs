@@ -46,7 +46,7 @@ use secv_schemas::keys::{HostName, VehicleId};
 use secv_schemas::wire::{self, EventKind, HostDiagMsg, HostStatesMsg, StateMsg};
 use serde::Serialize;
 
-use super::clock::Histogram;
+use super::clock::{Histogram, unix_ns};
 use crate::sim::fleet::{Fleet, RemoteBody};
 
 /// A daemon whose states are silent this long is lost, ns (a waiting lockstep daemon
@@ -181,8 +181,6 @@ pub struct Remote {
     /// The tick thread, woken when bodies arrive (a lockstep tick waits for them).
     pub waker: std::sync::OnceLock<std::thread::Thread>,
 }
-
-pub use super::clock::unix_ns;
 
 impl Remote {
     /// The table for a fleet placed as `placement`, at `period_ns` a tick.

@@ -75,7 +75,12 @@ pub fn init() {
     let _ = tracing_subscriber::registry()
         .with(filter)
         .with(Gate::default())
-        .with(tracing_subscriber::fmt::layer().with_writer(std::io::stderr))
+        .with(
+            tracing_subscriber::fmt::layer()
+                .with_writer(std::io::stderr)
+                // Colours for a terminal only: a log written to a file is read by grep.
+                .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr())),
+        )
         .try_init();
 }
 
