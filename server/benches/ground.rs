@@ -6,7 +6,8 @@
 //! map with 3 mm waves (`bumpy`) adds what a rough ground asks of the tires (their slips leave
 //! the tabulated range more often). Prints JSON.
 //!
-//! `cargo bench -p secv-server --bench ground`
+//! `cargo bench -p secv-server --bench ground` (`SECV_GROUND_BENCH_ONLY=1`: the ground variant
+//! alone, for a profiler)
 
 mod common;
 
@@ -102,6 +103,14 @@ fn main() {
     let (mut best_plane, mut best_patches) = (f64::INFINITY, f64::INFINITY);
     let mut best_map = f64::INFINITY;
     let mut ratios = Vec::new();
+    // For a profiler: `SECV_GROUND_BENCH_ONLY=1` steps the ground variant alone, many times,
+    // and prints nothing.
+    if std::env::var_os("SECV_GROUND_BENCH_ONLY").is_some() {
+        for _ in 0..100 {
+            round(&mut on_ground);
+        }
+        return;
+    }
     for _ in 0..31 {
         let a = round(&mut flat);
         let b = round(&mut on_ground);
