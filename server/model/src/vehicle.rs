@@ -105,6 +105,13 @@ pub struct Vehicle {
     reference: bool,
 }
 
+/// The kinds of ground the step is compiled for, each apart: the flat plane (no ground), a
+/// plane of its own slope or friction patches (no heights above the plane: every wheel meets the
+/// plane, as on the flat one), and a ground with heights (the general contact).
+const GROUND_FLAT: u8 = 0;
+const GROUND_PLANE: u8 = 1;
+const GROUND_HEIGHTS: u8 = 2;
+
 /// The instruction sets the step is compiled for. The eight wheels fill two 256-bit vectors of
 /// `f64` or eight scalar registers; every operation of the step is an exactly rounded IEEE one
 /// (no fused multiply-add, no reordered sum), so both give the same bits. Ordered by width.
@@ -411,27 +418,37 @@ impl Vehicle {
         let step = self.step_cache;
         if self.reference {
             for _ in 0..self.substeps {
-                self.guarded_substep::<true, true>(&commands, &step);
+                self.guarded_substep::<true, GROUND_HEIGHTS>(&commands, &step);
             }
             return;
         }
         // The flat plane's step is compiled apart from the ground's, without a line of the
-        // ground's code in it.
-        let on_ground = self.ground.is_some();
+        // ground's code in it; a ground without heights above its plane (a grade, a cross
+        // slope, friction patches) apart from one with them, without the general contact.
+        let kind = match self.ground.as_deref() {
+            None => GROUND_FLAT,
+            Some(g) if g.has_heights() => GROUND_HEIGHTS,
+            Some(_) => GROUND_PLANE,
+        };
         for _ in 0..self.substeps {
-            match (self.isa, on_ground) {
+            match (self.isa, kind) {
                 // SAFETY: `isa` is only ever an instruction set that `StepIsa::detect` found on
                 // this CPU (see `Vehicle::new` and `Vehicle::use_isa`).
                 #[cfg(target_arch = "x86_64")]
-                (StepIsa::Avx2, false) => unsafe {
-                    self.guarded_substep_avx2::<false>(&commands, &step)
+                (StepIsa::Avx2, GROUND_FLAT) => unsafe {
+                    self.guarded_substep_avx2::<GROUND_FLAT>(&commands, &step)
                 },
                 #[cfg(target_arch = "x86_64")]
-                (StepIsa::Avx2, true) => unsafe {
-                    self.guarded_substep_avx2::<true>(&commands, &step)
+                (StepIsa::Avx2, GROUND_PLANE) => unsafe {
+                    self.guarded_substep_avx2::<GROUND_PLANE>(&commands, &step)
                 },
-                (_, false) => self.guarded_substep::<false, false>(&commands, &step),
-                (_, true) => self.guarded_substep::<false, true>(&commands, &step),
+                #[cfg(target_arch = "x86_64")]
+                (StepIsa::Avx2, _) => unsafe {
+                    self.guarded_substep_avx2::<GROUND_HEIGHTS>(&commands, &step)
+                },
+                (_, GROUND_FLAT) => self.guarded_substep::<false, GROUND_FLAT>(&commands, &step),
+                (_, GROUND_PLANE) => self.guarded_substep::<false, GROUND_PLANE>(&commands, &step),
+                (_, _) => self.guarded_substep::<false, GROUND_HEIGHTS>(&commands, &step),
             }
         }
     }
@@ -451,7 +468,7 @@ impl Vehicle {
     /// [`Vehicle::guarded_substep`] compiled for 256-bit vectors.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    fn guarded_substep_avx2<const GROUND: bool>(&mut self, commands: &Commands, step: &StepCache) {
+    fn guarded_substep_avx2<const GROUND: u8>(&mut self, commands: &Commands, step: &StepCache) {
         self.guarded_substep::<false, GROUND>(commands, step);
     }
 
@@ -471,7 +488,7 @@ impl Vehicle {
     /// else on the flat plane) into the spare state buffer, which becomes the state only if it
     /// is finite.
     #[inline(always)]
-    fn guarded_substep<const REFERENCE: bool, const GROUND: bool>(
+    fn guarded_substep<const REFERENCE: bool, const GROUND: u8>(
         &mut self,
         commands: &Commands,
         step: &StepCache,
@@ -495,11 +512,15 @@ impl Vehicle {
                 step,
             );
         } else {
-            Self::substep(
+            Self::substep::<GROUND>(
                 &self.params,
                 &self.inv,
                 self.mu,
-                if GROUND { self.ground.as_deref() } else { None },
+                if GROUND != GROUND_FLAT {
+                    self.ground.as_deref()
+                } else {
+                    None
+                },
                 old,
                 new,
                 &mut self.outputs,
@@ -560,7 +581,7 @@ impl Vehicle {
     /// around the body's Newton-Euler in the middle.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
-    fn substep(
+    fn substep<const GROUND: u8>(
         p: &Params,
         inv: &Inverses,
         mu: f64,
@@ -582,7 +603,12 @@ impl Vehicle {
         };
         // A ground with heights above its plane takes the general contact; one without (a grade,
         // a cross slope, friction patches) meets the plane, which is the frame: the flat path's.
-        let heights = ground.filter(|gr| gr.has_heights());
+        let heights = if GROUND == GROUND_HEIGHTS {
+            ground
+        } else {
+            None
+        };
+        debug_assert_eq!(heights.is_some(), ground.is_some_and(Ground::has_heights));
 
         // The body's attitude. Each wheel's velocities and forces are resolved in the heading
         // frame (world axes turned by the yaw), in which the wheel's own frame is turned by its
