@@ -41,6 +41,12 @@ pub const TRAIL_POINTS: usize = 10_000;
 /// Trail points searched behind and ahead of the last nearest one (2 m ahead: a follower at
 /// 5 m/s moves 2.5 cm between two looks at 200 Hz).
 const SEARCH_BACK: usize = 10;
+/// How old a state may be before the follower stops trusting what it says of motion, s: the
+/// daemon's default command watchdog (`secv_sim::DEFAULT_WATCHDOG_S`, 0.1 s). A vehicle whose
+/// controller has not reached it for that long is braked by its watchdog, so a predecessor last
+/// heard longer ago than that may have stopped since, and a follower that has not answered for
+/// that long has itself been braked.
+pub const STALE_AFTER_S: f64 = 0.1;
 const SEARCH_AHEAD: usize = 100;
 
 /// The follower's gains and policy.
@@ -239,7 +245,15 @@ impl Follower {
             self.push_trail(lead);
         }
         let v = own.velocity_mps[0];
-        let v_pred = pred.velocity_mps[0];
+        // A predecessor not heard for longer than a watchdog's time (a cut link) is taken as
+        // standing where it was last heard: moving on as it last moved would run the follower
+        // into it if its watchdog has stopped it meanwhile.
+        let pred_age_s = own.sim_time_ns.saturating_sub(pred.sim_time_ns) as f64 * 1e-9;
+        let (v_pred, a_pred) = if pred_age_s > STALE_AFTER_S {
+            (0.0, 0.0)
+        } else {
+            (pred.velocity_mps[0], pred.accel_mps2[0])
+        };
         let a = own.accel_mps2[0];
         // The gap along the trail (the road both drive), not across a lane change's chord.
         let (own_at, own_s) = self.locate([own.position_m[0], own.position_m[1]], self.nearest);
@@ -249,9 +263,19 @@ impl Follower {
         let distance = pred_s - own_s - self.body_length_m;
         let e = distance - (g.standstill_m + g.time_gap_s * v);
         let e_rate = v_pred - v - g.time_gap_s * a;
-        let u_dot = (-self.u_mps2 + g.kp * e + g.kd * e_rate + pred.accel_mps2[0]) / g.time_gap_s;
-        self.u_mps2 += u_dot * dt_s;
-        self.target_mps = (self.target_mps + self.u_mps2 * dt_s).clamp(0.0, g.max_speed_mps);
+        if dt_s > STALE_AFTER_S {
+            // Not answered for longer than a watchdog's time (its own state did not come: a
+            // cut link): its watchdog has braked it, and integrating the whole gap in one step
+            // would wind the controller up (the spacing error that grew meanwhile, times the
+            // gap, twice over). It starts again from what it measures, as at a bumpless
+            // transfer.
+            self.u_mps2 = 0.0;
+            self.target_mps = v.clamp(0.0, g.max_speed_mps);
+        } else {
+            let u_dot = (-self.u_mps2 + g.kp * e + g.kd * e_rate + a_pred) / g.time_gap_s;
+            self.u_mps2 += u_dot * dt_s;
+            self.target_mps = (self.target_mps + self.u_mps2 * dt_s).clamp(0.0, g.max_speed_mps);
+        }
         // Too close at a standstill: no creeping on.
         if distance < 0.5 * g.standstill_m && v_pred < 0.05 {
             self.target_mps = 0.0;

@@ -98,6 +98,37 @@ pub fn run(
     gains: PlatoonGains,
     workers: usize,
 ) -> anyhow::Result<(ConvoyFigures, Vec<SpacingSeries>)> {
+    run_with_outage(world, gains, workers, None)
+}
+
+/// Some vehicles out of reach of their controllers for a while, as a cut link makes them (the
+/// multi-host lab's: `ops/hosts.sh`, host 3's link down for 2 s): none of their commands arrive
+/// (their watchdogs brake them), and their controllers hear none of their states, so each
+/// follower of one sees its predecessor as it was last heard, and its own controller, once its
+/// state comes again, answers after the whole gap at once.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Outage {
+    /// The vehicles cut off, by their index in the fleet (not the leader, 0).
+    pub vehicles: Vec<usize>,
+    /// The first tick without them.
+    pub from_tick: u64,
+    /// How many ticks.
+    pub ticks: u64,
+}
+
+impl Outage {
+    fn holds(&self, i: usize, tick: u64) -> bool {
+        self.vehicles.contains(&i) && tick >= self.from_tick && tick < self.from_tick + self.ticks
+    }
+}
+
+/// [`run`], with `outage`'s vehicles out of reach for its while.
+pub fn run_with_outage(
+    world: &FleetWorld,
+    gains: PlatoonGains,
+    workers: usize,
+    outage: Option<&Outage>,
+) -> anyhow::Result<(ConvoyFigures, Vec<SpacingSeries>)> {
     let config = StepConfig::SECV_1KHZ;
     let mut fleet = Fleet::from_world(world, config, workers)?;
     let n = fleet.sims().len();
@@ -155,11 +186,32 @@ pub fn run(
     };
     let mut peak_start = vec![0.0f64; n - 1];
     let ticks = fleet.duration_ticks();
+    // What the controllers last heard of each vehicle, and the tick each follower last
+    // answered at.
+    let mut heard: Vec<_> = fleet.sims().iter().map(|s| s.state_msg()).collect();
+    let mut answered: Vec<Option<u64>> = vec![None; n];
     for _ in 0..ticks {
         if fleet.tick().is_multiple_of(u64::from(CONTROL_PERIOD_TICKS)) {
-            let states: Vec<_> = fleet.sims().iter().map(|s| s.state_msg()).collect();
+            let now = fleet.tick();
+            let cut = |i: usize| outage.is_some_and(|o| o.holds(i, now));
+            for (i, s) in fleet.sims().iter().enumerate() {
+                if !cut(i) {
+                    heard[i] = s.state_msg();
+                }
+            }
+            let states = &heard;
             let t = fleet.tick() as f64 * dt;
             for i in 1..n {
+                if cut(i) {
+                    continue;
+                }
+                // The time since this follower last answered: the control period, or the
+                // whole gap after an outage.
+                let since = match answered[i] {
+                    Some(at) => dt * (now - at) as f64,
+                    None => control_dt,
+                };
+                answered[i] = Some(now);
                 let p = fleet.sims()[i].vehicle().params();
                 let pose = [
                     states[i].position_m[0],
@@ -173,7 +225,7 @@ pub fn run(
                         struck[i - 1][k] = true;
                     }
                 }
-                let c = followers[i - 1].update(&states[i], &states[i - 1], &states[0], control_dt);
+                let c = followers[i - 1].update(&states[i], &states[i - 1], &states[0], since);
                 let e = c.spacing_error_m;
                 peak[i - 1] = peak[i - 1].max(e.abs());
                 if states[0].position_m[0] < first_lane_end_x {
