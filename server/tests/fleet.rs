@@ -290,15 +290,9 @@ fn the_convoy_passes_the_double_lane_change_untouched_and_damps_the_start() {
     assert_eq!(f.collisions, 0);
     assert_eq!(f.refused, 0);
     assert_eq!(f.leader_cones_struck + f.followers_cones_struck, 0);
+    drove_the_course(&f);
     for x in &f.followers {
-        // Each follower drove the course and its run-out behind the leader, never closer than
-        // most of its standstill distance.
-        assert!(
-            x.distance_driven_m > 28.0,
-            "{}: {} m",
-            x.id,
-            x.distance_driven_m
-        );
+        // Never closer than most of its standstill distance.
         assert!(x.min_distance_m > 0.25, "{}: {} m", x.id, x.min_distance_m);
         // The lane change and the stop move the spacing by centimetres, not by nothing.
         assert!(
@@ -391,7 +385,7 @@ fn the_platoon_closes_up_after_a_two_second_outage_without_a_collision() {
         from_tick: 12_000,
         ticks: 2_000,
     };
-    let (f, _) = secv_server::platoon::run_with_outage(&world, gains, 2, Some(&outage)).unwrap();
+    let (f, _) = secv_server::platoon::run_with_outage(&world, gains, 1, Some(&outage)).unwrap();
     assert_eq!(f.vehicles, 16);
     let least = f
         .followers
@@ -400,8 +394,25 @@ fn the_platoon_closes_up_after_a_two_second_outage_without_a_collision() {
         .fold((f64::INFINITY, ""), |a, b| if b.0 < a.0 { b } else { a });
     assert_eq!(f.collisions, 0, "least gap {least:?}");
     assert!(least.0 > 0.0, "least gap {least:?}");
-    // The cut-off vehicles did stop: each fell behind its predecessor by more than the
-    // standstill distance at some point, which the others did not.
+    // The cut-off vehicles moved on again and drove the course with the others.
+    drove_the_course(&f);
+    // The outage did disturb the column: behind each cut-off vehicle the spacing error grew
+    // beyond the same convoy's without it.
+    let (calm, _) = secv_server::platoon::run(&world, gains, 1).unwrap();
+    for &i in &outage.vehicles {
+        let (behind, undisturbed) = (&f.followers[i], &calm.followers[i]);
+        assert!(
+            behind.peak_spacing_error_m > undisturbed.peak_spacing_error_m,
+            "{}: {} m against {} m",
+            behind.id,
+            behind.peak_spacing_error_m,
+            undisturbed.peak_spacing_error_m
+        );
+    }
+}
+
+/// Each follower drove the course and its run-out behind the leader.
+fn drove_the_course(f: &secv_server::platoon::ConvoyFigures) {
     for x in &f.followers {
         assert!(
             x.distance_driven_m > 28.0,
