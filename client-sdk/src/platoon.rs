@@ -41,13 +41,13 @@ pub const TRAIL_POINTS: usize = 10_000;
 /// Trail points searched behind and ahead of the last nearest one (2 m ahead: a follower at
 /// 5 m/s moves 2.5 cm between two looks at 200 Hz).
 const SEARCH_BACK: usize = 10;
-/// How old a state may be before the follower stops trusting what it says of motion, s: the
-/// daemon's default command watchdog (`secv_sim::DEFAULT_WATCHDOG_S`, 0.1 s). A vehicle whose
-/// controller has not reached it for that long is braked by its watchdog, so a predecessor last
-/// heard longer ago than that may have stopped since, and a follower that has not answered for
-/// that long has itself been braked.
-pub const STALE_AFTER_S: f64 = 0.1;
 const SEARCH_AHEAD: usize = 100;
+/// How old a state may be before the follower stops trusting what it says of motion, s: the
+/// daemon's default command watchdog (`secv_sim::DEFAULT_WATCHDOG_S`, 0.1 s; a test of
+/// secv-server holds the two equal). A vehicle whose controller has not reached it for that
+/// long is braked by its watchdog, so a predecessor last heard longer ago than that may have
+/// stopped since, and a follower that has not answered for that long has itself been braked.
+pub const STALE_AFTER_S: f64 = 0.1;
 
 /// The follower's gains and policy.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -380,6 +380,11 @@ fn the_platoon_closes_up_after_a_two_second_outage_without_a_collision() {
         secv_server::sim::fleet::fleet_world_of(&scenarios_dir().join("convoy-16-dlc-2kmh.toml"))
             .unwrap();
     let gains = secv_client::platoon::PlatoonGains::default();
+    // The follower's rules for stale states are the daemon's watchdog's time.
+    assert_eq!(
+        secv_client::platoon::STALE_AFTER_S,
+        secv_server::sim::DEFAULT_WATCHDOG_S
+    );
     let outage = secv_server::platoon::Outage {
         vehicles: vec![2, 6, 10, 14],
         from_tick: 12_000,

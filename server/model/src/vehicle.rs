@@ -484,9 +484,9 @@ impl Vehicle {
         self.reference
     }
 
-    /// One sub-step (the reference one if `REFERENCE`; on the vehicle's ground if `GROUND`,
-    /// else on the flat plane) into the spare state buffer, which becomes the state only if it
-    /// is finite.
+    /// One sub-step (the reference one if `REFERENCE`, which takes the vehicle's ground as it
+    /// is; else compiled for the `GROUND` kind: the flat plane, a plane, or heights) into the
+    /// spare state buffer, which becomes the state only if it is finite.
     #[inline(always)]
     fn guarded_substep<const REFERENCE: bool, const GROUND: u8>(
         &mut self,

@@ -118,7 +118,7 @@ pub struct Outage {
 
 impl Outage {
     fn holds(&self, i: usize, tick: u64) -> bool {
-        self.vehicles.contains(&i) && tick >= self.from_tick && tick < self.from_tick + self.ticks
+        self.vehicles.contains(&i) && tick >= self.from_tick && tick - self.from_tick < self.ticks
     }
 }
 
