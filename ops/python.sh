@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
-# The Python package `secv`: builds its abi3 wheel with maturin in the tests' profile and target
-# directory (the crates' artifacts are the ones `cargo test` built; only the extension itself is
-# compiled and linked again), installs it into the project's environment `.venv/` (made by
-# ops/setup.sh) when it changed, and runs its tests with that environment's pytest.
+# The Python package `secv`: builds its abi3 wheel with maturin in the profile `wheel-dev` (see
+# Cargo.toml: its dependencies unoptimised, since the wheel's features are not the workspace's and
+# it shares no artifact with the test build) into the workspace's target directory, installs it
+# into the project's environment `.venv/` (made by ops/setup.sh) when it changed, and runs its
+# tests with that environment's pytest.
 # Part of ops/test.sh; ops/setup.sh runs it with --install-only.
 #   ops/python.sh [pytest arguments]
 #   ops/python.sh --install-only
@@ -14,7 +15,7 @@ venv=$PWD/.venv
 rm -rf target/wheels
 # The interpreter maturin finds on PATH only labels the build: the wheel is abi3, for every
 # CPython from 3.9.
-"$venv/bin/maturin" build --locked --profile dev -m client-sdk/python/Cargo.toml -o target/wheels --quiet
+"$venv/bin/maturin" build --locked --profile wheel-dev -m client-sdk/python/Cargo.toml -o target/wheels --quiet
 whl=$(ls target/wheels/secv-*-abi3-*.whl)
 # The wheel's files' names and contents, not its bytes (which hold the build's timestamps), less
 # the software bill of materials maturin writes with a new random serial number every build (and

@@ -96,24 +96,29 @@ pub fn fleet(n: usize, workers: usize) -> anyhow::Result<serde_json::Value> {
     }))
 }
 
-/// The offline figures for each N, on 1 and 2 workers, with the single vehicle's beside them:
+/// The offline figures for each N, on each of `workers` (1 and 2, as the bench runs it), with the
+/// single vehicle's beside them:
 /// `rounds` rounds, each measuring every configuration once in turn (a machine whose speed
 /// drifts drifts for all of them alike), and each figure's median over the rounds.
-pub fn offline(sizes: &[usize], rounds: usize) -> anyhow::Result<serde_json::Value> {
+pub fn offline(
+    sizes: &[usize],
+    workers: &[usize],
+    rounds: usize,
+) -> anyhow::Result<serde_json::Value> {
     let rounds = rounds.max(1);
     let mut singles = Vec::new();
-    let mut rows: Vec<Vec<serde_json::Value>> = vec![Vec::new(); 2 * sizes.len()];
+    let mut rows: Vec<Vec<serde_json::Value>> = vec![Vec::new(); workers.len() * sizes.len()];
     // A round first that is not counted: the first measurements of a run were up to twice
     // as slow as the rest on the 2-core VM (clocks, page faults, caches).
     single()?;
     for &n in sizes {
-        fleet(n, 2)?;
+        fleet(n, workers.iter().copied().max().unwrap_or(1))?;
     }
     for _ in 0..rounds {
         singles.push(single()?);
         for (k, &n) in sizes.iter().enumerate() {
-            for (w, workers) in [1, 2].into_iter().enumerate() {
-                rows[2 * k + w].push(fleet(n, workers)?);
+            for (w, &on) in workers.iter().enumerate() {
+                rows[workers.len() * k + w].push(fleet(n, on)?);
             }
         }
     }

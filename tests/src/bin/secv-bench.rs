@@ -16,7 +16,8 @@
 //!
 //! The client of (2) is the shipped TVC controller answering every state.
 //!
-//! `secv-bench fleet [--vehicles 1,10,100,1000,10000] [--rounds 3]` measures fleets offline instead, and
+//! `secv-bench fleet [--vehicles 1,10,100,1000,10000] [--workers 1,2] [--rounds 3]` measures fleets offline
+//! instead, and
 //! `secv-bench fleet --realtime 250,500,1000 [--seconds 20]` in real time at 1 kHz, and
 //! `secv-bench fleet --serve 250,500,1000 [--seconds 60] [--state-hz 100] [--listen fleet|each]`
 //! the fleet daemon with a subscriber in another process counting every vehicle's states, on
@@ -146,11 +147,16 @@ fn main() -> anyhow::Result<()> {
                 .map(|v| v.trim().parse())
                 .collect::<Result<_, _>>()
                 .context("--realtime: a list of counts, as 500,1000")?;
+            let workers: Vec<usize> = arg(&args, "--workers", "1,2".to_string())
+                .split(',')
+                .map(|v| v.trim().parse())
+                .collect::<Result<_, _>>()
+                .context("--workers: a list of worker counts, as 1,2")?;
             let seconds: u64 = arg(&args, "--seconds", 20);
             let out = if realtime.is_empty() {
                 serde_json::json!({
                     "machine": machine(),
-                    "offline": secv_tests::fleet_bench::offline(&sizes, arg(&args, "--rounds", 3))?,
+                    "offline": secv_tests::fleet_bench::offline(&sizes, &workers, arg(&args, "--rounds", 3))?,
                 })
             } else {
                 let rows = realtime
