@@ -9,7 +9,8 @@
 #   3. with one required package (pytest) taken out of ops/requirements.txt, the check of 1 fails;
 #   4. a Python without the venv module is refused with a message naming python3-venv.
 # The copy builds its crates into this tree's target/ (CARGO_TARGET_DIR), so the crates.io
-# dependencies are compiled once; pip's download cache, outside both trees, is shared too.
+# dependencies are compiled once, and installs the wheel this tree built, if it has one (below);
+# pip's download cache, outside both trees, is shared too.
 # Run by .ci/run.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -39,6 +40,14 @@ git ls-files -z --cached --others --exclude-standard | while IFS= read -r -d '' 
   [ -e "$f" ] && printf '%s\0' "$f"
 done | (tar --null -T - -cf - | tar -C "$copy" -xf -)
 export CARGO_TARGET_DIR="$repo/target"
+# The wheel this tree built (ops/test.sh), when there is one, is the copy's: the copy holds the
+# same files, and building it again there compiled the workspace's crates a second time (their
+# paths differ) to prove no more than the tree's own build did.
+wheel=$(ls "$repo"/target/wheels/secv-*-abi3-*.whl 2>/dev/null | head -1 || true)
+if [ -n "$wheel" ]; then
+  export SECV_WHEEL=$wheel
+  say "installing the tree's wheel $(basename "$wheel") in the copy"
+fi
 
 # What must work from the environment afterwards.
 works() {

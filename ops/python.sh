@@ -7,16 +7,24 @@
 # Part of ops/test.sh; ops/setup.sh runs it with --install-only.
 #   ops/python.sh [pytest arguments]
 #   ops/python.sh --install-only
+# SECV_WHEEL names a wheel to install instead of building one.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 . ops/lib.sh
 venv=$PWD/.venv
 [ -x "$venv/bin/maturin" ] || { echo "ops/python.sh: no $venv/bin/maturin: run ops/setup.sh first" >&2; exit 1; }
-rm -rf target/wheels
-# The interpreter maturin finds on PATH only labels the build: the wheel is abi3, for every
-# CPython from 3.9.
-"$venv/bin/maturin" build --locked --profile wheel-dev -m client-sdk/python/Cargo.toml -o target/wheels --quiet
-whl=$(ls target/wheels/secv-*-abi3-*.whl)
+if [ -n "${SECV_WHEEL:-}" ]; then
+  # A wheel already built from the same files (ops/check-setup.sh's scratch copy installs the
+  # one its tree built).
+  [ -f "$SECV_WHEEL" ] || { echo "ops/python.sh: SECV_WHEEL=$SECV_WHEEL is not a file" >&2; exit 1; }
+  whl=$SECV_WHEEL
+else
+  rm -rf target/wheels
+  # The interpreter maturin finds on PATH only labels the build: the wheel is abi3, for every
+  # CPython from 3.9.
+  "$venv/bin/maturin" build --locked --profile wheel-dev -m client-sdk/python/Cargo.toml -o target/wheels --quiet
+  whl=$(ls target/wheels/secv-*-abi3-*.whl)
+fi
 # The wheel's files' names and contents, not its bytes (which hold the build's timestamps), less
 # the software bill of materials maturin writes with a new random serial number every build (and
 # RECORD, which lists its hash): an unchanged tree installs nothing.
