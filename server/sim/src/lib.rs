@@ -30,6 +30,7 @@ use course::Course;
 pub use driver::Pose;
 use driver::{Driver, DriverCommand, Powertrain, SpeedGains, Steer, SteerProgram};
 use path::Path;
+use std::sync::Arc;
 
 /// How a simulation is stepped.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -76,7 +77,13 @@ pub struct Sim {
     last_command: DriverCommand,
     last_inputs: Inputs,
     duration_s: f64,
-    course: Option<Course>,
+    /// Shared by a fleet's copies of one simulation (a thousand vehicles read one course, hot in
+    /// cache, instead of a thousand copies of it: its cones' loads were 54 % of a fleet tick's
+    /// own time at N = 1000).
+    course: Option<Arc<Course>>,
+    /// How far from the mass centre a cone can touch the body, m (`course::footprint_reach_m` of
+    /// the vehicle's box, worked out once).
+    cone_reach_m: f64,
     /// Time each cone was first struck, by cone index.
     struck_s: Vec<Option<f64>>,
     strikes: u32,
@@ -242,6 +249,11 @@ impl Sim {
             steering_wheel_rad: 0.0,
             mode,
         };
+        let cone_reach_m = {
+            let p = vehicle.params();
+            let [len, wid, _] = p.body_size_m;
+            course::footprint_reach_m(p.body_front_x_m, len, wid)
+        };
         Sim {
             vehicle,
             powertrain,
@@ -252,7 +264,8 @@ impl Sim {
             last_inputs: Inputs::ZERO,
             duration_s: scenario.duration_s,
             struck_s: vec![None; course.as_ref().map_or(0, |c| c.cones.len())],
-            course,
+            course: course.map(Arc::new),
+            cone_reach_m,
             strikes: 0,
             arbiter: Arbiter::new((DEFAULT_WATCHDOG_S * config.rate_hz).round() as u64),
             source: None,
@@ -472,13 +485,15 @@ impl Sim {
         let [len, wid, _] = p.body_size_m;
         let t = self.tick as f64 / self.config.rate_hz;
         let mut reported = 0;
-        let (sin, cos) = pose[2].sin_cos();
-        let reach = course::footprint_reach_m(p.body_front_x_m, len, wid);
+        // The heading's sine and cosine only once a cone is within reach (most ticks none is).
+        let mut turned: Option<(f64, f64)> = None;
+        let reach = self.cone_reach_m;
         for (i, cone) in course.cones.iter().enumerate() {
             let (dx, dy) = (cone[0] - pose[0], cone[1] - pose[1]);
             if dx * dx + dy * dy > reach * reach || self.struck_s[i].is_some() {
                 continue;
             }
+            let (sin, cos) = *turned.get_or_insert_with(|| pose[2].sin_cos());
             if course::footprint_hits_turned(pose, sin, cos, p.body_front_x_m, len, wid, *cone) {
                 self.struck_s[i] = Some(t);
                 self.strikes += 1;
@@ -527,7 +542,7 @@ impl Sim {
 
     /// The cone course, for manoeuvres that have one.
     pub fn course(&self) -> Option<&Course> {
-        self.course.as_ref()
+        self.course.as_deref()
     }
 
     /// Cones struck so far, in cone order.
