@@ -15,8 +15,6 @@
 # (its hash is kept in .venv/requirements.sha256), the wheel only when it changed.
 #   ops/setup.sh              everything
 #   ops/setup.sh --no-wheel   all but the secv wheel
-#   ops/setup.sh --no-router  all but zenohd (.ci/run builds it beside the crates, then runs this
-#                             again without the flag, which finds it built)
 # SECV_PYTHON names the Python the environment is made from (default: python3 on PATH).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -25,12 +23,10 @@ fail() {
   exit 1
 }
 wheel=1
-router=1
 for a in "$@"; do
   case "$a" in
     --no-wheel) wheel=0 ;;
-    --no-router) router=0 ;;
-    *) fail "unknown argument $a (ops/setup.sh [--no-wheel] [--no-router])" ;;
+    *) fail "unknown argument $a (ops/setup.sh [--no-wheel])" ;;
   esac
 done
 
@@ -81,9 +77,7 @@ if [ "$want" != "$have" ] || ! "$venv/bin/python" -c '' 2>/dev/null; then
 fi
 
 # The Zenoh router of the pinned Zenoh version, for the tests of a world split over hosts.
-if [ "$router" = 1 ]; then
-  bash ops/zenohd.sh >/dev/null || fail "zenohd did not install (ops/zenohd.sh)"
-fi
+bash ops/zenohd.sh >/dev/null || fail "zenohd did not install (ops/zenohd.sh)"
 
 cargo fetch --locked >/dev/null 2>&1 || fail "cargo fetch --locked failed: run it by hand to see why (offline, or Cargo.lock out of date?)"
 
