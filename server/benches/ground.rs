@@ -7,7 +7,7 @@
 //! the tabulated range more often). Prints JSON.
 //!
 //! `cargo bench -p secv-server --bench ground` (`SECV_GROUND_BENCH_ONLY=1`: the ground variant
-//! alone, for a profiler)
+//! alone, for a profiler; `=flat`, `=patches`: those alone)
 
 mod common;
 
@@ -104,10 +104,15 @@ fn main() {
     let mut best_map = f64::INFINITY;
     let mut ratios = Vec::new();
     // For a profiler: `SECV_GROUND_BENCH_ONLY=1` steps the ground variant alone, many times,
-    // and prints nothing.
-    if std::env::var_os("SECV_GROUND_BENCH_ONLY").is_some() {
+    // and prints nothing (`=flat`: the flat step alone, `=patches`: the patches alone).
+    if let Some(only) = std::env::var_os("SECV_GROUND_BENCH_ONLY") {
+        let v = match only.to_str() {
+            Some("flat") => &mut flat,
+            Some("patches") => &mut patches_only,
+            _ => &mut on_ground,
+        };
         for _ in 0..100 {
-            round(&mut on_ground);
+            round(v);
         }
         return;
     }

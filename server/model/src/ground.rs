@@ -28,6 +28,117 @@ pub struct GroundLanes {
     pub mu: Lanes,
 }
 
+/// What the fast step keeps of the ground under each wheel from one step to the next (see
+/// [`Ground::at_lanes_memo`]): the height map's four samples of the cell each wheel was in, and
+/// the friction each wheel had with the box about it in which no patch has an edge (inside that
+/// box every patch holds the wheel or none does, so its friction is the same).
+///
+/// A wheel moves a millimetre or less per tick (0.6 mm at 2 km/h) and stays tens of ticks in a
+/// map's cell or a friction box; while it does, the step reads what it kept instead of reading
+/// the map's samples again and testing every patch. What it keeps are the values the query
+/// would read, so the answer is the same bits with or without it; a memo of another ground, or
+/// of none, is found out (by the ground's address) and refilled.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GroundMemo {
+    /// The ground it was filled for (its address), 0 for none.
+    ground: usize,
+    /// The map's cell of each wheel (the index of its first sample), −1 for none.
+    cell: Lanes,
+    /// Those cells' samples: (i, j), (i + 1, j), (i, j + 1), (i + 1, j + 1).
+    corner: [Lanes; 4],
+    /// Each wheel's friction box, open: x from, x to, y from, y to.
+    patch_box: [Lanes; 4],
+    /// The friction found in it.
+    mu: Lanes,
+    /// The road's friction it was found with (a patch-free point has it).
+    road_mu: f64,
+    /// The height map's constants.
+    map: MapConstants,
+    /// The ground's [`Ground::gravity_unit`].
+    down: [f64; 3],
+}
+
+impl GroundMemo {
+    /// Makes the memo one of `ground`'s: emptied and its constants worked out if it was
+    /// another's (or none's).
+    #[inline(always)]
+    pub fn follow(&mut self, ground: &Ground) {
+        let me = ground as *const Ground as usize;
+        if self.ground != me {
+            *self = GroundMemo {
+                ground: me,
+                map: ground
+                    .heightmap
+                    .as_ref()
+                    .map(MapConstants::of)
+                    .unwrap_or_default(),
+                down: ground.gravity_unit(),
+                ..GroundMemo::default()
+            };
+        }
+    }
+
+    /// The ground's [`Ground::gravity_unit`] (of the ground it follows).
+    #[inline(always)]
+    pub fn gravity_unit(&self) -> [f64; 3] {
+        self.down
+    }
+}
+
+/// What a height map's query computes from its size alone.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct MapConstants {
+    /// Whether the map has at least 2 × 2 samples (else it is level at its first).
+    sampled: bool,
+    /// The cell's inverse, 1/m.
+    inv: f64,
+    /// The last sample's place along x and y.
+    max: [f64; 2],
+    /// The last cell's first sample's place along x and y.
+    last: [f64; 2],
+    /// Samples per row.
+    row: f64,
+}
+
+impl MapConstants {
+    fn of(m: &HeightMap) -> Self {
+        let (nx, ny) = (m.nx, m.ny);
+        let sampled =
+            nx >= 2 && ny >= 2 && nx.checked_mul(ny).is_some_and(|n| m.heights_m.len() >= n);
+        if !sampled {
+            return MapConstants::default();
+        }
+        MapConstants {
+            sampled,
+            inv: 1.0 / m.cell_m,
+            max: [(nx - 1) as f64, (ny - 1) as f64],
+            last: [(nx - 2) as f64, (ny - 2) as f64],
+            row: nx as f64,
+        }
+    }
+}
+
+impl Default for GroundMemo {
+    fn default() -> Self {
+        GroundMemo {
+            ground: 0,
+            cell: [-1.0; WHEELS],
+            corner: [[0.0; WHEELS]; 4],
+            // Empty boxes, which hold no point.
+            patch_box: [
+                [f64::INFINITY; WHEELS],
+                [f64::NEG_INFINITY; WHEELS],
+                [f64::INFINITY; WHEELS],
+                [f64::NEG_INFINITY; WHEELS],
+            ],
+            mu: [0.0; WHEELS],
+            road_mu: f64::NAN,
+            map: MapConstants::default(),
+            down: [0.0, 0.0, -1.0],
+        }
+    }
+}
+
 /// What the ground is at one point.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Contact {
@@ -266,49 +377,46 @@ impl HeightMap {
     /// arithmetic in the same order (so the same bits), laid out as three passes over the
     /// eight points, the cells' places and weights and the gradients' selections in vectors and
     /// only the four reads per point one at a time.
+    ///
+    /// The four samples of each point's cell are those kept in `memo` while the point stays in
+    /// the cell it was in (see [`GroundMemo`]).
     #[inline(always)]
-    fn add_lanes(&self, x: &Lanes, y: &Lanes, out: &mut GroundLanes) {
-        let (nx, ny) = (self.nx, self.ny);
-        if nx < 2 || ny < 2 || self.heights_m.len() < nx * ny {
+    fn add_lanes(&self, x: &Lanes, y: &Lanes, memo: &mut GroundMemo, out: &mut GroundLanes) {
+        let c = memo.map;
+        if !c.sampled {
             let h = self.heights_m.first().copied().unwrap_or(0.0);
             for w in 0..WHEELS {
                 out.height_m[w] += h;
             }
             return;
         }
-        let inv = 1.0 / self.cell_m;
-        let (max_x, max_y) = ((nx - 1) as f64, (ny - 1) as f64);
-        let (last_i, last_j) = ((nx - 2) as f64, (ny - 2) as f64);
-        let row = nx as f64;
-        // Each point's cell (the index of its first sample, a whole number held exactly in an
-        // f64), its place in the cell, and whether it lies inside the grid (outside, the
-        // clamped height is level).
+        let inv = c.inv;
+        let ([max_x, max_y], [last_i, last_j], row) = (c.max, c.last, c.row);
+        // Each point's place in the grid, its cell (the index of its first sample, a whole
+        // number held exactly in an f64) and its place in the cell.
         let (mut cell, mut tx, mut ty): (Lanes, Lanes, Lanes) =
             ([0.0; WHEELS], [0.0; WHEELS], [0.0; WHEELS]);
-        let (mut in_x, mut in_y) = ([false; WHEELS], [false; WHEELS]);
+        let (mut fx, mut fy): (Lanes, Lanes) = ([0.0; WHEELS], [0.0; WHEELS]);
         for w in 0..WHEELS {
-            let fx = (x[w] - self.origin_m[0]) * inv;
-            let fy = (y[w] - self.origin_m[1]) * inv;
-            let (cx, cy) = (fx.clamp(0.0, max_x), fy.clamp(0.0, max_y));
-            let i = cx.floor().min(last_i);
-            let j = cy.floor().min(last_j);
+            fx[w] = (x[w] - self.origin_m[0]) * inv;
+            fy[w] = (y[w] - self.origin_m[1]) * inv;
+            let (cx, cy) = (fx[w].clamp(0.0, max_x), fy[w].clamp(0.0, max_y));
+            // `lanes::min` is `f64::min` here: a NaN place's floor gives the last cell in both.
+            let i = crate::lanes::min(cx.floor(), last_i);
+            let j = crate::lanes::min(cy.floor(), last_j);
             (tx[w], ty[w]) = (cx - i, cy - j);
             cell[w] = j * row + i;
-            in_x[w] = (fx > 0.0) & (fx < max_x);
-            in_y[w] = (fy > 0.0) & (fy < max_y);
         }
-        let mut corner: [Lanes; 4] = [[0.0; WHEELS]; 4];
+        // The samples are read again only for a point that left its cell (a NaN cell is
+        // never the one kept, and is read again every time).
+        let mut moved = false;
         for w in 0..WHEELS {
-            // Through i32, which converts eight at a time: exact for a map of fewer than 2³¹
-            // samples (a scenario's holds at most 2048²); a NaN place becomes cell 0.
-            let k = cell[w] as i32 as usize;
-            let (row0, row1) = (
-                &self.heights_m[k..k + 2],
-                &self.heights_m[k + nx..k + nx + 2],
-            );
-            (corner[0][w], corner[1][w]) = (row0[0], row0[1]);
-            (corner[2][w], corner[3][w]) = (row1[0], row1[1]);
+            moved |= cell[w] != memo.cell[w];
         }
+        if moved {
+            self.refill(&cell, memo);
+        }
+        let corner = &memo.corner;
         for w in 0..WHEELS {
             let (h00, h10, h01, h11) = (corner[0][w], corner[1][w], corner[2][w], corner[3][w]);
             let h0 = h00 + (h10 - h00) * tx[w];
@@ -316,9 +424,35 @@ impl HeightMap {
             let h = h0 + (h1 - h0) * ty[w];
             let dx = ((h10 - h00) * (1.0 - ty[w]) + (h11 - h01) * ty[w]) * inv;
             let dy = (h1 - h0) * inv;
+            // Outside the grid the clamped height is level.
+            let in_x = (fx[w] > 0.0) & (fx[w] < max_x);
+            let in_y = (fy[w] > 0.0) & (fy[w] < max_y);
             out.height_m[w] += h;
-            out.gradient[0][w] += if in_x[w] { dx } else { 0.0 };
-            out.gradient[1][w] += if in_y[w] { dy } else { 0.0 };
+            out.gradient[0][w] += if in_x { dx } else { 0.0 };
+            out.gradient[1][w] += if in_y { dy } else { 0.0 };
+        }
+    }
+
+    /// Reads the samples of the cells that are not those `memo` keeps. (In line: a call on
+    /// the step's path, even one not taken, makes the compiler keep the step's vectors in
+    /// memory around it: 20 ns a step on the first-generation EPYC.)
+    #[inline(always)]
+    fn refill(&self, cell: &Lanes, memo: &mut GroundMemo) {
+        let nx = self.nx;
+        for w in 0..WHEELS {
+            if cell[w] == memo.cell[w] {
+                continue;
+            }
+            // Through i32: exact for a map of fewer than 2³¹ samples (a scenario's holds at
+            // most 2048²); a NaN place becomes cell 0.
+            let k = cell[w] as i32 as usize;
+            let (row0, row1) = (
+                &self.heights_m[k..k + 2],
+                &self.heights_m[k + nx..k + nx + 2],
+            );
+            (memo.corner[0][w], memo.corner[1][w]) = (row0[0], row0[1]);
+            (memo.corner[2][w], memo.corner[3][w]) = (row1[0], row1[1]);
+            memo.cell[w] = cell[w];
         }
     }
 
@@ -433,6 +567,36 @@ impl Patch {
     }
 }
 
+impl Patch {
+    /// The open box about (x, y) in which none of `patches` has an edge, as x from, x to, y
+    /// from, y to (empty if the point lies on an edge, or is not a number).
+    fn free_box(patches: &[Patch], x: f64, y: f64) -> [f64; 4] {
+        let mut b = [
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+        ];
+        let mut narrow = |lo: usize, at: f64, edge: f64| {
+            if edge < at {
+                b[lo] = b[lo].max(edge);
+            } else if edge > at {
+                b[lo + 1] = b[lo + 1].min(edge);
+            } else {
+                // On the edge (or not a number): a box that holds nothing.
+                (b[lo], b[lo + 1]) = (f64::INFINITY, f64::NEG_INFINITY);
+            }
+        };
+        for p in patches {
+            narrow(0, x, p.x_min_m);
+            narrow(0, x, p.x_max_m);
+            narrow(2, y, p.y_min_m);
+            narrow(2, y, p.y_max_m);
+        }
+        b
+    }
+}
+
 /// The whole ground.
 ///
 /// Its base plane is the frame the vehicle moves in: the model's x and y run along the plane
@@ -520,10 +684,26 @@ impl Ground {
     /// The ground under eight points at once, as [`Ground::at`] gives it point by point (the
     /// same pieces in the same order, so the same bits), laid out for the fast step: each
     /// piece of the ground is one pass over the eight points, and the patches' tests are
-    /// selections rather than branches, which the compiler vectorises. Inlined, so that it is
-    /// compiled for the instruction set of the step that calls it.
-    #[inline(always)]
+    /// selections rather than branches, which the compiler vectorises.
     pub fn at_lanes(&self, x: &Lanes, y: &Lanes, mu: f64, out: &mut GroundLanes) {
+        self.at_lanes_memo(x, y, mu, &mut GroundMemo::default(), out);
+    }
+
+    /// [`Ground::at_lanes`] for points that move a little from one call to the next, the
+    /// wheels of one vehicle from tick to tick: what `memo` kept of the last call's cells and
+    /// friction boxes is read instead of the map's samples and the patches while each point
+    /// stays in them (the same bits, see [`GroundMemo`]). Inlined, so that it is compiled for
+    /// the instruction set of the step that calls it.
+    #[inline(always)]
+    pub fn at_lanes_memo(
+        &self,
+        x: &Lanes,
+        y: &Lanes,
+        mu: f64,
+        memo: &mut GroundMemo,
+        out: &mut GroundLanes,
+    ) {
+        memo.follow(self);
         out.height_m = [0.0; WHEELS];
         out.gradient = [[0.0; WHEELS]; 2];
         for f in &self.features {
@@ -534,7 +714,7 @@ impl Ground {
             }
         }
         if let Some(m) = &self.heightmap {
-            m.add_lanes(x, y, out);
+            m.add_lanes(x, y, memo, out);
         }
         if let Some(t) = &self.tracks {
             for w in 0..WHEELS {
@@ -544,6 +724,40 @@ impl Ground {
                 out.gradient[1][w] += tg[1];
             }
         }
+        self.friction_lanes_memo(x, y, mu, memo, &mut out.mu);
+    }
+
+    /// The friction of [`Ground::at_lanes_memo`] alone, for a ground without heights.
+    #[inline(always)]
+    pub fn friction_lanes_memo(
+        &self,
+        x: &Lanes,
+        y: &Lanes,
+        mu: f64,
+        memo: &mut GroundMemo,
+        out: &mut Lanes,
+    ) {
+        memo.follow(self);
+        if self.patches.is_empty() {
+            *out = [mu; WHEELS];
+            return;
+        }
+        // Whether every point is still inside its friction box.
+        let b = &memo.patch_box;
+        let mut inside = memo.road_mu == mu;
+        for w in 0..WHEELS {
+            inside &= (x[w] > b[0][w]) & (x[w] < b[1][w]) & (y[w] > b[2][w]) & (y[w] < b[3][w]);
+        }
+        if !inside {
+            self.refill_friction(x, y, mu, memo);
+        }
+        *out = memo.mu;
+    }
+
+    /// Finds each point's friction and its box again (when a wheel has crossed a patch's
+    /// edge; in line, as [`HeightMap::refill`]).
+    #[inline(always)]
+    fn refill_friction(&self, x: &Lanes, y: &Lanes, mu: f64, memo: &mut GroundMemo) {
         // The friction in a local set of lanes, each patch's box in registers.
         let mut mu_w: Lanes = [mu; WHEELS];
         for p in &self.patches {
@@ -556,7 +770,15 @@ impl Ground {
                 };
             }
         }
-        out.mu = mu_w;
+        memo.mu = mu_w;
+        memo.road_mu = mu;
+        for w in 0..WHEELS {
+            let [x0, x1, y0, y1] = Patch::free_box(&self.patches, x[w], y[w]);
+            memo.patch_box[0][w] = x0;
+            memo.patch_box[1][w] = x1;
+            memo.patch_box[2][w] = y0;
+            memo.patch_box[3][w] = y1;
+        }
     }
 }
 
@@ -673,6 +895,80 @@ mod tests {
                 g.at(x + 0.1, y, 0.8).height_m.to_bits()
             );
         }
+    }
+
+    /// What the memo keeps changes nothing: eight points creeping over a map's cells and across
+    /// patches' edges (some exactly on an edge, one not a number) get the same bits from the
+    /// memo as from a fresh query at every call, and a memo filled on one ground and then used
+    /// on another gives the other's values.
+    #[test]
+    fn the_memo_gives_the_fresh_querys_bits() {
+        let map = |scale: f64| HeightMap {
+            origin_m: [-0.5, -0.5],
+            cell_m: 0.05,
+            nx: 40,
+            ny: 30,
+            heights_m: (0..1200)
+                .map(|k| scale * ((k % 40) as f64 * 0.7).sin() * ((k / 40) as f64 * 0.3).cos())
+                .collect(),
+        };
+        let patches = vec![
+            Patch {
+                x_min_m: 0.1,
+                x_max_m: 0.4,
+                y_min_m: -1.0,
+                y_max_m: 0.2,
+                mu: 0.3,
+            },
+            Patch {
+                x_min_m: 0.3,
+                x_max_m: 0.6,
+                y_min_m: 0.0,
+                y_max_m: 1.0,
+                mu: 0.5,
+            },
+        ];
+        let a = Ground {
+            heightmap: Some(map(0.01)),
+            patches: patches.clone(),
+            ..Ground::flat()
+        };
+        let b = Ground {
+            heightmap: Some(map(-0.02)),
+            patches: patches[..1].to_vec(),
+            ..Ground::flat()
+        };
+        let mut memo = GroundMemo::default();
+        let mut refills = 0;
+        for k in 0..2000 {
+            let t = k as f64 * 0.0007;
+            let mut x: Lanes = std::array::from_fn(|w| -0.2 + 0.1 * w as f64 + t);
+            let y: Lanes = std::array::from_fn(|w| -0.3 + 0.05 * w as f64 + 0.2 * t);
+            // On an edge now and then, and a lost wheel.
+            if k % 97 == 0 {
+                x[2] = 0.4;
+            }
+            if k == 1500 {
+                x[5] = f64::NAN;
+            }
+            let g = if k < 1000 { &a } else { &b };
+            let road = if k < 1700 { 0.8 } else { 0.7 };
+            let cells = memo.cell;
+            let (mut kept, mut fresh) = (GroundLanes::default(), GroundLanes::default());
+            g.at_lanes_memo(&x, &y, road, &mut memo, &mut kept);
+            g.at_lanes(&x, &y, road, &mut fresh);
+            refills += usize::from(cells != memo.cell);
+            for w in 0..WHEELS {
+                let p = g.at(x[w], y[w], road);
+                assert_eq!(kept.height_m[w].to_bits(), fresh.height_m[w].to_bits(), "{k} {w}");
+                assert_eq!(kept.height_m[w].to_bits(), p.height_m.to_bits(), "{k} {w}");
+                assert_eq!(kept.gradient[0][w].to_bits(), p.gradient[0].to_bits(), "{k} {w}");
+                assert_eq!(kept.gradient[1][w].to_bits(), p.gradient[1].to_bits(), "{k} {w}");
+                assert_eq!(kept.mu[w].to_bits(), p.mu.to_bits(), "{k} {w}");
+            }
+        }
+        // The memo was read more often than it was filled.
+        assert!(refills > 20 && refills < 1000, "{refills} refills");
     }
 
     /// The last patch that holds a point gives its friction; outside every patch, the road's.

@@ -37,7 +37,7 @@ use nalgebra::Vector3;
 
 use std::sync::Arc;
 
-use super::ground::{Ground, GroundLanes};
+use super::ground::{Ground, GroundLanes, GroundMemo};
 use super::lanes::{self, Lanes};
 use super::params::{GRAVITY_MPS2, Params};
 use super::step::{Commands, ROLLING_FADE_RADPS, STOP_STIFFNESS_RATIO, StepCache};
@@ -95,6 +95,9 @@ pub struct Vehicle {
     mu: f64,
     /// The ground; `None` for the flat plane of `mu` (the step's flat path).
     ground: Option<Arc<Ground>>,
+    /// What the fast step keeps of the ground under the wheels from one step to the next
+    /// (boxed: a vehicle on the flat plane, as most of a fleet's are, carries none of it).
+    ground_memo: Option<Box<GroundMemo>>,
     substeps: u32,
     /// Constants derived from the parameters, computed once (shared as the parameters are).
     inv: Arc<Inverses>,
@@ -227,6 +230,7 @@ impl Vehicle {
             health: Health::default(),
             mu,
             ground: None,
+            ground_memo: None,
             substeps: substeps.max(1),
             isa: StepIsa::detect(),
             reference: false,
@@ -348,8 +352,10 @@ impl Vehicle {
     pub fn put_on_ground(&mut self, ground: Arc<Ground>, dt_s: f64, settle_s: f64) {
         if ground.is_flat() {
             self.ground = None;
+            self.ground_memo = None;
             return;
         }
+        self.ground_memo = Some(Box::default());
         let (wheel_x, wheel_y) = (self.params.wheel_x_m, self.params.wheel_y_m);
         let s = &mut self.states[self.current];
         let (px, py) = (s.position_m.x, s.position_m.y);
@@ -512,15 +518,19 @@ impl Vehicle {
                 step,
             );
         } else {
+            let ground = match (
+                GROUND != GROUND_FLAT,
+                self.ground.as_deref(),
+                self.ground_memo.as_deref_mut(),
+            ) {
+                (true, Some(g), Some(m)) => Some((g, m)),
+                _ => None,
+            };
             Self::substep::<GROUND>(
                 &self.params,
                 &self.inv,
                 self.mu,
-                if GROUND != GROUND_FLAT {
-                    self.ground.as_deref()
-                } else {
-                    None
-                },
+                ground,
                 old,
                 new,
                 &mut self.outputs,
@@ -585,7 +595,7 @@ impl Vehicle {
         p: &Params,
         inv: &Inverses,
         mu: f64,
-        ground: Option<&Ground>,
+        ground: Option<(&Ground, &mut GroundMemo)>,
         s: &State,
         n: &mut State,
         out: &mut Outputs,
@@ -596,7 +606,14 @@ impl Vehicle {
         let g = GRAVITY_MPS2;
         // Gravity's direction in the plane's frame, and its part along the plane's normal, which
         // the wheels' vertical motion feels.
-        let down = ground.map(Ground::gravity_unit);
+        let (ground, mut memo) = match ground {
+            Some((g, m)) => {
+                m.follow(g);
+                (Some(g), Some(m))
+            }
+            None => (None, None),
+        };
+        let down = memo.as_deref().map(GroundMemo::gravity_unit);
         let g_normal = match down {
             None => g,
             Some(d) => -d[2] * g,
@@ -685,7 +702,10 @@ impl Vehicle {
         // The ground under each contact patch, where it is in the plane's frame, for a ground
         // with heights or friction patches.
         let mut under = GroundLanes::default();
-        if let Some(ground) = ground.filter(|gr| gr.has_heights() || !gr.patches.is_empty()) {
+        if let (Some(ground), Some(memo)) = (
+            ground.filter(|gr| gr.has_heights() || !gr.patches.is_empty()),
+            memo.as_deref_mut(),
+        ) {
             let (mut wx, mut wy): (Lanes, Lanes) = ([0.0; WHEELS], [0.0; WHEELS]);
             for w in 0..WHEELS {
                 let (xw, yw) = (p.wheel_x_m[w], p.wheel_y_m[w]);
@@ -694,7 +714,12 @@ impl Vehicle {
                 wx[w] = s.position_m.x + cy * a - sy * b;
                 wy[w] = s.position_m.y + sy * a + cy * b;
             }
-            ground.at_lanes(&wx, &wy, mu, &mut under);
+            if GROUND == GROUND_HEIGHTS {
+                ground.at_lanes_memo(&wx, &wy, mu, memo, &mut under);
+            } else {
+                // No heights above the plane: the friction alone.
+                ground.friction_lanes_memo(&wx, &wy, mu, memo, &mut under.mu);
+            }
             mu_w = under.mu;
         }
         out.ground_z_m = under.height_m;
