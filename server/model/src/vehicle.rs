@@ -606,7 +606,7 @@ impl Vehicle {
         let g = GRAVITY_MPS2;
         // Gravity's direction in the plane's frame, and its part along the plane's normal, which
         // the wheels' vertical motion feels.
-        let (ground, mut memo) = match ground {
+        let (ground, memo) = match ground {
             Some((g, m)) => {
                 m.follow(g);
                 (Some(g), Some(m))
@@ -704,7 +704,7 @@ impl Vehicle {
         let mut under = GroundLanes::default();
         if let (Some(ground), Some(memo)) = (
             ground.filter(|gr| gr.has_heights() || !gr.patches.is_empty()),
-            memo.as_deref_mut(),
+            memo,
         ) {
             let (mut wx, mut wy): (Lanes, Lanes) = ([0.0; WHEELS], [0.0; WHEELS]);
             for w in 0..WHEELS {
