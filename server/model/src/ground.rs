@@ -960,10 +960,22 @@ mod tests {
             refills += usize::from(cells != memo.cell);
             for w in 0..WHEELS {
                 let p = g.at(x[w], y[w], road);
-                assert_eq!(kept.height_m[w].to_bits(), fresh.height_m[w].to_bits(), "{k} {w}");
+                assert_eq!(
+                    kept.height_m[w].to_bits(),
+                    fresh.height_m[w].to_bits(),
+                    "{k} {w}"
+                );
                 assert_eq!(kept.height_m[w].to_bits(), p.height_m.to_bits(), "{k} {w}");
-                assert_eq!(kept.gradient[0][w].to_bits(), p.gradient[0].to_bits(), "{k} {w}");
-                assert_eq!(kept.gradient[1][w].to_bits(), p.gradient[1].to_bits(), "{k} {w}");
+                assert_eq!(
+                    kept.gradient[0][w].to_bits(),
+                    p.gradient[0].to_bits(),
+                    "{k} {w}"
+                );
+                assert_eq!(
+                    kept.gradient[1][w].to_bits(),
+                    p.gradient[1].to_bits(),
+                    "{k} {w}"
+                );
                 assert_eq!(kept.mu[w].to_bits(), p.mu.to_bits(), "{k} {w}");
             }
         }

@@ -696,9 +696,11 @@ impl Vehicle {
         let mut mu_w: Lanes = [mu; WHEELS];
         // Per wheel: the surface normal and the tangents along and across the wheel, in the
         // heading frame (x, y) and the world vertical (z).
-        let mut normal: [Lanes; 3] = [[0.0; WHEELS], [0.0; WHEELS], [1.0; WHEELS]];
-        let mut along: [Lanes; 3] = [[0.0; WHEELS]; 3];
-        let mut across: [Lanes; 3] = [[0.0; WHEELS]; 3];
+        // (Kept as the gradient in the heading frame and the normal's and the tangent's inverse
+        // lengths, and worked out again where the forces are resolved along them: five values a
+        // wheel held over the tires' passes rather than nine.)
+        let mut grad: [Lanes; 2] = [[0.0; WHEELS]; 2];
+        let mut inv_len: [Lanes; 2] = [[1.0; WHEELS]; 2];
         // The ground under each contact patch, where it is in the plane's frame, for a ground
         // with heights or friction patches.
         let mut under = GroundLanes::default();
@@ -727,7 +729,6 @@ impl Vehicle {
         if heights.is_some() {
             let height = under.height_m;
             // The gradient in the heading frame.
-            let mut grad: [Lanes; 2] = [[0.0; WHEELS]; 2];
             for w in 0..WHEELS {
                 let (gx, gy) = (under.gradient[0][w], under.gradient[1][w]);
                 grad[0][w] = cy * gx + sy * gy;
@@ -739,14 +740,11 @@ impl Vehicle {
                 // The surface's normal and the wheel's tangents.
                 let (gx, gy) = (grad[0][w], grad[1][w]);
                 let inv_n = 1.0 / (1.0 + gx * gx + gy * gy).sqrt();
-                let (nx, ny, nz) = (-gx * inv_n, -gy * inv_n, inv_n);
                 let rise = gx * cd + gy * sd;
                 let inv_t = 1.0 / (1.0 + rise * rise).sqrt();
-                let (tx, ty, tz) = (cd * inv_t, sd * inv_t, rise * inv_t);
-                let (bx, by, bz) = (ny * tz - nz * ty, nz * tx - nx * tz, nx * ty - ny * tx);
-                (normal[0][w], normal[1][w], normal[2][w]) = (nx, ny, nz);
-                (along[0][w], along[1][w], along[2][w]) = (tx, ty, tz);
-                (across[0][w], across[1][w], across[2][w]) = (bx, by, bz);
+                (inv_len[0][w], inv_len[1][w]) = (inv_n, inv_t);
+                let [[_, _, nz], [tx, ty, tz], [bx, by, bz]] =
+                    contact_frame(gx, gy, sd, cd, inv_n, inv_t);
 
                 // The wheel centre's velocity: the body's at the patch, horizontally, and the
                 // wheel's own vertically.
@@ -879,10 +877,18 @@ impl Vehicle {
         let mut f_up: Lanes = fz;
         if heights.is_some() {
             for w in 0..WHEELS {
+                let [normal, along, across] = contact_frame(
+                    grad[0][w],
+                    grad[1][w],
+                    sin_steer[w],
+                    cos_steer[w],
+                    inv_len[0][w],
+                    inv_len[1][w],
+                );
                 let (l, a, b) = (fz[w], fx[w], fy[w]);
-                force_h[0][w] = l * normal[0][w] + a * along[0][w] + b * across[0][w];
-                force_h[1][w] = l * normal[1][w] + a * along[1][w] + b * across[1][w];
-                f_up[w] = l * normal[2][w] + a * along[2][w] + b * across[2][w];
+                force_h[0][w] = l * normal[0] + a * along[0] + b * across[0];
+                force_h[1][w] = l * normal[1] + a * along[1] + b * across[1];
+                f_up[w] = l * normal[2] + a * along[2] + b * across[2];
             }
         }
         // The horizontal acceleration every mass shares (the wheels move horizontally with the
@@ -989,6 +995,20 @@ impl Vehicle {
         n.attitude_rad =
             s.attitude_rad + Vector3::new(pr + yaw_rate * sp, qr * cr - rr * sr, yaw_rate) * h;
     }
+}
+
+/// A wheel's contact frame on a ground, in the heading frame (x, y) and the world vertical (z):
+/// the surface's normal, the tangent along the wheel and the one across it, from the ground's
+/// gradient (gx, gy) in the heading frame, the wheel's steering angle's sine and cosine, and
+/// the inverse lengths of (−gx, −gy, 1) and of (cd, sd, rise), rise = gx·cd + gy·sd. The same
+/// operations in the same order wherever it is called, so the same bits.
+#[inline(always)]
+fn contact_frame(gx: f64, gy: f64, sd: f64, cd: f64, inv_n: f64, inv_t: f64) -> [[f64; 3]; 3] {
+    let (nx, ny, nz) = (-gx * inv_n, -gy * inv_n, inv_n);
+    let rise = gx * cd + gy * sd;
+    let (tx, ty, tz) = (cd * inv_t, sd * inv_t, rise * inv_t);
+    let (bx, by, bz) = (ny * tz - nz * ty, nz * tx - nx * tz, nx * ty - ny * tx);
+    [[nx, ny, nz], [tx, ty, tz], [bx, by, bz]]
 }
 
 /// Whether every state variable is finite: their sum is NaN or infinite if one of them is, and
