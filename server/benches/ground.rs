@@ -1,10 +1,15 @@
 //! The step's cost on a ground against the flat step's, in one sitting: the same moving
-//! vehicle stepped on the flat plane and on a ground with a 256 × 256 height map and four
+//! vehicle stepped on the flat plane and on a ground with a height map of 2 cm cells and four
 //! friction patches (the ground query for eight wheels and the general contact every sub-step),
 //! in interleaved rounds. The map is level and the patches have the road's friction, so that the
 //! vehicle does the same thing on both and the difference is the ground's code alone; the same
 //! map with 3 mm waves (`bumpy`) adds what a rough ground asks of the tires (their slips leave
-//! the tabulated range more often). Prints JSON.
+//! the tabulated range more often).
+//!
+//! The vehicle drives a circle of about 7.4 m radius at 4.5 m/s (its wheels cross a cell every
+//! 4-5 ticks, far more often than at the scenarios' 1-2 km/h); the map (1280 × 1280 samples,
+//! 13 MB) and the patches cover the whole circle, and one patch's edge crosses it, so that the
+//! wheels meet the map's samples and the patches' edges all the way round. Prints JSON.
 //!
 //! `cargo bench -p secv-server --bench ground` (`SECV_GROUND_BENCH_ONLY=1`: the ground variant
 //! alone, for a profiler; `=flat`, `=patches`: those alone)
@@ -34,9 +39,13 @@ fn main() {
         drive: [Drive::CurrentA(1.0); 8],
         steer_rad: [0.1, 0.09, 0.05, 0.045, 0.0, 0.0, 0.0, 0.0],
     };
-    let mut flat = sim.vehicle().clone();
-    // A 256 × 256 map of 2 cm cells around the vehicle, heights of a few millimetres.
-    let n = 256;
+    // Each vehicle on the heap, apart from the others and from the bench's own locals (on the
+    // stack, where they sat before, the same flat step ran 530 or 857 ns by where the frame put it).
+    let mut flat = Box::new(sim.vehicle().clone());
+    // A 1280 × 1280 map of 2 cm cells under the whole circle the vehicle drives (x from 1.1 to
+    // 15.9 m, y from −1.0 to 13.7 in this scenario and these inputs), level or with waves of a
+    // few millimetres.
+    let n = 1280;
     let bumpy = 0.0;
     let heights: Vec<f64> = (0..n * n)
         .map(|k| {
@@ -49,7 +58,7 @@ fn main() {
         slope: [0.0, 0.0],
         features: Vec::new(),
         heightmap: Some(HeightMap {
-            origin_m: [s.position_m.x - 2.56, s.position_m.y - 2.56],
+            origin_m: [s.position_m.x - 9.0, s.position_m.y - 4.0],
             cell_m: 0.02,
             nx: n,
             ny: n,
@@ -60,14 +69,15 @@ fn main() {
             .map(|k| Patch {
                 x_min_m: s.position_m.x - 10.0 + f64::from(k),
                 x_max_m: s.position_m.x + 10.0,
+                // The last one's edge (x 1.25 m) cuts the circle.
                 y_min_m: -10.0,
-                y_max_m: 10.0,
+                y_max_m: 20.0,
                 mu: sim.vehicle().mu(),
             })
             .collect(),
     };
     let variant = |g: Ground| {
-        let mut v = sim.vehicle().clone();
+        let mut v = Box::new(sim.vehicle().clone());
         v.put_on_ground(Arc::new(g), dt, 0.2);
         v
     };
@@ -90,6 +100,20 @@ fn main() {
         }),
         ..ground.clone()
     });
+    // The circle lies inside the map: one lap and a half of a copy, checked.
+    if let Some(m) = &ground.heightmap {
+        let mut probe = variant(ground.clone());
+        let span = m.cell_m * (n - 1) as f64;
+        for _ in 0..15_000 {
+            probe.step(&inputs, dt);
+            let p = probe.state().position_m;
+            let (u, w) = (p.x - m.origin_m[0], p.y - m.origin_m[1]);
+            if !(1.0..span - 1.0).contains(&u) || !(1.0..span - 1.0).contains(&w) {
+                eprintln!("the vehicle left the map at ({:.2}, {:.2}) m", p.x, p.y);
+                std::process::exit(1);
+            }
+        }
+    }
     let mut on_ground = variant(ground);
     let round = |v: &mut secv_server::model::Vehicle| {
         let calls = 20_000;
@@ -140,7 +164,7 @@ fn main() {
         "plane_only_step_1ms_ns": best_plane,
         "patches_only_step_1ms_ns": best_patches,
         "bumpy_map_and_patches_step_1ms_ns": best_map,
-        "ground": "256 x 256 level height map (bilinear), 4 friction patches of the road's mu",
+        "ground": "1280 x 1280 level height map of 2 cm cells under the vehicle's circle (bilinear), 4 friction patches of the road's mu",
     });
     println!("{}", serde_json::to_string_pretty(&out).unwrap_or_default());
 }
