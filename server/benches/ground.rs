@@ -6,10 +6,11 @@
 //! map with 3 mm waves (`bumpy`) adds what a rough ground asks of the tires (their slips leave
 //! the tabulated range more often).
 //!
-//! The vehicle drives a circle of about 7.4 m radius at 4.5 m/s (its wheels cross a cell every
-//! 4-5 ticks, far more often than at the scenarios' 1-2 km/h); the map (1280 × 1280 samples,
-//! 13 MB) and the patches cover the whole circle, and one patch's edge crosses it, so that the
-//! wheels meet the map's samples and the patches' edges all the way round. Prints JSON.
+//! The vehicle drives a circle of about 7.4 m radius at 4.5 m/s (16 km/h: its wheels cross a
+//! cell every 4-5 ticks), and the same pair again at the mobility scenarios' 2 km/h
+//! (`at_2kmh`); the map (1280 × 1280 samples, 13 MB) and the patches cover the whole circle,
+//! and one patch's edge crosses it, so that the wheels meet the map's samples and the patches'
+//! edges all the way round. Prints JSON.
 //!
 //! `cargo bench -p secv-server --bench ground` (`SECV_GROUND_BENCH_ONLY=1`: the ground variant
 //! alone, for a profiler; `=flat`, `=patches`: those alone)
@@ -100,20 +101,43 @@ fn main() {
         }),
         ..ground.clone()
     });
-    // The circle lies inside the map: one lap and a half of a copy, checked.
+    // At the mobility scenarios' speed too: the same vehicles held at 2 km/h by a proportional
+    // loop on the drive current (the same few operations for both, outside the step), on the
+    // same circle (about 80 s a lap).
+    const SLOW_MPS: f64 = 2.0 / 3.6;
+    let steer_rad = inputs.steer_rad;
+    let slow_inputs = move |v: &secv_server::model::Vehicle| Inputs {
+        drive: [Drive::CurrentA((40.0 * (SLOW_MPS - v.speed_mps())).clamp(-3.0, 3.0)); 8],
+        steer_rad,
+    };
+    let slowed = |mut v: Box<secv_server::model::Vehicle>| {
+        for _ in 0..10_000 {
+            let i = slow_inputs(&v);
+            v.step(&i, dt);
+        }
+        v
+    };
+    let mut slow_flat = slowed(flat.clone());
+    // The circles lie inside the map: a lap and a half of a copy at each speed, checked.
     if let Some(m) = &ground.heightmap {
-        let mut probe = variant(ground.clone());
         let span = m.cell_m * (n - 1) as f64;
-        for _ in 0..15_000 {
-            probe.step(&inputs, dt);
-            let p = probe.state().position_m;
-            let (u, w) = (p.x - m.origin_m[0], p.y - m.origin_m[1]);
-            if !(1.0..span - 1.0).contains(&u) || !(1.0..span - 1.0).contains(&w) {
-                eprintln!("the vehicle left the map at ({:.2}, {:.2}) m", p.x, p.y);
-                std::process::exit(1);
+        for (mut probe, ticks, slow) in [
+            (variant(ground.clone()), 15_000, false),
+            (slowed(variant(ground.clone())), 130_000, true),
+        ] {
+            for _ in 0..ticks {
+                let i = if slow { slow_inputs(&probe) } else { inputs };
+                probe.step(&i, dt);
+                let p = probe.state().position_m;
+                let (u, w) = (p.x - m.origin_m[0], p.y - m.origin_m[1]);
+                if !(1.0..span - 1.0).contains(&u) || !(1.0..span - 1.0).contains(&w) {
+                    eprintln!("the vehicle left the map at ({:.2}, {:.2}) m", p.x, p.y);
+                    std::process::exit(1);
+                }
             }
         }
     }
+    let mut slow_ground = slowed(variant(ground.clone()));
     let mut on_ground = variant(ground);
     let round = |v: &mut secv_server::model::Vehicle| {
         let calls = 20_000;
@@ -123,6 +147,17 @@ fn main() {
         }
         t.elapsed().as_nanos() as f64 / f64::from(calls)
     };
+    let round_slow = |v: &mut secv_server::model::Vehicle| {
+        let calls = 20_000;
+        let t = Instant::now();
+        for _ in 0..calls {
+            let i = slow_inputs(v);
+            v.step(black_box(&i), dt);
+        }
+        t.elapsed().as_nanos() as f64 / f64::from(calls)
+    };
+    let (mut best_slow_flat, mut best_slow_ground) = (f64::INFINITY, f64::INFINITY);
+    let mut slow_ratios = Vec::new();
     let (mut best_flat, mut best_ground) = (f64::INFINITY, f64::INFINITY);
     let (mut best_plane, mut best_patches) = (f64::INFINITY, f64::INFINITY);
     let mut best_map = f64::INFINITY;
@@ -149,10 +184,22 @@ fn main() {
         best_flat = best_flat.min(a);
         best_ground = best_ground.min(b);
         ratios.push(b / a);
+        let (a, b) = (round_slow(&mut slow_flat), round_slow(&mut slow_ground));
+        best_slow_flat = best_slow_flat.min(a);
+        best_slow_ground = best_slow_ground.min(b);
+        slow_ratios.push(b / a);
     }
-    let mut sorted = ratios.clone();
-    sorted.sort_by(f64::total_cmp);
-    let median = sorted[sorted.len() / 2];
+    let median_of = |r: &[f64]| {
+        let mut sorted = r.to_vec();
+        sorted.sort_by(f64::total_cmp);
+        sorted[sorted.len() / 2]
+    };
+    let median = median_of(&ratios);
+    let s = slow_ground.state();
+    if (s.velocity_mps.x - SLOW_MPS).abs() > 0.05 {
+        eprintln!("the slow vehicle ran at {:.3} m/s, not 2 km/h", s.velocity_mps.x);
+        std::process::exit(1);
+    }
     let cpu = common::cpu_model();
     let out = serde_json::json!({
         "machine": { "cpu": cpu },
@@ -164,6 +211,12 @@ fn main() {
         "plane_only_step_1ms_ns": best_plane,
         "patches_only_step_1ms_ns": best_patches,
         "bumpy_map_and_patches_step_1ms_ns": best_map,
+        "at_2kmh": {
+            "flat_step_1ms_ns": best_slow_flat,
+            "ground_step_1ms_ns": best_slow_ground,
+            "ground_over_flat_best": best_slow_ground / best_slow_flat,
+            "ground_over_flat_median_round": median_of(&slow_ratios),
+        },
         "ground": "1280 x 1280 level height map of 2 cm cells under the vehicle's circle (bilinear), 4 friction patches of the road's mu",
     });
     println!("{}", serde_json::to_string_pretty(&out).unwrap_or_default());

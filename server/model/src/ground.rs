@@ -704,6 +704,21 @@ impl Ground {
         out: &mut GroundLanes,
     ) {
         memo.follow(self);
+        self.at_lanes_kept(x, y, mu, memo, out);
+    }
+
+    /// [`Ground::at_lanes_memo`] with a memo known to be this ground's (one
+    /// [`GroundMemo::follow`] has made so): the step's, which makes it so once.
+    #[inline(always)]
+    pub fn at_lanes_kept(
+        &self,
+        x: &Lanes,
+        y: &Lanes,
+        mu: f64,
+        memo: &mut GroundMemo,
+        out: &mut GroundLanes,
+    ) {
+        debug_assert_eq!(memo.ground, self as *const Ground as usize);
         out.height_m = [0.0; WHEELS];
         out.gradient = [[0.0; WHEELS]; 2];
         for f in &self.features {
@@ -724,7 +739,7 @@ impl Ground {
                 out.gradient[1][w] += tg[1];
             }
         }
-        self.friction_lanes_memo(x, y, mu, memo, &mut out.mu);
+        self.friction_lanes_kept(x, y, mu, memo, &mut out.mu);
     }
 
     /// The friction of [`Ground::at_lanes_memo`] alone, for a ground without heights.
@@ -738,17 +753,34 @@ impl Ground {
         out: &mut Lanes,
     ) {
         memo.follow(self);
+        self.friction_lanes_kept(x, y, mu, memo, out);
+    }
+
+    /// [`Ground::friction_lanes_memo`] with a memo known to be this ground's (see
+    /// [`Ground::at_lanes_kept`]).
+    #[inline(always)]
+    pub fn friction_lanes_kept(
+        &self,
+        x: &Lanes,
+        y: &Lanes,
+        mu: f64,
+        memo: &mut GroundMemo,
+        out: &mut Lanes,
+    ) {
         if self.patches.is_empty() {
             *out = [mu; WHEELS];
             return;
         }
         // Whether every point is still inside its friction box.
         let b = &memo.patch_box;
-        let mut inside = memo.road_mu == mu;
+        // (The points outside as the bits of a word, which the compiler takes from the
+        // comparisons' signs at once.)
+        let mut outside = 0_u32;
         for w in 0..WHEELS {
-            inside &= (x[w] > b[0][w]) & (x[w] < b[1][w]) & (y[w] > b[2][w]) & (y[w] < b[3][w]);
+            let inside = (x[w] > b[0][w]) & (x[w] < b[1][w]) & (y[w] > b[2][w]) & (y[w] < b[3][w]);
+            outside |= u32::from(!inside) << w;
         }
-        if !inside {
+        if outside != 0 || memo.road_mu != mu {
             self.refill_friction(x, y, mu, memo);
         }
         *out = memo.mu;

@@ -98,6 +98,8 @@ pub struct Vehicle {
     /// What the fast step keeps of the ground under the wheels from one step to the next
     /// (boxed: a vehicle on the flat plane, as most of a fleet's are, carries none of it).
     ground_memo: Option<Box<GroundMemo>>,
+    /// The kind of `ground` the step is compiled for (`GROUND_FLAT` without one).
+    ground_kind: u8,
     substeps: u32,
     /// Constants derived from the parameters, computed once (shared as the parameters are).
     inv: Arc<Inverses>,
@@ -231,6 +233,7 @@ impl Vehicle {
             mu,
             ground: None,
             ground_memo: None,
+            ground_kind: GROUND_FLAT,
             substeps: substeps.max(1),
             isa: StepIsa::detect(),
             reference: false,
@@ -353,9 +356,17 @@ impl Vehicle {
         if ground.is_flat() {
             self.ground = None;
             self.ground_memo = None;
+            self.ground_kind = GROUND_FLAT;
             return;
         }
-        self.ground_memo = Some(Box::default());
+        let mut memo = Box::<GroundMemo>::default();
+        memo.follow(&ground);
+        self.ground_memo = Some(memo);
+        self.ground_kind = if ground.has_heights() {
+            GROUND_HEIGHTS
+        } else {
+            GROUND_PLANE
+        };
         let (wheel_x, wheel_y) = (self.params.wheel_x_m, self.params.wheel_y_m);
         let s = &mut self.states[self.current];
         let (px, py) = (s.position_m.x, s.position_m.y);
@@ -431,11 +442,7 @@ impl Vehicle {
         // The flat plane's step is compiled apart from the ground's, without a line of the
         // ground's code in it; a ground without heights above its plane (a grade, a cross
         // slope, friction patches) apart from one with them, without the general contact.
-        let kind = match self.ground.as_deref() {
-            None => GROUND_FLAT,
-            Some(g) if g.has_heights() => GROUND_HEIGHTS,
-            Some(_) => GROUND_PLANE,
-        };
+        let kind = self.ground_kind;
         for _ in 0..self.substeps {
             match (self.isa, kind) {
                 // SAFETY: `isa` is only ever an instruction set that `StepIsa::detect` found on
@@ -606,11 +613,9 @@ impl Vehicle {
         let g = GRAVITY_MPS2;
         // Gravity's direction in the plane's frame, and its part along the plane's normal, which
         // the wheels' vertical motion feels.
+        // The memo is the ground's (`Vehicle::put_on_ground`).
         let (ground, memo) = match ground {
-            Some((g, m)) => {
-                m.follow(g);
-                (Some(g), Some(m))
-            }
+            Some((g, m)) => (Some(g), Some(m)),
             None => (None, None),
         };
         let down = memo.as_deref().map(GroundMemo::gravity_unit);
@@ -625,7 +630,6 @@ impl Vehicle {
         } else {
             None
         };
-        debug_assert_eq!(heights.is_some(), ground.is_some_and(Ground::has_heights));
 
         // The body's attitude. Each wheel's velocities and forces are resolved in the heading
         // frame (world axes turned by the yaw), in which the wheel's own frame is turned by its
@@ -705,7 +709,7 @@ impl Vehicle {
         // with heights or friction patches.
         let mut under = GroundLanes::default();
         if let (Some(ground), Some(memo)) = (
-            ground.filter(|gr| gr.has_heights() || !gr.patches.is_empty()),
+            ground.filter(|gr| GROUND == GROUND_HEIGHTS || !gr.patches.is_empty()),
             memo,
         ) {
             let (mut wx, mut wy): (Lanes, Lanes) = ([0.0; WHEELS], [0.0; WHEELS]);
@@ -717,10 +721,10 @@ impl Vehicle {
                 wy[w] = s.position_m.y + sy * a + cy * b;
             }
             if GROUND == GROUND_HEIGHTS {
-                ground.at_lanes_memo(&wx, &wy, mu, memo, &mut under);
+                ground.at_lanes_kept(&wx, &wy, mu, memo, &mut under);
             } else {
                 // No heights above the plane: the friction alone.
-                ground.friction_lanes_memo(&wx, &wy, mu, memo, &mut under.mu);
+                ground.friction_lanes_kept(&wx, &wy, mu, memo, &mut under.mu);
             }
             mu_w = under.mu;
         }
