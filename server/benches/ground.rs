@@ -13,7 +13,7 @@
 //! edges all the way round. Prints JSON.
 //!
 //! `cargo bench -p secv-server --bench ground` (`SECV_GROUND_BENCH_ONLY=1`: the ground variant
-//! alone, for a profiler; `=flat`, `=patches`: those alone)
+//! alone, for a profiler; `=flat`, `=patches`, `=slow`, `=slow-flat`: those alone)
 
 mod common;
 
@@ -163,15 +163,21 @@ fn main() {
     let mut best_map = f64::INFINITY;
     let mut ratios = Vec::new();
     // For a profiler: `SECV_GROUND_BENCH_ONLY=1` steps the ground variant alone, many times,
-    // and prints nothing (`=flat`: the flat step alone, `=patches`: the patches alone).
+    // and prints nothing (`=flat`, `=patches`, `=slow`, `=slow-flat`: those alone).
     if let Some(only) = std::env::var_os("SECV_GROUND_BENCH_ONLY") {
-        let v = match only.to_str() {
-            Some("flat") => &mut flat,
-            Some("patches") => &mut patches_only,
-            _ => &mut on_ground,
+        let (v, slow) = match only.to_str() {
+            Some("flat") => (&mut flat, false),
+            Some("patches") => (&mut patches_only, false),
+            Some("slow-flat") => (&mut slow_flat, true),
+            Some("slow") => (&mut slow_ground, true),
+            _ => (&mut on_ground, false),
         };
         for _ in 0..100 {
-            round(v);
+            if slow {
+                round_slow(v)
+            } else {
+                round(v)
+            };
         }
         return;
     }
@@ -197,7 +203,10 @@ fn main() {
     let median = median_of(&ratios);
     let s = slow_ground.state();
     if (s.velocity_mps.x - SLOW_MPS).abs() > 0.05 {
-        eprintln!("the slow vehicle ran at {:.3} m/s, not 2 km/h", s.velocity_mps.x);
+        eprintln!(
+            "the slow vehicle ran at {:.3} m/s, not 2 km/h",
+            s.velocity_mps.x
+        );
         std::process::exit(1);
     }
     let cpu = common::cpu_model();
