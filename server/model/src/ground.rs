@@ -708,9 +708,11 @@ impl Ground {
     }
 
     /// [`Ground::at_lanes_memo`] with a memo known to be this ground's (one
-    /// [`GroundMemo::follow`] has made so): the step's, which makes it so once.
+    /// [`GroundMemo::follow`] has made so): the step's, whose vehicle makes it so once, when it
+    /// is put on the ground. (With another ground's memo the answers would be wrong, or the
+    /// samples' bounds checks would stop the step; never a read outside the map.)
     #[inline(always)]
-    pub fn at_lanes_kept(
+    pub(crate) fn at_lanes_kept(
         &self,
         x: &Lanes,
         y: &Lanes,
@@ -742,24 +744,9 @@ impl Ground {
         self.friction_lanes_kept(x, y, mu, memo, &mut out.mu);
     }
 
-    /// The friction of [`Ground::at_lanes_memo`] alone, for a ground without heights.
+    /// The friction of [`Ground::at_lanes_kept`] alone, for a ground without heights.
     #[inline(always)]
-    pub fn friction_lanes_memo(
-        &self,
-        x: &Lanes,
-        y: &Lanes,
-        mu: f64,
-        memo: &mut GroundMemo,
-        out: &mut Lanes,
-    ) {
-        memo.follow(self);
-        self.friction_lanes_kept(x, y, mu, memo, out);
-    }
-
-    /// [`Ground::friction_lanes_memo`] with a memo known to be this ground's (see
-    /// [`Ground::at_lanes_kept`]).
-    #[inline(always)]
-    pub fn friction_lanes_kept(
+    pub(crate) fn friction_lanes_kept(
         &self,
         x: &Lanes,
         y: &Lanes,
