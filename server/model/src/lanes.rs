@@ -222,10 +222,33 @@ pub fn clamp(x: f64, lo: f64, hi: f64) -> f64 {
 
 /// The sum of eight values in a fixed order (pairwise, as two vectors of four would add), so
 /// that it is the same bits however it is compiled.
+///
+/// On x86-64 written in its baseline's two-wide vectors (SSE2), the same additions in the same
+/// order: left to the compiler, the sums of a step with a ground (whose arrays it keeps in
+/// memory) came out as seven scalar additions each, fifty instructions a step more than the
+/// flat step's.
 #[inline(always)]
 pub fn sum(a: &Lanes) -> f64 {
-    let b = [a[0] + a[4], a[1] + a[5], a[2] + a[6], a[3] + a[7]];
-    (b[0] + b[2]) + (b[1] + b[3])
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{
+            _mm_add_pd, _mm_add_sd, _mm_cvtsd_f64, _mm_set_pd, _mm_unpackhi_pd,
+        };
+        // (a0 + a4, a1 + a5) and (a2 + a6, a3 + a7), then their sum (b0 + b2, b1 + b3), then
+        // its two halves added.
+        // SAFETY: SSE2 is part of every x86-64 processor (the target's baseline).
+        unsafe {
+            let p = _mm_add_pd(_mm_set_pd(a[1], a[0]), _mm_set_pd(a[5], a[4]));
+            let q = _mm_add_pd(_mm_set_pd(a[3], a[2]), _mm_set_pd(a[7], a[6]));
+            let r = _mm_add_pd(p, q);
+            _mm_cvtsd_f64(_mm_add_sd(r, _mm_unpackhi_pd(r, r)))
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let b = [a[0] + a[4], a[1] + a[5], a[2] + a[6], a[3] + a[7]];
+        (b[0] + b[2]) + (b[1] + b[3])
+    }
 }
 
 #[cfg(test)]
