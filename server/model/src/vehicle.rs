@@ -700,11 +700,14 @@ impl Vehicle {
         let mut mu_w: Lanes = [mu; WHEELS];
         // Per wheel: the surface normal and the tangents along and across the wheel, in the
         // heading frame (x, y) and the world vertical (z).
-        // (Kept as the gradient in the heading frame and the normal's and the tangent's inverse
-        // lengths, and worked out again where the forces are resolved along them: five values a
-        // wheel held over the tires' passes rather than nine.)
+        // (Kept as the gradient in the heading frame, the normal's and the tangent's inverse
+        // lengths and the cross tangent, the rest worked out again where the forces are resolved
+        // along them: on the first-generation EPYC, whose 256-bit stores take two cycles, storing
+        // the normal and the tangent cost more than working them out again, the cross product
+        // more than its stores.)
         let mut grad: [Lanes; 2] = [[0.0; WHEELS]; 2];
         let mut inv_len: [Lanes; 2] = [[1.0; WHEELS]; 2];
+        let mut across_kept: [Lanes; 3] = [[0.0; WHEELS]; 3];
         // The ground under each contact patch, where it is in the plane's frame, for a ground
         // with heights or friction patches.
         let mut under = GroundLanes::default();
@@ -749,6 +752,7 @@ impl Vehicle {
                 (inv_len[0][w], inv_len[1][w]) = (inv_n, inv_t);
                 let [[_, _, nz], [tx, ty, tz], [bx, by, bz]] =
                     contact_frame(gx, gy, sd, cd, inv_n, inv_t);
+                (across_kept[0][w], across_kept[1][w], across_kept[2][w]) = (bx, by, bz);
 
                 // The wheel centre's velocity: the body's at the patch, horizontally, and the
                 // wheel's own vertically.
@@ -881,7 +885,7 @@ impl Vehicle {
         let mut f_up: Lanes = fz;
         if heights.is_some() {
             for w in 0..WHEELS {
-                let [normal, along, across] = contact_frame(
+                let [normal, along, _] = contact_frame(
                     grad[0][w],
                     grad[1][w],
                     sin_steer[w],
@@ -889,6 +893,7 @@ impl Vehicle {
                     inv_len[0][w],
                     inv_len[1][w],
                 );
+                let across = [across_kept[0][w], across_kept[1][w], across_kept[2][w]];
                 let (l, a, b) = (fz[w], fx[w], fy[w]);
                 force_h[0][w] = l * normal[0] + a * along[0] + b * across[0];
                 force_h[1][w] = l * normal[1] + a * along[1] + b * across[1];
