@@ -433,27 +433,30 @@ impl HeightMap {
         }
     }
 
-    /// Reads the samples of the cells that are not those `memo` keeps. (In line: a call on
-    /// the step's path, even one not taken, makes the compiler keep the step's vectors in
-    /// memory around it: 20 ns a step on the first-generation EPYC.)
+    /// Reads the samples of every point's cell into `memo`: all eight, without a branch per
+    /// point (at speed a wheel or two cross a cell's edge most ticks, and a branch each was
+    /// mispredicted as often: 3 % of the step at 16 km/h on the first-generation EPYC). In
+    /// line: a call on the step's path, even one not taken, makes the compiler keep the step's
+    /// vectors in memory around it (20 ns a step there).
     #[inline(always)]
     fn refill(&self, cell: &Lanes, memo: &mut GroundMemo) {
         let nx = self.nx;
+        let mut k: [usize; WHEELS] = [0; WHEELS];
         for w in 0..WHEELS {
-            if cell[w] == memo.cell[w] {
-                continue;
-            }
-            // Through i32: exact for a map of fewer than 2³¹ samples (a scenario's holds at
-            // most 2048²); a NaN place becomes cell 0.
-            let k = cell[w] as i32 as usize;
+            // A cell is a whole number below the map's size (its place is clamped into the
+            // grid, and a NaN place's cell is the last), so below 2³² (a scenario's map holds
+            // at most 2048² samples); the slices below bound it all the same.
+            k[w] = crate::lanes::whole_to_index(cell[w]);
+        }
+        for w in 0..WHEELS {
             let (row0, row1) = (
-                &self.heights_m[k..k + 2],
-                &self.heights_m[k + nx..k + nx + 2],
+                &self.heights_m[k[w]..k[w] + 2],
+                &self.heights_m[k[w] + nx..k[w] + nx + 2],
             );
             (memo.corner[0][w], memo.corner[1][w]) = (row0[0], row0[1]);
             (memo.corner[2][w], memo.corner[3][w]) = (row1[0], row1[1]);
-            memo.cell[w] = cell[w];
         }
+        memo.cell = *cell;
     }
 
     /// Height and gradient at one point, `inv` the cell's inverse. A map of fewer than 2 × 2
