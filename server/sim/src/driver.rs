@@ -348,6 +348,8 @@ pub struct Driver {
     /// The frame its path is laid out in, when that is not the world's (a fleet's vehicle
     /// that starts away from the origin): the vehicle's pose is read into it.
     frame: Option<Pose>,
+    /// The sine and cosine of the frame's heading (worked out once, not every tick).
+    frame_turn: (f64, f64),
 }
 
 /// A pose in the ground plane: where a frame's origin lies in the world and which way its x
@@ -365,7 +367,16 @@ pub struct Pose {
 impl Pose {
     /// A world point and heading in this frame.
     pub fn to_local(&self, p: [f64; 2], yaw_rad: f64) -> ([f64; 2], f64) {
-        let (s, c) = self.yaw_rad.sin_cos();
+        self.to_local_turned(p, yaw_rad, self.yaw_rad.sin_cos())
+    }
+
+    /// [`Pose::to_local`] given its heading's sine and cosine.
+    pub fn to_local_turned(
+        &self,
+        p: [f64; 2],
+        yaw_rad: f64,
+        (s, c): (f64, f64),
+    ) -> ([f64; 2], f64) {
         let (dx, dy) = (p[0] - self.x_m, p[1] - self.y_m);
         ([c * dx + s * dy, -s * dx + c * dy], yaw_rad - self.yaw_rad)
     }
@@ -415,6 +426,7 @@ impl Driver {
             until_update: 0,
             held_steering_wheel_rad: 0.0,
             frame: None,
+            frame_turn: (0.0, 1.0),
         }
     }
 
@@ -433,6 +445,16 @@ impl Driver {
     /// Lays its path out in `frame` instead of the world's.
     pub fn set_frame(&mut self, frame: Pose) {
         self.frame = (!frame.is_origin()).then_some(frame);
+        self.frame_turn = frame.yaw_rad.sin_cos();
+    }
+
+    /// A world point and heading in the frame its path is laid out in ([`Pose::to_local`],
+    /// with the frame's turn worked out once).
+    pub fn to_frame(&self, p: [f64; 2], yaw_rad: f64) -> ([f64; 2], f64) {
+        match &self.frame {
+            Some(f) => f.to_local_turned(p, yaw_rad, self.frame_turn),
+            None => (p, yaw_rad),
+        }
     }
 
     /// The frame its path is laid out in (`None`: the world's).
@@ -443,10 +465,7 @@ impl Driver {
     /// How far `pos` (world x, y) lies from the driver's path, m, searching near where the path
     /// follower last found the vehicle (everywhere before it has).
     pub fn distance_from_path_m(&self, pos: [f64; 2]) -> f64 {
-        let pos = match &self.frame {
-            Some(f) => f.to_local(pos, 0.0).0,
-            None => pos,
-        };
+        let pos = self.to_frame(pos, 0.0).0;
         let path = self.path();
         let (seg, s_m) = path.nearest(pos, self.nearest_hint, SEARCH_WINDOW);
         let at = path.at_from(s_m, seg);
@@ -507,9 +526,7 @@ impl Driver {
         let p = vehicle.params();
         let s = vehicle.state();
         let (mut at, mut yaw) = ([s.position_m.x, s.position_m.y], s.attitude_rad.z);
-        if let Some(f) = &self.frame {
-            (at, yaw) = f.to_local(at, yaw);
-        }
+        (at, yaw) = self.to_frame(at, yaw);
         let (sy, cy) = yaw.sin_cos();
         let layout = p.steering.layout(steering_mode(self.mode));
         let ref_x = if self.mode == SteeringMode::Crab {

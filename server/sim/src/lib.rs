@@ -76,7 +76,8 @@ pub struct Sim {
     tick: u64,
     last_command: DriverCommand,
     last_inputs: Inputs,
-    duration_s: f64,
+    /// Ticks the scenario lasts (its duration at the tick rate, worked out once).
+    duration_ticks: u64,
     /// Shared by a fleet's copies of one simulation (a thousand vehicles read one course, hot in
     /// cache, instead of a thousand copies of it: its cones' loads were 54 % of a fleet tick's
     /// own time at N = 1000).
@@ -262,7 +263,7 @@ impl Sim {
             tick: 0,
             last_command,
             last_inputs: Inputs::ZERO,
-            duration_s: scenario.duration_s,
+            duration_ticks: (scenario.duration_s * config.rate_hz).round() as u64,
             struck_s: vec![None; course.as_ref().map_or(0, |c| c.cones.len())],
             course: course.map(Arc::new),
             cone_reach_m,
@@ -478,8 +479,8 @@ impl Sim {
         let p = self.vehicle.params();
         let s = self.vehicle.state();
         let mut pose = [s.position_m.x, s.position_m.y, s.attitude_rad.z];
-        if let Some(f) = self.driver.frame() {
-            let ([x, y], yaw) = f.to_local([pose[0], pose[1]], pose[2]);
+        if self.driver.frame().is_some() {
+            let ([x, y], yaw) = self.driver.to_frame([pose[0], pose[1]], pose[2]);
             pose = [x, y, yaw];
         }
         let [len, wid, _] = p.body_size_m;
@@ -570,7 +571,7 @@ impl Sim {
 
     /// Ticks the scenario lasts.
     pub fn duration_ticks(&self) -> u64 {
-        (self.duration_s * self.config.rate_hz).round() as u64
+        self.duration_ticks
     }
 
     /// The vehicle.
