@@ -82,6 +82,9 @@ pub struct Sim {
     /// cache, instead of a thousand copies of it: its cones' loads were 54 % of a fleet tick's
     /// own time at N = 1000).
     course: Option<Arc<Course>>,
+    /// The course's cones' indices in the order of their x (ties by index), shared as the course
+    /// is: the cone check reads only those within reach along x.
+    cones_by_x: Arc<[u32]>,
     /// How far from the mass centre a cone can touch the body, m (`course::footprint_reach_m` of
     /// the vehicle's box, worked out once).
     cone_reach_m: f64,
@@ -96,6 +99,17 @@ pub struct Sim {
     /// Driven by external controllers only (a fleet's `external = true`): with no driver
     /// command in force it stands braked instead of following its manoeuvre.
     external_only: bool,
+}
+
+/// The indices of a course's cones in the order of their x, ties by index.
+fn cones_by_x(course: &Course) -> Arc<[u32]> {
+    let mut order: Vec<u32> = (0..course.cones.len() as u32).collect();
+    order.sort_by(|&a, &b| {
+        course.cones[a as usize][0]
+            .total_cmp(&course.cones[b as usize][0])
+            .then(a.cmp(&b))
+    });
+    order.into()
 }
 
 /// Cone strikes one tick can report.
@@ -265,6 +279,7 @@ impl Sim {
             last_inputs: Inputs::ZERO,
             duration_ticks: (scenario.duration_s * config.rate_hz).round() as u64,
             struck_s: vec![None; course.as_ref().map_or(0, |c| c.cones.len())],
+            cones_by_x: course.as_ref().map_or_else(|| Arc::from([]), cones_by_x),
             course: course.map(Arc::new),
             cone_reach_m,
             strikes: 0,
@@ -485,24 +500,41 @@ impl Sim {
         }
         let [len, wid, _] = p.body_size_m;
         let t = self.tick as f64 / self.config.rate_hz;
-        let mut reported = 0;
         // The heading's sine and cosine only once a cone is within reach (most ticks none is).
         let mut turned: Option<(f64, f64)> = None;
         let reach = self.cone_reach_m;
-        for (i, cone) in course.cones.iter().enumerate() {
+        // Only the cones within reach along x can be within reach: those between `lo` and `hi`
+        // (a micrometre wider, so that no cone the distance test below would pass is left out
+        // by rounding), found by their order along x.
+        let (lo, hi) = (pose[0] - (reach + 1e-6), pose[0] + (reach + 1e-6));
+        let order = &self.cones_by_x;
+        let start = order.partition_point(|&i| course.cones[i as usize][0] < lo);
+        // The cones struck this tick are reported in the order of their indices, the first few:
+        // the least indices, kept sorted as they come.
+        let mut first = [u32::MAX; MAX_STRIKES_PER_TICK];
+        for &i in &order[start..] {
+            let cone = course.cones[i as usize];
+            if cone[0] > hi {
+                break;
+            }
             let (dx, dy) = (cone[0] - pose[0], cone[1] - pose[1]);
-            if dx * dx + dy * dy > reach * reach || self.struck_s[i].is_some() {
+            if dx * dx + dy * dy > reach * reach || self.struck_s[i as usize].is_some() {
                 continue;
             }
             let (sin, cos) = *turned.get_or_insert_with(|| pose[2].sin_cos());
-            if course::footprint_hits_turned(pose, sin, cos, p.body_front_x_m, len, wid, *cone) {
-                self.struck_s[i] = Some(t);
+            if course::footprint_hits_turned(pose, sin, cos, p.body_front_x_m, len, wid, cone) {
+                self.struck_s[i as usize] = Some(t);
                 self.strikes += 1;
-                if reported < MAX_STRIKES_PER_TICK {
-                    events.cones_hit[reported] = Some(i as u32);
-                    reported += 1;
+                let mut k = i;
+                for slot in &mut first {
+                    if k < *slot {
+                        std::mem::swap(&mut k, slot);
+                    }
                 }
             }
+        }
+        for (slot, &i) in events.cones_hit.iter_mut().zip(&first) {
+            *slot = (i != u32::MAX).then_some(i);
         }
     }
 
@@ -644,5 +676,100 @@ pub fn vehicle_summary(p: &Params, mu: f64, rate_hz: f64) -> VehicleSummary {
         steering_gear_ratio: p.steering.gear_ratio,
         max_wheel_angle_rad: p.actuators.max_angle_rad,
         rate_hz,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::expect_used)]
+    use super::*;
+
+    /// The cone check reads only the cones within reach along x, and reports a tick's strikes
+    /// by their indices: every tick of a double lane change driven too fast to stay in its
+    /// lanes gives the strikes a check of every cone in the order of their indices gives.
+    #[test]
+    fn the_cone_window_finds_what_a_scan_of_every_cone_finds() {
+        let file =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/dlc-2kmh.toml");
+        let text = std::fs::read_to_string(&file)
+            .unwrap_or_default()
+            .replace("speed_kmh = 2.0", "speed_kmh = 14.0");
+        let world = world::world_of_text(&file, text).expect("the scenario");
+        let mut sim = Sim::from_world(&world, StepConfig::SECV_1KHZ).expect("the simulation");
+        let course = sim.course.clone().expect("a course");
+        let mut struck_total = 0;
+        for _ in 0..12_000 {
+            let before = sim.struck_s.clone();
+            let strikes = sim.strikes;
+            let events = sim.step();
+            // Every cone, in the order of its index, as the check did before it had a window.
+            let s = sim.vehicle.state();
+            let ([x, y], yaw) = sim
+                .driver
+                .to_frame([s.position_m.x, s.position_m.y], s.attitude_rad.z);
+            let p = sim.vehicle.params();
+            let [len, wid, _] = p.body_size_m;
+            let reach = sim.cone_reach_m;
+            let (sin, cos) = yaw.sin_cos();
+            let hits: Vec<u32> = (0..course.cones.len())
+                .filter(|&i| {
+                    let c = course.cones[i];
+                    let (dx, dy) = (c[0] - x, c[1] - y);
+                    dx * dx + dy * dy <= reach * reach
+                        && before[i].is_none()
+                        && course::footprint_hits_turned(
+                            [x, y, yaw],
+                            sin,
+                            cos,
+                            p.body_front_x_m,
+                            len,
+                            wid,
+                            c,
+                        )
+                })
+                .map(|i| i as u32)
+                .collect();
+            assert_eq!(
+                sim.strikes - strikes,
+                hits.len() as u32,
+                "tick {}",
+                sim.tick
+            );
+            let expected: Vec<Option<u32>> = (0..MAX_STRIKES_PER_TICK)
+                .map(|k| hits.get(k).copied())
+                .collect();
+            assert_eq!(events.cones_hit.to_vec(), expected, "tick {}", sim.tick);
+            struck_total += hits.len();
+        }
+        // The test can fail: cones were struck (one a tick, here).
+        assert!(struck_total >= 4, "{struck_total} cones struck");
+
+        // Six cones under the body at once, laid out so that their order along x is not their
+        // indices' (x falls as the index rises): one tick strikes all six and reports the four
+        // of least index, in order.
+        let mut sim = Sim::from_world(&world, StepConfig::SECV_1KHZ).expect("the simulation");
+        let mut crowded = (*course).clone();
+        let first = crowded.cones.len() as u32;
+        let s = sim.vehicle.state();
+        for k in 0..6 {
+            crowded.cones.push([
+                s.position_m.x + 0.05 - 0.02 * k as f64,
+                s.position_m.y + 0.01 * k as f64,
+            ]);
+        }
+        sim.cones_by_x = cones_by_x(&crowded);
+        sim.struck_s = vec![None; crowded.cones.len()];
+        sim.course = Some(Arc::new(crowded));
+        let events = sim.step();
+        assert_eq!(sim.strikes, 6);
+        assert_eq!(
+            events.cones_hit,
+            [
+                Some(first),
+                Some(first + 1),
+                Some(first + 2),
+                Some(first + 3)
+            ]
+        );
     }
 }
