@@ -28,14 +28,14 @@ pub struct GroundLanes {
     pub mu: Lanes,
 }
 
-/// What the fast step keeps of the ground under each wheel from one step to the next (see
-/// [`Ground::at_lanes_memo`]): the height map's four samples of the cell each wheel was in, and
-/// the friction each wheel had with the box about it in which no patch has an edge (inside that
-/// box every patch holds the wheel or none does, so its friction is the same).
+/// What the fast step keeps of the ground under each wheel from one step to the next (its
+/// vehicle's, one for each ground it is put on): the height map's four samples of the cell each
+/// wheel was in, and the friction each wheel had with the box about it in which no patch has an
+/// edge (inside that box every patch holds the wheel or none does, so its friction is the same).
 ///
-/// A wheel moves a millimetre or less per tick (0.6 mm at 2 km/h) and stays tens of ticks in a
-/// map's cell or a friction box; while it does, the step reads what it kept instead of reading
-/// the map's samples again and testing every patch. What it keeps are the values the query
+/// A wheel moves 0.6 mm a tick at 2 km/h (4.4 mm at 16 km/h) and stays tens of ticks in a map's
+/// 2 cm cell or a friction box at the first speed, a few at the second; while it does, the step
+/// reads what it kept instead of reading the map's samples again and testing every patch. What it keeps are the values the query
 /// would read, so the answer is the same bits with or without it; a memo of another ground, or
 /// of none, is found out (by the ground's address) and refilled.
 #[derive(Debug, Clone, PartialEq)]
@@ -689,7 +689,9 @@ impl Ground {
     /// piece of the ground is one pass over the eight points, and the patches' tests are
     /// selections rather than branches, which the compiler vectorises.
     pub fn at_lanes(&self, x: &Lanes, y: &Lanes, mu: f64, out: &mut GroundLanes) {
-        self.at_lanes_memo(x, y, mu, &mut GroundMemo::default(), out);
+        let mut memo = GroundMemo::default();
+        memo.follow(self);
+        self.at_lanes_kept(x, y, mu, &mut memo, out);
     }
 
     /// [`Ground::at_lanes`] for points that move a little from one call to the next, the
@@ -697,23 +699,11 @@ impl Ground {
     /// friction boxes is read instead of the map's samples and the patches while each point
     /// stays in them (the same bits, see [`GroundMemo`]). Inlined, so that it is compiled for
     /// the instruction set of the step that calls it.
-    #[inline(always)]
-    pub fn at_lanes_memo(
-        &self,
-        x: &Lanes,
-        y: &Lanes,
-        mu: f64,
-        memo: &mut GroundMemo,
-        out: &mut GroundLanes,
-    ) {
-        memo.follow(self);
-        self.at_lanes_kept(x, y, mu, memo, out);
-    }
-
-    /// [`Ground::at_lanes_memo`] with a memo known to be this ground's (one
-    /// [`GroundMemo::follow`] has made so): the step's, whose vehicle makes it so once, when it
-    /// is put on the ground. (With another ground's memo the answers would be wrong, or the
-    /// samples' bounds checks would stop the step; never a read outside the map.)
+    ///
+    /// The memo must be this ground's (one [`GroundMemo::follow`] has made so): the step's
+    /// vehicle makes it so once, when it is put on the ground. (With another ground's memo the
+    /// answers would be wrong, or the samples' bounds checks would stop the step; never a read
+    /// outside the map.)
     #[inline(always)]
     pub(crate) fn at_lanes_kept(
         &self,
@@ -977,7 +967,8 @@ mod tests {
             let road = if k < 1700 { 0.8 } else { 0.7 };
             let cells = memo.cell;
             let (mut kept, mut fresh) = (GroundLanes::default(), GroundLanes::default());
-            g.at_lanes_memo(&x, &y, road, &mut memo, &mut kept);
+            memo.follow(g);
+            g.at_lanes_kept(&x, &y, road, &mut memo, &mut kept);
             g.at_lanes(&x, &y, road, &mut fresh);
             refills += usize::from(cells != memo.cell);
             for w in 0..WHEELS {
