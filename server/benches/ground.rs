@@ -139,22 +139,22 @@ fn main() {
     }
     let mut slow_ground = slowed(variant(ground.clone()));
     let mut on_ground = variant(ground);
-    let round = |v: &mut secv_server::model::Vehicle| {
+    // One round: 20 000 calls of `step_once`, ns a call (a generic function, compiled for each
+    // closure: no call through a pointer in the timed loop).
+    fn timed(mut step_once: impl FnMut()) -> f64 {
         let calls = 20_000;
         let t = Instant::now();
         for _ in 0..calls {
-            v.step(black_box(&inputs), dt);
+            step_once();
         }
         t.elapsed().as_nanos() as f64 / f64::from(calls)
-    };
+    }
+    let round = |v: &mut secv_server::model::Vehicle| timed(|| v.step(black_box(&inputs), dt));
     let round_slow = |v: &mut secv_server::model::Vehicle| {
-        let calls = 20_000;
-        let t = Instant::now();
-        for _ in 0..calls {
+        timed(|| {
             let i = slow_inputs(v);
-            v.step(black_box(&i), dt);
-        }
-        t.elapsed().as_nanos() as f64 / f64::from(calls)
+            v.step(black_box(&i), dt)
+        })
     };
     let (mut best_slow_flat, mut best_slow_ground) = (f64::INFINITY, f64::INFINITY);
     let mut slow_ratios = Vec::new();

@@ -35,9 +35,10 @@ pub struct GroundLanes {
 ///
 /// A wheel moves 0.6 mm a tick at 2 km/h (4.4 mm at 16 km/h) and stays tens of ticks in a map's
 /// 2 cm cell or a friction box at the first speed, a few at the second; while it does, the step
-/// reads what it kept instead of reading the map's samples again and testing every patch. What it keeps are the values the query
-/// would read, so the answer is the same bits with or without it; a memo of another ground, or
-/// of none, is found out (by the ground's address) and refilled.
+/// reads what it kept instead of reading the map's samples again and testing every patch. What
+/// it keeps are the values the query would read, so the answer is the same bits with or without
+/// it. [`GroundMemo::follow`] makes a memo a ground's (it knows the ground by its address); the
+/// vehicle does so once, when it is put on the ground, and the step then trusts it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GroundMemo {
     /// The ground it was filled for (its address), 0 for none.
@@ -407,8 +408,8 @@ impl HeightMap {
             (tx[w], ty[w]) = (cx - i, cy - j);
             cell[w] = j * row + i;
         }
-        // The samples are read again only for a point that left its cell (a NaN cell is
-        // never the one kept, and is read again every time).
+        // The samples are read again, all eight, only when a point has left its cell (a point
+        // not a number is clamped into the last cell, like one beyond the grid's far corner).
         let mut moved = false;
         for w in 0..WHEELS {
             moved |= cell[w] != memo.cell[w];

@@ -698,13 +698,13 @@ impl Vehicle {
         // the ground's height, gradient and friction under its contact patch; the tire's load
         // along the surface's normal there and its slips and forces in the tangent plane.
         let mut mu_w: Lanes = [mu; WHEELS];
-        // Per wheel: the surface normal and the tangents along and across the wheel, in the
-        // heading frame (x, y) and the world vertical (z).
-        // (Kept as the gradient in the heading frame, the normal's and the tangent's inverse
-        // lengths and the cross tangent, the rest worked out again where the forces are resolved
-        // along them: on the first-generation EPYC, whose 256-bit stores take two cycles, storing
+        // Per wheel, the contact's frame (the surface normal and the tangents along and across
+        // the wheel, in the heading frame (x, y) and the world vertical (z); `contact_frame`),
+        // kept from this pass to the forces' as the gradient in the heading frame, the normal's
+        // and the tangent's inverse lengths and the cross tangent, the rest worked out again
+        // there: on the first-generation EPYC, whose 256-bit stores take two cycles, storing
         // the normal and the tangent cost more than working them out again, the cross product
-        // more than its stores.)
+        // more than its stores.
         let mut grad: [Lanes; 2] = [[0.0; WHEELS]; 2];
         let mut inv_len: [Lanes; 2] = [[1.0; WHEELS]; 2];
         let mut across_kept: [Lanes; 3] = [[0.0; WHEELS]; 3];

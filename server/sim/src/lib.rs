@@ -104,11 +104,8 @@ pub struct Sim {
 /// The indices of a course's cones in the order of their x, ties by index.
 fn cones_by_x(course: &Course) -> Arc<[u32]> {
     let mut order: Vec<u32> = (0..course.cones.len() as u32).collect();
-    order.sort_by(|&a, &b| {
-        course.cones[a as usize][0]
-            .total_cmp(&course.cones[b as usize][0])
-            .then(a.cmp(&b))
-    });
+    // A stable sort: cones of one x keep the order of their indices.
+    order.sort_by(|&a, &b| course.cones[a as usize][0].total_cmp(&course.cones[b as usize][0]));
     order.into()
 }
 
@@ -493,11 +490,10 @@ impl Sim {
         let Some(course) = &self.course else { return };
         let p = self.vehicle.params();
         let s = self.vehicle.state();
-        let mut pose = [s.position_m.x, s.position_m.y, s.attitude_rad.z];
-        if self.driver.frame().is_some() {
-            let ([x, y], yaw) = self.driver.to_frame([pose[0], pose[1]], pose[2]);
-            pose = [x, y, yaw];
-        }
+        let ([x, y], yaw) = self
+            .driver
+            .to_frame([s.position_m.x, s.position_m.y], s.attitude_rad.z);
+        let pose = [x, y, yaw];
         let [len, wid, _] = p.body_size_m;
         let t = self.tick as f64 / self.config.rate_hz;
         // The heading's sine and cosine only once a cone is within reach (most ticks none is).
