@@ -96,6 +96,77 @@ pub fn fleet(n: usize, workers: usize) -> anyhow::Result<serde_json::Value> {
     }))
 }
 
+/// Two fleets of `n` on 2 workers each, stepped at once (four busy threads where the bench
+/// machine has two cores: what two simulations side by side do, two tests or two
+/// reinforcement-learning environments), from two threads of one process and in two
+/// processes (`exe fleet --vehicles n --workers 2 --rounds 1`, this bench's own figure),
+/// against one fleet alone in the same sitting: ns per vehicle-tick of each, wall.
+pub fn contended(n: usize, exe: &std::path::Path) -> anyhow::Result<serde_json::Value> {
+    let world = fleet_world(n)?;
+    let ticks = ticks_for(n);
+    let time = |mut fleet: Fleet| {
+        let t = Instant::now();
+        for _ in 0..ticks {
+            fleet.step();
+        }
+        t.elapsed().as_secs_f64() * 1e9 / (n as u64 * ticks) as f64
+    };
+    let alone = time(Fleet::from_world(&world, StepConfig::SECV_1KHZ, 2)?);
+    let (a, b) = (
+        Fleet::from_world(&world, StepConfig::SECV_1KHZ, 2)?,
+        Fleet::from_world(&world, StepConfig::SECV_1KHZ, 2)?,
+    );
+    let (ta, tb) = std::thread::scope(|s| {
+        let ha = s.spawn(|| time(a));
+        let hb = s.spawn(|| time(b));
+        (ha.join(), hb.join())
+    });
+    let (ta, tb) = match (ta, tb) {
+        (Ok(ta), Ok(tb)) => (ta, tb),
+        _ => anyhow::bail!("a contended fleet's thread panicked"),
+    };
+    let spawn = || {
+        std::process::Command::new(exe)
+            .args([
+                "fleet",
+                "--vehicles",
+                &n.to_string(),
+                "--workers",
+                "2",
+                "--rounds",
+                "1",
+            ])
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+    };
+    let (pa, pb) = (spawn()?, spawn()?);
+    let mut processes = Vec::new();
+    for child in [pa, pb] {
+        let out = child.wait_with_output()?;
+        anyhow::ensure!(
+            out.status.success(),
+            "a contending process failed: {}",
+            out.status
+        );
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout)?;
+        let ns = v["offline"]["fleets"][0]["samples"][0]["ns_per_vehicle_tick_wall"].as_f64();
+        processes
+            .push(ns.ok_or_else(|| anyhow::anyhow!("no figure in a contending process's output"))?);
+    }
+    Ok(serde_json::json!({
+        "vehicles": n,
+        "workers": 2,
+        "ticks": ticks,
+        "alone_ns_per_vehicle_tick_wall": alone,
+        "processes_ns_per_vehicle_tick_wall": processes,
+        "processes_over_twice_alone": processes[0].max(processes[1]) / (2.0 * alone),
+        "side_by_side_ns_per_vehicle_tick_wall": [ta, tb],
+        // Two fleets sharing the cores fairly each take twice the lone fleet's time.
+        "side_by_side_over_twice_alone": (ta.max(tb)) / (2.0 * alone),
+    }))
+}
+
 /// The offline figures for each N, on each of `workers` (1 and 2, as the bench runs it), with the
 /// single vehicle's beside them:
 /// `rounds` rounds, each measuring every configuration once in turn (a machine whose speed
@@ -171,7 +242,7 @@ pub fn realtime(n: usize, seconds: u64) -> anyhow::Result<serde_json::Value> {
     let world = fleet_world(n)?;
     let mut fleet = Fleet::from_world(&world, StepConfig::SECV_1KHZ, 2)?;
     // As the daemon sets them (serve/fleet.rs): a worker parks between ticks.
-    fleet.set_worker_spins(0);
+    fleet.set_worker_spin_ns(0);
     let rt = secv_server::serve::rt::make_realtime().is_ok()
         && fleet
             .make_workers_realtime(secv_server::serve::rt::FIFO_PRIORITY)

@@ -347,12 +347,12 @@ impl Fleet {
         self.pool.workers()
     }
 
-    /// How long a worker spins for the next tick before it parks ([`SPINS`] by default, for
-    /// ticks run back to back). A daemon whose ticks are a period apart sets few: a worker that
-    /// spins out the rest of each period takes the CPU its publisher needs (`secv-bench fleet
-    /// --serve 1000`).
-    pub fn set_worker_spins(&self, spins: u32) {
-        self.pool.shared.spins.store(spins, Ordering::Relaxed);
+    /// How long, in ns, a worker spins for the next tick and the calling thread for the
+    /// workers before they park ([`SPIN_NS`] by default, for ticks run back to back). A daemon
+    /// whose ticks are a period apart sets 0: a worker that spins out the rest of each period
+    /// takes the CPU its publisher needs (`secv-bench fleet --serve 1000`).
+    pub fn set_worker_spin_ns(&self, ns: u32) {
+        self.pool.shared.spin_ns.store(ns, Ordering::Relaxed);
     }
 
     /// Puts the other workers under SCHED_FIFO at `priority`, each on a CPU of its own other
@@ -840,8 +840,8 @@ struct Shared {
     /// allocates, and that belongs to the fleet's build, not to its first ticks).
     ready: AtomicUsize,
     stop: AtomicBool,
-    /// Spins a worker makes for the next tick before it parks ([`Fleet::set_worker_spins`]).
-    spins: AtomicU32,
+    /// How long a waiting thread spins before it parks, ns ([`Fleet::set_worker_spin_ns`]).
+    spin_ns: AtomicU32,
     /// The tick's job: written by the calling thread before `epoch` moves on (release), read
     /// by the workers after they see it move (acquire).
     job: std::cell::UnsafeCell<Option<Job>>,
@@ -857,9 +857,53 @@ unsafe impl Sync for Shared {}
 // SAFETY: as above; the pointers are used only while the tick that made them runs.
 unsafe impl Send for Shared {}
 
-/// Spins a worker makes for the next tick before it parks, by default: ticks run back to back
-/// offline, and a parked worker's wake-up would cost each one a few microseconds.
-pub const SPINS: u32 = 20_000;
+/// How long a waiting thread (a worker for the next tick, the calling thread for the workers)
+/// spins before it parks, by default, ns: ticks run back to back offline, and a parked
+/// thread's wake-up would cost each one a few microseconds. Bounded in time, not in spins: a
+/// `pause` takes 26 ns on the first-generation EPYC VM (20 000 of them, this bound's first
+/// form, lasted 530 µs there) and longer on recent Intel cores.
+pub const SPIN_NS: u32 = 200_000;
+
+/// Spins between two looks at the clock.
+const SPINS_PER_LOOK: u32 = 64;
+
+/// How long a waiting thread spins before it first offers its core to any other thread ready
+/// to run, ns (it then does so at each look at the clock): where there are more busy threads
+/// than cores (two fleets' workers on two cores), a spinner that holds its core keeps out the
+/// thread it waits for; where there are not, most waits end sooner.
+const SPIN_ALONE_NS: u128 = 20_000;
+
+/// Returns once `done()`: spins for up to `spin_ns` (offering its core to others after
+/// [`SPIN_ALONE_NS`]), then parks until it is so (woken by an unpark; a spurious wake looks
+/// again). With `spin_ns` 0 it parks at once, without a yield: under SCHED_FIFO a yield
+/// gives the core to no thread of lower priority, and four daemons of the multi-host lab,
+/// each waiting so for a worker queued behind another's waiting tick on two cores, all ran
+/// 15-20 ms late for seconds together (ops/hosts.sh realtime with the platoon: 1600 overruns
+/// in 30 000 ticks); the daemon's fleet spins 0.
+#[inline]
+fn wait_until(spin_ns: u32, done: impl Fn() -> bool) {
+    if spin_ns > 0 {
+        let start = std::time::Instant::now();
+        let mut spins = 0u32;
+        while !done() {
+            std::hint::spin_loop();
+            spins += 1;
+            if spins == SPINS_PER_LOOK {
+                spins = 0;
+                let spun = start.elapsed().as_nanos();
+                if spun >= u128::from(spin_ns) {
+                    break;
+                }
+                if spun >= SPIN_ALONE_NS {
+                    std::thread::yield_now();
+                }
+            }
+        }
+    }
+    while !done() {
+        std::thread::park();
+    }
+}
 
 /// The range of `len` vehicles worker `k` of `workers` steps.
 fn range(k: usize, workers: usize, len: usize) -> std::ops::Range<usize> {
@@ -875,7 +919,7 @@ impl Pool {
             poisoned: AtomicBool::new(false),
             ready: AtomicUsize::new(0),
             stop: AtomicBool::new(false),
-            spins: AtomicU32::new(SPINS),
+            spin_ns: AtomicU32::new(SPIN_NS),
             job: std::cell::UnsafeCell::new(None),
             caller: std::cell::UnsafeCell::new(None),
         });
@@ -934,21 +978,10 @@ impl Pool {
         }
         // SAFETY: part 0 is this thread's; the workers take the others.
         unsafe { part(&job, 0, workers) };
-        // Spin as the workers do, then sleep until the last of them wakes this thread. Not
-        // `yield_now`: under SCHED_FIFO a yield gives the core to no thread of lower priority,
-        // and four daemons of the multi-host lab, each waiting so for a worker queued behind
-        // another's waiting tick on two cores, all ran 15-20 ms late for seconds together
-        // (ops/hosts.sh realtime with the platoon: 1600 overruns in 30 000 ticks).
-        let spin_for = sh.spins.load(Ordering::Relaxed);
-        let mut spins = 0u32;
-        while sh.remaining.load(Ordering::Acquire) != 0 {
-            if spins < spin_for {
-                std::hint::spin_loop();
-                spins += 1;
-            } else {
-                std::thread::park();
-            }
-        }
+        // Spin as the workers do, then sleep until the last of them wakes this thread.
+        wait_until(sh.spin_ns.load(Ordering::Relaxed), || {
+            sh.remaining.load(Ordering::Acquire) == 0
+        });
         if sh.poisoned.load(Ordering::Acquire) {
             #[allow(clippy::panic)]
             {
@@ -982,24 +1015,13 @@ fn worker(sh: &Shared, k: usize) {
     sh.ready.fetch_add(1, Ordering::Release);
     let mut seen = 0u64;
     loop {
-        let mut spins = 0u32;
-        let spin_for = sh.spins.load(Ordering::Relaxed);
-        loop {
-            if sh.stop.load(Ordering::Acquire) {
-                return;
-            }
-            let e = sh.epoch.load(Ordering::Acquire);
-            if e != seen {
-                seen = e;
-                break;
-            }
-            if spins < spin_for {
-                std::hint::spin_loop();
-                spins += 1;
-            } else {
-                std::thread::park();
-            }
+        wait_until(sh.spin_ns.load(Ordering::Relaxed), || {
+            sh.stop.load(Ordering::Acquire) || sh.epoch.load(Ordering::Acquire) != seen
+        });
+        if sh.stop.load(Ordering::Acquire) {
+            return;
         }
+        seen = sh.epoch.load(Ordering::Acquire);
         let _done = PartDone(sh);
         // SAFETY: the epoch's acquire above orders this read after the job's write, and the
         // job is not written again until `remaining` reaches zero.

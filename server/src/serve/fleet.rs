@@ -711,7 +711,7 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
     // The next tick is a period away: a worker spinning for it would only take the CPU from
     // the publisher (at 1000 SECVs, 5.5 % of the states dropped with the default spins, none
     // without; `secv-bench fleet --serve 1000`).
-    fleet.set_worker_spins(0);
+    fleet.set_worker_spin_ns(0);
     // Each vehicle's file, for its `srv/params`.
     let (scenario, _, _) = crate::sim::world::parse_world(&world.world)?;
     let vehicle_toml = |i: usize| -> &str {

@@ -22,7 +22,8 @@
 //! `secv-bench fleet --serve 250,500,1000 [--seconds 60] [--state-hz 100] [--listen fleet|each]`
 //! the fleet daemon with a subscriber in another process counting every vehicle's states, on
 //! `secv/fleet/states` (`fleet`, the default) or on each vehicle's `secv/<id>/state` (`each`)
-//! (see `secv_tests::fleet_bench`).
+//! (see `secv_tests::fleet_bench`), and `secv-bench fleet --contend 10,100,1000` two 2-worker
+//! fleets stepped at once, in one process and in two, against one alone.
 //!
 //! `secv-bench hosts-drive --connect EP --vehicle ID --until TICK` is a lockstep controller of
 //! one vehicle (how fast the world went, as JSON) and `secv-bench hosts-diag --connect EP
@@ -132,6 +133,20 @@ fn main() -> anyhow::Result<()> {
                 )?);
             }
             let out = serde_json::json!({ "machine": machine(), "served": rows });
+            println!("{}", serde_json::to_string_pretty(&out)?);
+            return Ok(());
+        }
+        Some("fleet") if args.iter().any(|a| a == "--contend") => {
+            let sizes: Vec<usize> = arg(&args, "--contend", "10,100,1000".to_string())
+                .split(',')
+                .map(|v| v.trim().parse())
+                .collect::<Result<_, _>>()
+                .context("--contend: a list of counts, as 10,100")?;
+            let rows = sizes
+                .iter()
+                .map(|&n| secv_tests::fleet_bench::contended(n, &std::env::current_exe()?))
+                .collect::<anyhow::Result<Vec<_>>>()?;
+            let out = serde_json::json!({ "machine": machine(), "contended": rows });
             println!("{}", serde_json::to_string_pretty(&out)?);
             return Ok(());
         }
