@@ -82,9 +82,12 @@ pub struct Sim {
     /// cache, instead of a thousand copies of it: its cones' loads were 54 % of a fleet tick's
     /// own time at N = 1000).
     course: Option<Arc<Course>>,
-    /// The course's cones' indices in the order of their x (ties by index), shared as the course
-    /// is: the cone check reads only those within reach along x.
-    cones_by_x: Arc<[u32]>,
+    /// The course's cones in the order of their x (ties by index), shared as the course is:
+    /// the cone check reads only those within reach along x.
+    cones_by_x: Arc<ConeOrder>,
+    /// Where in that order the last tick's window began (the vehicle moves a few millimetres a
+    /// tick, so the next window begins there or a cone or two away).
+    cone_from: usize,
     /// How far from the mass centre a cone can touch the body, m (`course::footprint_reach_m` of
     /// the vehicle's box, worked out once).
     cone_reach_m: f64,
@@ -101,12 +104,40 @@ pub struct Sim {
     external_only: bool,
 }
 
-/// The indices of a course's cones in the order of their x, ties by index.
-fn cones_by_x(course: &Course) -> Arc<[u32]> {
-    let mut order: Vec<u32> = (0..course.cones.len() as u32).collect();
+/// A course's cones in the order of their x, ties by index: their indices, and their x in
+/// that order (read without going through the index).
+#[derive(Debug, Default)]
+struct ConeOrder {
+    index: Vec<u32>,
+    x: Vec<f64>,
+}
+
+impl ConeOrder {
+    /// Where in the order the cones at or beyond `lo` along x begin: `x.partition_point(|&x| x
+    /// < lo)`, found by moving from `from`, where the last search ended.
+    fn from_x(&self, lo: f64, from: usize) -> usize {
+        let x = &self.x;
+        // The search's own test (not `c >= lo` for its opposite: a cone not a number is
+        // neither below nor at or beyond). A bound not a number has nothing below it.
+        let below = |c: f64| c < lo;
+        let mut k = from.min(x.len());
+        while k > 0 && !below(x[k - 1]) {
+            k -= 1;
+        }
+        while k < x.len() && below(x[k]) {
+            k += 1;
+        }
+        k
+    }
+}
+
+/// A course's cones in the order of their x, ties by index.
+fn cones_by_x(course: &Course) -> Arc<ConeOrder> {
+    let mut index: Vec<u32> = (0..course.cones.len() as u32).collect();
     // A stable sort: cones of one x keep the order of their indices.
-    order.sort_by(|&a, &b| course.cones[a as usize][0].total_cmp(&course.cones[b as usize][0]));
-    order.into()
+    index.sort_by(|&a, &b| course.cones[a as usize][0].total_cmp(&course.cones[b as usize][0]));
+    let x = index.iter().map(|&i| course.cones[i as usize][0]).collect();
+    Arc::new(ConeOrder { index, x })
 }
 
 /// Cone strikes one tick can report.
@@ -276,7 +307,8 @@ impl Sim {
             last_inputs: Inputs::ZERO,
             duration_ticks: (scenario.duration_s * config.rate_hz).round() as u64,
             struck_s: vec![None; course.as_ref().map_or(0, |c| c.cones.len())],
-            cones_by_x: course.as_ref().map_or_else(|| Arc::from([]), cones_by_x),
+            cones_by_x: course.as_ref().map_or_else(Arc::default, cones_by_x),
+            cone_from: 0,
             course: course.map(Arc::new),
             cone_reach_m,
             strikes: 0,
@@ -503,12 +535,13 @@ impl Sim {
         // (a micrometre wider, so that no cone the distance test below would pass is left out
         // by rounding), found by their order along x.
         let (lo, hi) = (pose[0] - (reach + 1e-6), pose[0] + (reach + 1e-6));
-        let order = &self.cones_by_x;
-        let start = order.partition_point(|&i| course.cones[i as usize][0] < lo);
+        let order = &*self.cones_by_x;
+        let start = order.from_x(lo, self.cone_from);
+        self.cone_from = start;
         // The cones struck this tick are reported in the order of their indices, the first few:
         // the least indices, kept sorted as they come.
         let mut first = [u32::MAX; MAX_STRIKES_PER_TICK];
-        for &i in &order[start..] {
+        for &i in &order.index[start..] {
             let cone = course.cones[i as usize];
             if cone[0] > hi {
                 break;
@@ -679,6 +712,48 @@ pub fn vehicle_summary(p: &Params, mu: f64, rate_hz: f64) -> VehicleSummary {
 mod tests {
     #![allow(clippy::expect_used)]
     use super::*;
+
+    /// The window's start found from the last one is the binary search's, wherever the last
+    /// one was: cones of equal x, both zeros, a cone not a number (sorted last), bounds of
+    /// either infinity and not a number, bounds that jump far as well as creep.
+    #[test]
+    fn the_cone_cursor_finds_the_binary_searchs_start() {
+        let x = vec![
+            -3.0,
+            -1.0,
+            -0.0,
+            0.0,
+            0.0,
+            0.5,
+            0.5,
+            0.5,
+            2.0,
+            7.0,
+            f64::NAN,
+        ];
+        let order = ConeOrder {
+            index: (0..x.len() as u32).collect(),
+            x,
+        };
+        let mut bounds = vec![f64::NEG_INFINITY, f64::INFINITY, f64::NAN, -0.0, 0.0, 8.0];
+        // Creeping up and down, and jumping by a pseudo-random sequence.
+        bounds.extend((0..200).map(|k| -4.0 + 0.05 * f64::from(k)));
+        bounds.extend((0..200).map(|k| 6.0 - 0.05 * f64::from(k)));
+        let mut r = 12345_u32;
+        bounds.extend((0..200).map(|_| {
+            r = r.wrapping_mul(1_103_515_245).wrapping_add(12_345);
+            f64::from(r >> 16) / 65536.0 * 12.0 - 5.0
+        }));
+        let mut from = 0;
+        for (k, &lo) in bounds.iter().enumerate() {
+            let expected = order.x.partition_point(|&c| c < lo);
+            for start in 0..=order.x.len() + 1 {
+                assert_eq!(order.from_x(lo, start), expected, "bound {lo} from {start}");
+            }
+            from = order.from_x(lo, from);
+            assert_eq!(from, expected, "bound {k}: {lo}");
+        }
+    }
 
     /// The cone check reads only the cones within reach along x, and reports a tick's strikes
     /// by their indices: every tick of a double lane change driven too fast to stay in its
