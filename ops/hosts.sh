@@ -18,8 +18,9 @@
 #   ops/hosts.sh acl OUT            routers and daemons under access control (logins, the routers'
 #                                   links by mutual TLS): only the controller granted f1 acts on it
 #                                   through two routers
-#   ops/hosts.sh check              up, lockstep (1500 ticks), restart, acl, realtime (12 s), down: exits 1 if
-#                                   any check fails (tests/tests/hosts.rs runs it)
+#   ops/hosts.sh check              up, lockstep (1500 ticks), restart, acl, realtime (12 s; every
+#                                   daemon's tape replays its CSVs), down: exits 1 if any check fails
+#                                   (tests/tests/hosts.rs runs it)
 # SECV_LINK_HZ sets the real-time daemons' --link-hz (default 1000; check: 250),
 # SECV_ZENOHD the router (default: ops/zenohd.sh's).
 # SECV_SERVER, SECV_BENCH and SECV_PLATOON name the binaries (default target/debug/...;
@@ -149,7 +150,8 @@ daemons() {
     fi
     ip netns exec "$(ns "$k")" env RUST_LOG=info,zenoh=warn "$SERVER" serve --scenario $SCENARIO \
       --own "$(own "$k")" --host "h$k" --clock "$clock" "${net[@]}" --duration-s "$secs" \
-      --csv "$out/h$k" "${link[@]}" ${SECV_DAEMON_ARGS:-} >"$out/daemon-h$k.log" 2>&1 &
+      --csv "$out/h$k" --tape "$out/h$k.tape" "${link[@]}" ${SECV_DAEMON_ARGS:-} \
+      >"$out/daemon-h$k.log" 2>&1 &
   done
 }
 
@@ -315,6 +317,16 @@ check() {
     for f in "$out/realtime/h$k"/*.csv; do
       rows=$(wc -l <"$f")
       [ "$rows" = $want ] || die "$f: $rows lines, not $want (a tick's row lost)"
+    done
+  done
+  # Each daemon's tape (its inputs, and the others' bodies as it met them, through the cut)
+  # replays its CSVs byte for byte.
+  for k in $(seq 1 $N); do
+    "$SERVER" replay "$out/realtime/h$k.tape" --csv "$out/realtime/replay-h$k" >/dev/null \
+      || die "h$k: its tape does not replay"
+    for f in "$out/realtime/h$k"/*.csv; do
+      cmp -s "$f" "$out/realtime/replay-h$k/$(basename "$f")" \
+        || die "h$k: the replay of its tape differs from $f"
     done
   done
   for k in 1 2 4; do

@@ -26,7 +26,9 @@ use crate::wire::{SpeedCmd, WheelCmd, WireSteeringMode};
 /// The first bytes of every tape.
 pub const TAPE_MAGIC: [u8; 8] = *b"SECVTAPE";
 
-/// Version of the tape's own layout; bumped on any incompatible change.
+/// Version of the tape's own layout; bumped on any incompatible change. Records of new kinds
+/// are added after the others (`Placement` and `Body` were): a tape of an earlier build reads
+/// as before, and one holding a record an earlier build does not know stops it at that record.
 pub const TAPE_VERSION: u16 = 1;
 
 /// Largest frame, bytes: a world's files (scenario, vehicle, tire tables) fit many times over; a
@@ -157,15 +159,45 @@ pub enum TapeRecord {
         /// Tick.
         tick: u64,
     },
-    /// A record of one vehicle of a fleet (its `Join`, `Leave` or `Command`): `vehicle` is its
-    /// index in the fleet's order. A fleet's tape has its inputs in these, and `Progress` and
-    /// `End` for the whole fleet.
+    /// A record of one vehicle of a fleet (its `Join`, `Leave` or `Command`, or for a daemon of
+    /// a split world another daemon's vehicle's `Body`): `vehicle` is its index in the fleet's
+    /// order. A fleet's tape has its inputs in these, and `Progress` and `End` for the whole
+    /// fleet.
     Of {
         /// The vehicle's index.
         vehicle: u32,
         /// The record.
         record: Box<TapeRecord>,
     },
+    /// The vehicles a daemon of a world split over several stepped (`serve --own`), by index
+    /// in the fleet's order: its tape's first record. The other vehicles' bodies are on its
+    /// tape as its contacts met them.
+    Placement {
+        /// The indices of its own vehicles, rising.
+        owned: Vec<u32>,
+    },
+    /// Another daemon's vehicle, in `Of`, as this daemon's contacts met it from `tick` on: its
+    /// body as its daemon reported it, or `None` where its daemon was lost and it left the
+    /// contacts.
+    Body {
+        /// Tick.
+        tick: u64,
+        /// The body.
+        body: Option<TapeBody>,
+    },
+}
+
+/// Another daemon's vehicle's body as the contacts read it (`secv_sim::fleet::RemoteBody`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TapeBody {
+    /// Mass-centre position in the world, x and y, m.
+    pub position_m: [f64; 2],
+    /// Heading, rad.
+    pub yaw_rad: f64,
+    /// Body-frame velocity, forward and left, m/s.
+    pub velocity_mps: [f64; 2],
+    /// Yaw rate, rad/s.
+    pub yaw_rate_radps: f64,
 }
 
 /// Why a tape cannot be read.

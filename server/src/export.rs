@@ -360,7 +360,9 @@ fn from_tape(input: &Path, out: &Path) -> anyhow::Result<ExportSummary> {
                     | TapeRecord::Of { .. }
                     | TapeRecord::Command { .. }
                     | TapeRecord::Join { .. }
-                    | TapeRecord::Leave { .. } => {}
+                    | TapeRecord::Leave { .. }
+                    | TapeRecord::Placement { .. }
+                    | TapeRecord::Body { .. } => {}
                 }
             }
         }
@@ -454,7 +456,9 @@ fn from_fleet_tape(input: &Path, out: &Path, ids: &[String]) -> anyhow::Result<E
     let mut observe = |seen: FleetSeen<'_>| -> anyhow::Result<()> {
         match seen {
             FleetSeen::Stepped { fleet, ticks } => {
-                for (id, sim) in ids.iter().zip(fleet.sims()) {
+                // (A daemon of a split world's tape steps its own vehicles alone.)
+                let own = ids.iter().zip(fleet.sims()).zip(fleet.owned());
+                for ((id, sim), _) in own.filter(|(_, o)| **o) {
                     let state = sim.state_msg();
                     if let Some(dt) = state.sim_time_ns.checked_div(state.tick) {
                         dt_ns = dt;

@@ -46,9 +46,15 @@ pub struct FleetSummary {
 /// ground's when the fleet stands on one), and where each is.
 pub type CsvFiles = Vec<(PathBuf, BufWriter<std::fs::File>)>;
 
-/// Creates `dir` and one CSV per vehicle of `fleet` in it, each with its header line.
+/// Creates `dir` and one CSV per vehicle `fleet` steps (all but in a world split over daemons)
+/// in it, each with its header line.
 pub fn csv_files(dir: &Path, fleet: &Fleet) -> anyhow::Result<CsvFiles> {
-    csv_files_of(dir, fleet.ids().iter(), on_ground(fleet))
+    let own = fleet.ids().iter().zip(fleet.owned());
+    csv_files_of(
+        dir,
+        own.filter(|(_, o)| **o).map(|(id, _)| id),
+        on_ground(fleet),
+    )
 }
 
 /// Creates `dir` and one CSV per id in it (with the ground's columns if `ground`), each with
@@ -80,11 +86,12 @@ pub fn on_ground(fleet: &Fleet) -> bool {
         .is_some_and(|s| s.vehicle().ground().is_some())
 }
 
-/// Writes each vehicle's state as it is now, a row in its CSV.
+/// Writes each vehicle's state as it is now (each the fleet steps), a row in its CSV.
 pub fn write_rows(csvs: &mut CsvFiles, fleet: &Fleet) -> anyhow::Result<()> {
+    let own = fleet.sims().iter().zip(fleet.owned());
     write_states(
         csvs,
-        fleet.sims().iter().map(|s| s.state_msg()),
+        own.filter(|(_, o)| **o).map(|(s, _)| s.state_msg()),
         on_ground(fleet),
     )
 }

@@ -302,6 +302,30 @@ fn fleet_replay(
             sim.set_watchdog_s(header.watchdog_s);
         }
     }
+    let n = fleet.ids().len();
+    // A daemon of a split world's tape starts with the vehicles it stepped: the replay steps
+    // those (and records them alone, as the daemon did) and meets the others as it met them.
+    let mut records = 0u64;
+    let mut first = tape
+        .next_record()
+        .map_err(|e| anyhow!("{}: {e}", o.tape.display()))?;
+    if let Some(TapeRecord::Placement { owned }) = &first {
+        records += 1;
+        let mut mine = vec![false; n];
+        for &i in owned {
+            let slot = mine.get_mut(i as usize).ok_or_else(|| {
+                anyhow!(
+                    "{}: the placement names vehicle {i}; the fleet has {n}",
+                    o.tape.display()
+                )
+            })?;
+            *slot = true;
+        }
+        fleet
+            .set_owned(&mine)
+            .map_err(|e| anyhow!("{}: {e}", o.tape.display()))?;
+        first = None;
+    }
     let mut csvs = match &r.csv {
         Some(dir) => crate::fleet_run::csv_files(dir, &fleet)?,
         None => Vec::new(),
@@ -339,13 +363,19 @@ fn fleet_replay(
         }
         Ok(())
     };
-    let (mut records, mut commands, mut refused, mut ticks) = (0u64, 0u64, 0u64, 0u64);
+    let (mut commands, mut refused, mut ticks) = (0u64, 0u64, 0u64);
     let mut ended_cleanly = false;
-    let n = fleet.ids().len();
-    while let Some(rec) = tape
-        .next_record()
-        .map_err(|e| anyhow!("{}: {e}", o.tape.display()))?
-    {
+    loop {
+        let rec = match first.take() {
+            Some(rec) => rec,
+            None => match tape
+                .next_record()
+                .map_err(|e| anyhow!("{}: {e}", o.tape.display()))?
+            {
+                Some(rec) => rec,
+                None => break,
+            },
+        };
         records += 1;
         match rec {
             TapeRecord::Progress { tick } => advance(&mut fleet, tick, &mut ticks)?,
@@ -362,7 +392,8 @@ fn fleet_replay(
                 );
                 if let TapeRecord::Command { tick, .. }
                 | TapeRecord::Leave { tick, .. }
-                | TapeRecord::Join { tick, .. } = *record
+                | TapeRecord::Join { tick, .. }
+                | TapeRecord::Body { tick, .. } = *record
                 {
                     advance(&mut fleet, tick, &mut ticks)?;
                 }
@@ -387,6 +418,21 @@ fn fleet_replay(
                         }
                     }
                     TapeRecord::Join { .. } => {}
+                    TapeRecord::Body { body, .. } => {
+                        let met = match body {
+                            Some(b) => fleet.set_remote_body(
+                                i,
+                                &crate::sim::fleet::RemoteBody {
+                                    position_m: b.position_m,
+                                    yaw_rad: b.yaw_rad,
+                                    velocity_mps: b.velocity_mps,
+                                    yaw_rate_radps: b.yaw_rate_radps,
+                                },
+                            ),
+                            None => fleet.set_remote_absent(i),
+                        };
+                        met.map_err(|e| anyhow!("{}: vehicle {i}'s body: {e}", o.tape.display()))?;
+                    }
                     other => anyhow::bail!(
                         "{}: {other:?} is not a record of a fleet's vehicle",
                         o.tape.display()
@@ -490,7 +536,7 @@ fn single_replay(
             | TapeRecord::Progress { tick }
             | TapeRecord::End { tick } => Some(*tick),
             TapeRecord::Watchdog { .. } => None,
-            TapeRecord::Of { .. } => {
+            TapeRecord::Of { .. } | TapeRecord::Placement { .. } | TapeRecord::Body { .. } => {
                 return Err(anyhow!(
                     "{}: a fleet's record on a single vehicle's tape",
                     o.tape.display()
@@ -532,7 +578,7 @@ fn single_replay(
                 }
             }
             TapeRecord::End { .. } => ended_cleanly = true,
-            TapeRecord::Of { .. } => {}
+            TapeRecord::Of { .. } | TapeRecord::Placement { .. } | TapeRecord::Body { .. } => {}
         }
     }
     if let Some(out) = r.out.take() {

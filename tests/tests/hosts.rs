@@ -141,3 +141,87 @@ fn four_namespaces_through_routers_keep_lockstep_bytes_and_survive_a_cut_link() 
     assert!(out.status.success(), "ops/hosts.sh check failed:\n{said}");
     assert!(said.contains("check passed"), "{said}");
 }
+
+/// A daemon of a split world writes a tape that replays its own vehicles' CSVs byte for byte,
+/// in real time too, where which tick met which of the other daemon's bodies is the network's
+/// doing: the tape holds each body as the contacts met it. The leader, driven by its driver
+/// on one daemon, runs into a vehicle standing braked 0.2 m ahead of it on the other (so the
+/// bodies met matter to both: without them a replay runs through); that daemon ends first, and
+/// the leader's daemon takes its vehicle out of the contacts once it is lost (on the tape too).
+#[test]
+fn a_split_daemons_tape_replays_its_own_vehicles_bytes_in_real_time() {
+    secv_server::serve::log::init();
+    let _rt = secv_tests::REALTIME
+        .lock()
+        .unwrap_or_else(|p| p.into_inner());
+    let dir = tmp("hosts-tape");
+    std::fs::create_dir_all(&dir).unwrap();
+    let vehicle = scenarios_dir().join("vehicles/secv-corrected.toml");
+    let text = format!(
+        "vehicle = \"{}\"\nduration_s = 30.0\n[road]\nmu = 0.8\n[maneuver]\nkind = \"straight\"\n\
+         length_m = 30.0\n[driver]\nspeed_kmh = 2.0\n\
+         [[fleet]]\nid = \"lead\"\nstart = [0.0, 0.0, 0.0]\n\
+         [[fleet]]\nid = \"wall\"\nstart = [1.0, 0.0, 0.0]\nexternal = true\n",
+        vehicle.display()
+    );
+    let file = dir.join("split.toml");
+    std::fs::write(&file, text).unwrap();
+    let config = |listen: &str, connect: &[&str], own: &str| {
+        let mut cfg = ServeConfig::defaults(file.clone());
+        cfg.listen = listen.into();
+        cfg.connect = connect.iter().map(|c| c.to_string()).collect();
+        cfg.own = vec![own.to_string()];
+        cfg.rt = RtMode::Off;
+        cfg.duration_s = Some(if own == "lead" { 4.0 } else { 2.5 });
+        cfg.record.csv = Some(dir.join(format!("live-{own}")));
+        cfg.record.tape = Some(dir.join(format!("{own}.tape")));
+        cfg
+    };
+    let stopper = Stopper::polled();
+    let a = serve(config("tcp/127.0.0.1:17711", &[], "lead"), &stopper);
+    let b = serve(
+        config("tcp/127.0.0.1:17712", &["tcp/127.0.0.1:17711"], "wall"),
+        &stopper,
+    );
+    let (a, b) = (a.join().unwrap().unwrap(), b.join().unwrap().unwrap());
+    assert!(
+        a.collisions >= 1 && b.collisions >= 1,
+        "the leader never reached the other daemon's vehicle"
+    );
+    for own in ["lead", "wall"] {
+        let out = dir.join(format!("replay-{own}"));
+        secv_server::replay::replay(&secv_server::replay::ReplayOptions {
+            tape: dir.join(format!("{own}.tape")),
+            record: secv_server::record::RecordConfig {
+                csv: Some(out.clone()),
+                ..Default::default()
+            },
+            ..Default::default()
+        })
+        .unwrap();
+        let file = format!("{own}.csv");
+        let live = std::fs::read_to_string(dir.join(format!("live-{own}")).join(&file)).unwrap();
+        let replayed = std::fs::read_to_string(out.join(&file)).unwrap();
+        let rows = if own == "lead" { 4001 } else { 2501 };
+        assert_eq!(live.lines().count(), rows, "{own}: the live run's rows");
+        assert!(
+            live == replayed,
+            "{own}: the replay's CSV differs from the live run's"
+        );
+        // Each replay wrote only its daemon's vehicle.
+        let other = if own == "lead" { "wall" } else { "lead" };
+        assert!(!out.join(format!("{other}.csv")).exists());
+    }
+    // The leader's daemon met the other's vehicle, then lost it: both are on its tape.
+    use secv_schemas::tape::{TapeReader, TapeRecord};
+    let mut tape = TapeReader::new(std::fs::File::open(dir.join("lead.tape")).unwrap()).unwrap();
+    let (mut met, mut lost) = (0, 0);
+    while let Some(r) = tape.next_record().unwrap() {
+        if let TapeRecord::Of { vehicle: 1, record } = r
+            && let TapeRecord::Body { body, .. } = *record
+        {
+            if body.is_some() { met += 1 } else { lost += 1 }
+        }
+    }
+    assert!(met > 0 && lost == 1, "bodies met {met}, lost {lost}");
+}

@@ -422,8 +422,29 @@ impl<'a> FleetTick<'a> {
     pub fn meet_remote(&mut self) {
         if let Some(link) = self.link.as_mut() {
             link.absorb(self.fleet.tick());
-            link.apply(self.fleet);
         }
+        self.apply_link();
+    }
+
+    /// The other daemons' bodies into the fleet ([`super::hosts::Link::apply`]), each onto the
+    /// tape as the contacts met it (a replay meets them so again).
+    fn apply_link(&mut self) {
+        let Some(link) = self.link.as_mut() else {
+            return;
+        };
+        let tick = self.fleet.tick();
+        let (tape, dropped) = (self.tape, &mut self.dropped.tape);
+        link.apply(self.fleet, |i, body| {
+            let e = TapeEvent::Body {
+                tick,
+                body: body.copied(),
+            };
+            if let Some(q) = tape
+                && q.push((i as u32, e)).is_err()
+            {
+                *dropped += 1;
+            }
+        });
     }
 
     /// Takes everything waiting in the vehicles' inboxes: commands (onto the tape when
@@ -499,9 +520,7 @@ impl<'a> FleetTick<'a> {
             None => self.members.ready(tick),
         };
         if own && others {
-            if let Some(link) = self.link.as_mut() {
-                link.apply(self.fleet);
-            }
+            self.apply_link();
             self.members.progressed();
             self.last_progress_ns = now_ns;
             return true;
@@ -683,10 +702,6 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
         }
         None
     } else {
-        if cfg.record.tape.is_some() {
-            // (A replay would need every other daemon's states as it used them.)
-            anyhow::bail!("--tape: not built for a daemon of a split world (--own) yet");
-        }
         if let Some(hz) = cfg.link_hz
             && (lockstep || !(hz.is_finite() && hz > 0.0 && hz <= cfg.rate_hz))
         {
@@ -835,10 +850,25 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
     // The recordings: the tape (every input, each vehicle's by its index) and one CSV per
     // vehicle (every tick's states, in batches of their own), written by one thread.
     let tape_writer = match &cfg.record.tape {
-        Some(p) => Some(crate::record::tape::TapeWriter::create(
-            p,
-            &crate::record::tape::fleet_header("serve", &world, StepConfig::SECV_1KHZ, watchdog_s),
-        )?),
+        Some(p) => {
+            let mut w = crate::record::tape::TapeWriter::create(
+                p,
+                &crate::record::tape::fleet_header(
+                    "serve",
+                    &world,
+                    StepConfig::SECV_1KHZ,
+                    watchdog_s,
+                ),
+            )?;
+            // A daemon of a split world: which vehicles it steps, before anything else (the
+            // others' bodies follow as its contacts meet them).
+            if placement.is_some() {
+                w.write(&secv_schemas::tape::TapeRecord::Placement {
+                    owned: which.clone(),
+                })?;
+            }
+            Some(w)
+        }
         None => None,
     };
     let tape_queue = tape_writer

@@ -551,8 +551,9 @@ impl<'a> Link<'a> {
 
     /// Puts the bodies into the fleet before its tick: in lockstep those of tick `now`, in real
     /// time the newest of each (its age recorded); in real time a vehicle whose daemon is lost
-    /// leaves the contacts until it reports again.
-    pub fn apply(&mut self, fleet: &mut Fleet) {
+    /// leaves the contacts until it reports again. `met` is told each body the fleet took, and
+    /// each vehicle it took out (`None`), by the vehicle's index (for the tape).
+    pub fn apply(&mut self, fleet: &mut Fleet, mut met: impl FnMut(usize, Option<&RemoteBody>)) {
         let (now, lockstep) = (fleet.tick(), self.remote.lockstep);
         for i in 0..self.pending.len() {
             if fleet.owned()[i] {
@@ -561,6 +562,9 @@ impl<'a> Link<'a> {
             let live = self.remote.live[i].load(Ordering::Acquire);
             if !lockstep && !live && !self.absent[i] {
                 self.absent[i] = fleet.set_remote_absent(i).is_ok();
+                if self.absent[i] {
+                    met(i, None);
+                }
             }
             if self.pending[i].iter().any(Option::is_some) {
                 self.absent[i] = false;
@@ -572,6 +576,8 @@ impl<'a> Link<'a> {
                 }
                 if fleet.set_remote_body(i, &body).is_err() {
                     self.remote.rejected.fetch_add(1, Ordering::Relaxed);
+                } else {
+                    met(i, Some(&body));
                 }
                 if !lockstep {
                     self.age_ticks

@@ -141,6 +141,14 @@ pub enum TapeEvent {
         /// Tick.
         tick: u64,
     },
+    /// In a world split over daemons, another daemon's vehicle as the contacts met it from
+    /// `tick` on (`None`: its daemon lost, it left them).
+    Body {
+        /// Tick.
+        tick: u64,
+        /// The body.
+        body: Option<crate::sim::fleet::RemoteBody>,
+    },
 }
 
 /// Something the tick reports on `event`.
