@@ -240,14 +240,18 @@ impl MagicFormula {
         out: &mut [Lanes; 3],
     ) {
         let zero: Lanes = [0.0; WHEELS];
-        let mut slips = [Slips::default(); WHEELS];
+        // The normalised slips one array per field (an array of `Slips` is read a field at a
+        // time, which the compiler did one or two tires at once).
+        let (mut kx, mut ay, mut s, mut peak_over_m) = (zero, zero, zero, zero);
         let (mut cell, mut t) = ([0; WHEELS], zero);
         let mut past_end = false;
         for w in 0..WHEELS {
-            slips[w] = self.normalise(slip_ratio[w], slip_angle_rad[w], fz_n[w], mu[w]);
-            let (c, f) = Curve::locate(slips[w].s);
+            let slips = self.normalise(slip_ratio[w], slip_angle_rad[w], fz_n[w], mu[w]);
+            (kx[w], ay[w], s[w], peak_over_m[w]) =
+                (slips.kx, slips.ay, slips.s, slips.peak_over_m);
+            let (c, f) = Curve::locate(slips.s);
             (cell[w], t[w]) = (lanes::whole_to_index(c), f);
-            past_end |= slips[w].s >= Curve::COARSE_END;
+            past_end |= slips.s >= Curve::COARSE_END;
         }
         // The cells' cubics, fetched into one array per coefficient so that the next pass reads
         // vectors.
@@ -259,11 +263,26 @@ impl MagicFormula {
             let [a, b, c, d] = self.curve_y.cells[i];
             (cubics[4][w], cubics[5][w], cubics[6][w], cubics[7][w]) = (a, b, c, d);
         }
+        // Each curve's reading in a loop of its own (in one loop with the forces, the compiler
+        // did them a tire at a time).
+        let (mut per_slip_x, mut per_slip_y) = (zero, zero);
         for w in 0..WHEELS {
             let k = |j: usize| cubics[j][w];
-            let cx = Curve::read([k(0), k(1), k(2), k(3)], t[w]);
-            let cy = Curve::read([k(4), k(5), k(6), k(7)], t[w]);
-            let (fx, fy, mz) = self.combine(slip_angle_rad[w], &slips[w], cx, cy);
+            per_slip_x[w] = Curve::read([k(0), k(1), k(2), k(3)], t[w]);
+        }
+        for w in 0..WHEELS {
+            let k = |j: usize| cubics[j][w];
+            per_slip_y[w] = Curve::read([k(4), k(5), k(6), k(7)], t[w]);
+        }
+        for w in 0..WHEELS {
+            let (cx, cy) = (per_slip_x[w], per_slip_y[w]);
+            let slips = Slips {
+                kx: kx[w],
+                ay: ay[w],
+                s: s[w],
+                peak_over_m: peak_over_m[w],
+            };
+            let (fx, fy, mz) = self.combine(slip_angle_rad[w], &slips, cx, cy);
             let on = fz_n[w] > 0.0;
             out[0][w] = if on { fx } else { 0.0 };
             out[1][w] = if on { fy } else { 0.0 };
@@ -271,7 +290,7 @@ impl MagicFormula {
         }
         if past_end {
             for w in 0..WHEELS {
-                if slips[w].s >= Curve::COARSE_END && fz_n[w] > 0.0 {
+                if s[w] >= Curve::COARSE_END && fz_n[w] > 0.0 {
                     let f = self.forces(slip_ratio[w], slip_angle_rad[w], fz_n[w], mu[w]);
                     (out[0][w], out[1][w], out[2][w]) = (f.fx_n, f.fy_n, f.mz_nm);
                 }
