@@ -247,8 +247,7 @@ impl MagicFormula {
         let mut past_end = false;
         for w in 0..WHEELS {
             let slips = self.normalise(slip_ratio[w], slip_angle_rad[w], fz_n[w], mu[w]);
-            (kx[w], ay[w], s[w], peak_over_m[w]) =
-                (slips.kx, slips.ay, slips.s, slips.peak_over_m);
+            (kx[w], ay[w], s[w], peak_over_m[w]) = (slips.kx, slips.ay, slips.s, slips.peak_over_m);
             let (c, f) = Curve::locate(slips.s);
             (cell[w], t[w]) = (lanes::whole_to_index(c), f);
             past_end |= slips.s >= Curve::COARSE_END;
