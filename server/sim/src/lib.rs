@@ -115,7 +115,7 @@ struct ConeOrder {
 impl ConeOrder {
     /// Where in the order the cones at or beyond `lo` along x begin: `x.partition_point(|&x| x
     /// < lo)`, found by moving from `from`, where the last search ended.
-    fn from_x(&self, lo: f64, from: usize) -> usize {
+    fn start_at(&self, lo: f64, from: usize) -> usize {
         let x = &self.x;
         // The search's own test (not `c >= lo` for its opposite: a cone not a number is
         // neither below nor at or beyond). A bound not a number has nothing below it.
@@ -536,7 +536,7 @@ impl Sim {
         // by rounding), found by their order along x.
         let (lo, hi) = (pose[0] - (reach + 1e-6), pose[0] + (reach + 1e-6));
         let order = &*self.cones_by_x;
-        let start = order.from_x(lo, self.cone_from);
+        let start = order.start_at(lo, self.cone_from);
         self.cone_from = start;
         // The cones struck this tick are reported in the order of their indices, the first few:
         // the least indices, kept sorted as they come.
@@ -748,9 +748,13 @@ mod tests {
         for (k, &lo) in bounds.iter().enumerate() {
             let expected = order.x.partition_point(|&c| c < lo);
             for start in 0..=order.x.len() + 1 {
-                assert_eq!(order.from_x(lo, start), expected, "bound {lo} from {start}");
+                assert_eq!(
+                    order.start_at(lo, start),
+                    expected,
+                    "bound {lo} from {start}"
+                );
             }
-            from = order.from_x(lo, from);
+            from = order.start_at(lo, from);
             assert_eq!(from, expected, "bound {k}: {lo}");
         }
     }
