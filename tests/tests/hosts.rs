@@ -224,4 +224,10 @@ fn a_split_daemons_tape_replays_its_own_vehicles_bytes_in_real_time() {
         }
     }
     assert!(met > 0 && lost == 1, "bodies met {met}, lost {lost}");
+    // Its export has the leader's states, every tick's, and none of the other daemon's vehicle.
+    let export =
+        secv_server::export::export_mcap(&dir.join("lead.tape"), &dir.join("lead.mcap")).unwrap();
+    let count = |topic: &str| export.messages.get(topic).copied().unwrap_or(0);
+    assert_eq!(count("/secv/lead/state"), 4000, "{:?}", export.messages);
+    assert_eq!(count("/secv/wall/state"), 0, "{:?}", export.messages);
 }
