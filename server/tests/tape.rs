@@ -169,3 +169,76 @@ fn a_damaged_tape_is_one_clear_error() {
         "not a secv tape",
     );
 }
+
+/// A split world's records that cannot be right (a placement naming a vehicle the fleet has
+/// not, a placement after the first record, a body for one of the daemon's own vehicles, a
+/// body not finite) are one clear error each and exit 2, not a replay that goes on.
+#[test]
+fn a_split_tapes_bad_records_are_one_clear_error() {
+    use secv_schemas::tape::{TapeBody, TapeRecord};
+    let d = dir("split-bad");
+    let world = secv_server::sim::fleet::fleet_world_of(
+        &common::scenarios_dir().join("convoy-4-dlc-2kmh.toml"),
+    )
+    .unwrap();
+    let header = secv_server::record::tape::fleet_header(
+        "serve",
+        &world,
+        secv_server::sim::StepConfig::SECV_1KHZ,
+        0.1,
+    );
+    let tape = |name: &str, records: &[TapeRecord]| {
+        let p = d.join(name);
+        let mut w = secv_server::record::tape::TapeWriter::create(&p, &header).unwrap();
+        for r in records {
+            w.write(r).unwrap();
+        }
+        w.finish().unwrap();
+        p
+    };
+    let placed = TapeRecord::Placement { owned: vec![0, 1] };
+    let body = |vehicle: u32, x: f64| TapeRecord::Of {
+        vehicle,
+        record: Box::new(TapeRecord::Body {
+            tick: 5,
+            body: Some(TapeBody {
+                position_m: [x, 0.0],
+                yaw_rad: 0.0,
+                velocity_mps: [0.0, 0.0],
+                yaw_rate_radps: 0.0,
+            }),
+        }),
+    };
+    // The good one first: a body for another daemon's vehicle replays.
+    let good = tape("good.tape", &[placed.clone(), body(2, -2.2)]);
+    let out = replay(&good, &d.join("good-csv"));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(d.join("good-csv/lead.csv").exists() && !d.join("good-csv/f2.csv").exists());
+    one_line_exit_2(
+        &tape("far.tape", &[TapeRecord::Placement { owned: vec![0, 9] }]),
+        "placement out of range",
+        "the placement names vehicle 9; the fleet has 4",
+    );
+    one_line_exit_2(
+        &tape(
+            "late.tape",
+            &[TapeRecord::Progress { tick: 0 }, placed.clone()],
+        ),
+        "placement not first",
+        "on a fleet's tape",
+    );
+    one_line_exit_2(
+        &tape("own.tape", &[placed.clone(), body(0, 0.0)]),
+        "own vehicle's body",
+        "vehicle 0's body: a vehicle this fleet steps",
+    );
+    one_line_exit_2(
+        &tape("nan.tape", &[placed, body(2, f64::NAN)]),
+        "body not finite",
+        "vehicle 2's body: a value that is not finite",
+    );
+}
