@@ -47,26 +47,12 @@ pub struct FleetSummary {
 pub type CsvFiles = Vec<(PathBuf, BufWriter<std::fs::File>)>;
 
 /// Creates `dir` and one CSV per vehicle `fleet` steps (all but in a world split over daemons)
-/// in it, each with its header line.
+/// in it, each with its header line (and the ground's columns when the fleet stands on one).
 pub fn csv_files(dir: &Path, fleet: &Fleet) -> anyhow::Result<CsvFiles> {
-    let own = fleet.ids().iter().zip(fleet.owned());
-    csv_files_of(
-        dir,
-        own.filter(|(_, o)| **o).map(|(id, _)| id),
-        on_ground(fleet),
-    )
-}
-
-/// Creates `dir` and one CSV per id in it (with the ground's columns if `ground`), each with
-/// its header line.
-pub fn csv_files_of<'a>(
-    dir: &Path,
-    ids: impl Iterator<Item = &'a secv_schemas::keys::VehicleId>,
-    ground: bool,
-) -> anyhow::Result<CsvFiles> {
     std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
+    let ground = on_ground(fleet);
     let mut out = Vec::new();
-    for id in ids {
+    for (id, _) in fleet.ids().iter().zip(fleet.owned()).filter(|(_, o)| **o) {
         let path = dir.join(format!("{}.csv", id.as_str()));
         let file = std::fs::File::create(&path)
             .with_context(|| format!("{}: cannot create", path.display()))?;

@@ -420,15 +420,7 @@ fn fleet_replay(
                     TapeRecord::Join { .. } => {}
                     TapeRecord::Body { body, .. } => {
                         let met = match body {
-                            Some(b) => fleet.set_remote_body(
-                                i,
-                                &crate::sim::fleet::RemoteBody {
-                                    position_m: b.position_m,
-                                    yaw_rad: b.yaw_rad,
-                                    velocity_mps: b.velocity_mps,
-                                    yaw_rate_radps: b.yaw_rate_radps,
-                                },
-                            ),
+                            Some(b) => fleet.set_remote_body(i, &b.into()),
                             None => fleet.set_remote_absent(i),
                         };
                         met.map_err(|e| anyhow!("{}: vehicle {i}'s body: {e}", o.tape.display()))?;

@@ -18,6 +18,17 @@ pub mod bench {
             .unwrap_or(default)
     }
 
+    /// The comma-separated counts after `name` in `args` (as `1,10,100`; empty entries
+    /// skipped), or `default`'s; an entry that is not a count is an error naming `name`.
+    pub fn counts(args: &[String], name: &str, default: &str) -> anyhow::Result<Vec<usize>> {
+        arg(args, name, default.to_string())
+            .split(',')
+            .filter(|v| !v.trim().is_empty())
+            .map(|v| v.trim().parse())
+            .collect::<Result<_, _>>()
+            .map_err(|e| anyhow::anyhow!("{name}: a list of counts, as 1,10,100 ({e})"))
+    }
+
     /// Lateness or round-trip percentiles as JSON, ns.
     pub fn percentiles(p: &secv_server::serve::clock::Percentiles) -> serde_json::Value {
         serde_json::json!({

@@ -439,6 +439,30 @@ impl RemoteBody {
     }
 }
 
+/// A body as a split world's tape holds it (`TapeRecord::Body`).
+impl From<RemoteBody> for secv_schemas::tape::TapeBody {
+    fn from(b: RemoteBody) -> Self {
+        secv_schemas::tape::TapeBody {
+            position_m: b.position_m,
+            yaw_rad: b.yaw_rad,
+            velocity_mps: b.velocity_mps,
+            yaw_rate_radps: b.yaw_rate_radps,
+        }
+    }
+}
+
+/// A body from a split world's tape, as the contacts met it.
+impl From<secv_schemas::tape::TapeBody> for RemoteBody {
+    fn from(b: secv_schemas::tape::TapeBody) -> Self {
+        RemoteBody {
+            position_m: b.position_m,
+            yaw_rad: b.yaw_rad,
+            velocity_mps: b.velocity_mps,
+            yaw_rate_radps: b.yaw_rate_radps,
+        }
+    }
+}
+
 /// One fleet entry's simulation, built where it starts.
 fn build(
     scenario: &ScenarioFile,
@@ -871,7 +895,7 @@ const SPINS_PER_LOOK: u32 = 64;
 /// to run, ns (it then does so at each look at the clock): where there are more busy threads
 /// than cores (two fleets' workers on two cores), a spinner that holds its core keeps out the
 /// thread it waits for; where there are not, most waits end sooner.
-const SPIN_ALONE_NS: u128 = 20_000;
+const SPIN_ALONE_NS: u32 = 20_000;
 
 /// Returns once `done()`: spins for up to `spin_ns` (offering its core to others after
 /// [`SPIN_ALONE_NS`]), then parks until it is so (woken by an unpark; a spurious wake looks
@@ -894,7 +918,7 @@ fn wait_until(spin_ns: u32, done: impl Fn() -> bool) {
                 if spun >= u128::from(spin_ns) {
                     break;
                 }
-                if spun >= SPIN_ALONE_NS {
+                if spun >= u128::from(SPIN_ALONE_NS) {
                     std::thread::yield_now();
                 }
             }

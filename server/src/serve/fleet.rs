@@ -876,11 +876,8 @@ pub fn serve_fleet(cfg: &ServeConfig, stopper: &Stopper) -> anyhow::Result<Fleet
         .then(|| crossbeam_queue::ArrayQueue::<(u32, TapeEvent)>::new(TAPE_QUEUE));
     let tape_q = tape_queue.as_ref();
     let csv_files = match &cfg.record.csv {
-        Some(dir) => Some(crate::fleet_run::csv_files_of(
-            dir,
-            which.iter().map(|&i| &fleet.ids()[i as usize]),
-            crate::fleet_run::on_ground(&fleet),
-        )?),
+        // (The daemon's own vehicles: `which`, as `Fleet::owned` says.)
+        Some(dir) => Some(crate::fleet_run::csv_files(dir, &fleet)?),
         None => None,
     };
     let rrd: Option<FleetRecording> = match &cfg.record.rrd {

@@ -806,12 +806,7 @@ pub(crate) fn tape_record(e: tick::TapeEvent) -> anyhow::Result<TapeRecord> {
         E::Progress { tick } => TapeRecord::Progress { tick },
         E::Body { tick, body } => TapeRecord::Body {
             tick,
-            body: body.map(|b| secv_schemas::tape::TapeBody {
-                position_m: b.position_m,
-                yaw_rad: b.yaw_rad,
-                velocity_mps: b.velocity_mps,
-                yaw_rate_radps: b.yaw_rate_radps,
-            }),
+            body: body.map(Into::into),
         },
     })
 }

@@ -44,7 +44,7 @@ use anyhow::{Context, anyhow};
 use secv_server::serve::clock::{self, Histogram, Percentiles};
 use secv_server::serve::rt::{self, RtMode};
 use secv_server::serve::{Daemon, ServeConfig};
-use secv_tests::bench::{arg, machine, percentiles as pj};
+use secv_tests::bench::{arg, counts, machine, percentiles as pj};
 use zenoh::Wait;
 
 const PERIOD_NS: u64 = 1_000_000;
@@ -113,11 +113,7 @@ fn main() -> anyhow::Result<()> {
             return Ok(());
         }
         Some("fleet") if args.iter().any(|a| a == "--serve") => {
-            let sizes: Vec<usize> = arg(&args, "--serve", "250,500,1000".to_string())
-                .split(',')
-                .map(|v| v.trim().parse())
-                .collect::<Result<_, _>>()
-                .context("--serve: a list of counts, as 250,500")?;
+            let sizes = counts(&args, "--serve", "250,500,1000")?;
             let me = std::env::current_exe()?;
             let listen =
                 secv_tests::fleet_bench::Listen::of(&arg(&args, "--listen", "fleet".to_string()))?;
@@ -137,11 +133,7 @@ fn main() -> anyhow::Result<()> {
             return Ok(());
         }
         Some("fleet") if args.iter().any(|a| a == "--contend") => {
-            let sizes: Vec<usize> = arg(&args, "--contend", "10,100,1000".to_string())
-                .split(',')
-                .map(|v| v.trim().parse())
-                .collect::<Result<_, _>>()
-                .context("--contend: a list of counts, as 10,100")?;
+            let sizes = counts(&args, "--contend", "10,100,1000")?;
             let rows = sizes
                 .iter()
                 .map(|&n| secv_tests::fleet_bench::contended(n, &std::env::current_exe()?))
@@ -151,22 +143,9 @@ fn main() -> anyhow::Result<()> {
             return Ok(());
         }
         Some("fleet") => {
-            let sizes: Vec<usize> = arg(&args, "--vehicles", "1,10,100,1000,10000".to_string())
-                .split(',')
-                .map(|v| v.trim().parse())
-                .collect::<Result<_, _>>()
-                .context("--vehicles: a list of counts, as 1,10,100")?;
-            let realtime: Vec<usize> = arg(&args, "--realtime", String::new())
-                .split(',')
-                .filter(|v| !v.trim().is_empty())
-                .map(|v| v.trim().parse())
-                .collect::<Result<_, _>>()
-                .context("--realtime: a list of counts, as 500,1000")?;
-            let workers: Vec<usize> = arg(&args, "--workers", "1,2".to_string())
-                .split(',')
-                .map(|v| v.trim().parse())
-                .collect::<Result<_, _>>()
-                .context("--workers: a list of worker counts, as 1,2")?;
+            let sizes = counts(&args, "--vehicles", "1,10,100,1000,10000")?;
+            let realtime = counts(&args, "--realtime", "")?;
+            let workers = counts(&args, "--workers", "1,2")?;
             let seconds: u64 = arg(&args, "--seconds", 20);
             let out = if realtime.is_empty() {
                 serde_json::json!({
