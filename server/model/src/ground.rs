@@ -450,12 +450,11 @@ impl HeightMap {
             k[w] = crate::lanes::whole_to_index(cell[w]);
         }
         for w in 0..WHEELS {
-            let (row0, row1) = (
-                &self.heights_m[k[w]..k[w] + 2],
-                &self.heights_m[k[w] + nx..k[w] + nx + 2],
-            );
-            (memo.corner[0][w], memo.corner[1][w]) = (row0[0], row0[1]);
-            (memo.corner[2][w], memo.corner[3][w]) = (row1[0], row1[1]);
+            // The cell's two rows as one slice, so one bounds check: its length is known, so
+            // reading its first two samples and its last two needs no other.
+            let cell = &self.heights_m[k[w]..][..nx + 2];
+            (memo.corner[0][w], memo.corner[1][w]) = (cell[0], cell[1]);
+            (memo.corner[2][w], memo.corner[3][w]) = (cell[nx], cell[nx + 1]);
         }
         memo.cell = *cell;
     }
