@@ -416,6 +416,46 @@ fn the_platoon_closes_up_after_a_two_second_outage_without_a_collision() {
     }
 }
 
+/// The same outage heard as a network makes the followers hear the column: each answers its
+/// own state at a served fleet's 100 Hz, from states 40 ms old (the lab's states and commands
+/// crossed two routers each way in 2-20 ms). The column still closes up without a collision,
+/// and the delay shows: the least gap is smaller than in process.
+#[test]
+fn the_platoon_closes_up_after_the_outage_heard_late_and_at_100_hz() {
+    let world =
+        secv_server::sim::fleet::fleet_world_of(&scenarios_dir().join("convoy-16-dlc-2kmh.toml"))
+            .unwrap();
+    let gains = secv_client::platoon::PlatoonGains::default();
+    let outage = secv_server::platoon::Outage {
+        vehicles: vec![2, 6, 10, 14],
+        from_tick: 12_000,
+        ticks: 2_000,
+    };
+    let least = |f: &secv_server::platoon::ConvoyFigures| {
+        f.followers
+            .iter()
+            .map(|x| x.min_distance_m)
+            .fold(f64::INFINITY, f64::min)
+    };
+    let heard = secv_server::platoon::Hearing {
+        period_ticks: 10,
+        delay_ticks: 40,
+    };
+    let (late, _) =
+        secv_server::platoon::run_heard(&world, gains, 2, Some(&outage), heard).unwrap();
+    assert_eq!(late.collisions, 0, "least gap {}", least(&late));
+    assert!(least(&late) > 0.0, "least gap {}", least(&late));
+    drove_the_course(&late);
+    let (prompt, _) =
+        secv_server::platoon::run_with_outage(&world, gains, 2, Some(&outage)).unwrap();
+    assert!(
+        least(&late) < least(&prompt),
+        "{} m late against {} m in process",
+        least(&late),
+        least(&prompt)
+    );
+}
+
 /// Each follower drove the course and its run-out behind the leader.
 fn drove_the_course(f: &secv_server::platoon::ConvoyFigures) {
     for x in &f.followers {

@@ -122,6 +122,27 @@ impl Outage {
     }
 }
 
+/// How the followers hear the column, as a network makes them hear it: each answers every
+/// `period_ticks` (the shipped controllers' 200 Hz in process; a served fleet's states come at
+/// its `--state-hz`, 100 Hz by default, and a follower answers each), from states
+/// `delay_ticks` old (the time a state takes to reach its controller and the command to come
+/// back, lumped into the states' age).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Hearing {
+    /// Ticks between two answers of a follower.
+    pub period_ticks: u32,
+    /// How old the states a follower answers are, ticks.
+    pub delay_ticks: u32,
+}
+
+impl Hearing {
+    /// In process: the shipped controllers' period, no delay.
+    pub const IN_PROCESS: Hearing = Hearing {
+        period_ticks: CONTROL_PERIOD_TICKS,
+        delay_ticks: 0,
+    };
+}
+
 /// [`run`], with `outage`'s vehicles out of reach for its while.
 pub fn run_with_outage(
     world: &FleetWorld,
@@ -129,6 +150,21 @@ pub fn run_with_outage(
     workers: usize,
     outage: Option<&Outage>,
 ) -> anyhow::Result<(ConvoyFigures, Vec<SpacingSeries>)> {
+    run_heard(world, gains, workers, outage, Hearing::IN_PROCESS)
+}
+
+/// [`run_with_outage`], the followers hearing the column as `hearing` says.
+pub fn run_heard(
+    world: &FleetWorld,
+    gains: PlatoonGains,
+    workers: usize,
+    outage: Option<&Outage>,
+    hearing: Hearing,
+) -> anyhow::Result<(ConvoyFigures, Vec<SpacingSeries>)> {
+    anyhow::ensure!(
+        hearing.period_ticks > 0,
+        "a follower answers at some period"
+    );
     let config = StepConfig::SECV_1KHZ;
     let mut fleet = Fleet::from_world(world, config, workers)?;
     let n = fleet.sims().len();
@@ -141,7 +177,7 @@ pub fn run_with_outage(
         );
     }
     let dt = config.dt_s();
-    let control_dt = dt * f64::from(CONTROL_PERIOD_TICKS);
+    let control_dt = dt * f64::from(hearing.period_ticks);
     let mut followers: Vec<Follower> = fleet.sims()[1..]
         .iter()
         .map(|s| {
@@ -190,13 +226,34 @@ pub fn run_with_outage(
     // answered at.
     let mut heard: Vec<_> = fleet.sims().iter().map(|s| s.state_msg()).collect();
     let mut answered: Vec<Option<u64>> = vec![None; n];
+    // The states of the last `delay_ticks` ticks, oldest first (with no delay, none: the
+    // tick's own are heard).
+    let delay = hearing.delay_ticks as usize;
+    let mut past: std::collections::VecDeque<Vec<_>> = std::collections::VecDeque::new();
     for _ in 0..ticks {
-        if fleet.tick().is_multiple_of(u64::from(CONTROL_PERIOD_TICKS)) {
+        if delay > 0 {
+            past.push_back(
+                fleet
+                    .sims()
+                    .iter()
+                    .map(|s| s.state_msg())
+                    .collect::<Vec<_>>(),
+            );
+            if past.len() > delay + 1 {
+                past.pop_front();
+            }
+        }
+        if fleet.tick().is_multiple_of(u64::from(hearing.period_ticks)) {
             let now = fleet.tick();
+            // A state is heard when it arrives: a vehicle cut off when its state would have
+            // arrived is not heard.
             let cut = |i: usize| outage.is_some_and(|o| o.holds(i, now));
             for (i, s) in fleet.sims().iter().enumerate() {
                 if !cut(i) {
-                    heard[i] = s.state_msg();
+                    heard[i] = match past.front() {
+                        Some(old) => old[i],
+                        None => s.state_msg(),
+                    };
                 }
             }
             let states = &heard;
