@@ -376,20 +376,12 @@ external = true
 /// not asserted as more than a gap.)
 #[test]
 fn the_platoon_closes_up_after_a_two_second_outage_without_a_collision() {
-    let world =
-        secv_server::sim::fleet::fleet_world_of(&scenarios_dir().join("convoy-16-dlc-2kmh.toml"))
-            .unwrap();
-    let gains = secv_client::platoon::PlatoonGains::default();
+    let (world, gains, outage) = lab_cut_offline();
     // The follower's rules for stale states are the daemon's watchdog's time.
     assert_eq!(
         secv_client::platoon::STALE_AFTER_S,
         secv_server::sim::DEFAULT_WATCHDOG_S
     );
-    let outage = secv_server::platoon::Outage {
-        vehicles: vec![2, 6, 10, 14],
-        from_tick: 12_000,
-        ticks: 2_000,
-    };
     let (f, _) = secv_server::platoon::run_with_outage(&world, gains, 1, Some(&outage)).unwrap();
     assert_eq!(f.vehicles, 16);
     let least = f
@@ -422,15 +414,7 @@ fn the_platoon_closes_up_after_a_two_second_outage_without_a_collision() {
 /// and the delay shows: the least gap is smaller than in process.
 #[test]
 fn the_platoon_closes_up_after_the_outage_heard_late_and_at_100_hz() {
-    let world =
-        secv_server::sim::fleet::fleet_world_of(&scenarios_dir().join("convoy-16-dlc-2kmh.toml"))
-            .unwrap();
-    let gains = secv_client::platoon::PlatoonGains::default();
-    let outage = secv_server::platoon::Outage {
-        vehicles: vec![2, 6, 10, 14],
-        from_tick: 12_000,
-        ticks: 2_000,
-    };
+    let (world, gains, outage) = lab_cut_offline();
     let least = |f: &secv_server::platoon::ConvoyFigures| {
         f.followers
             .iter()
@@ -454,6 +438,25 @@ fn the_platoon_closes_up_after_the_outage_heard_late_and_at_100_hz() {
         least(&late),
         least(&prompt)
     );
+}
+
+/// The 16-vehicle convoy, the shipped follower's gains, and the lab's cut offline: host 3's
+/// vehicles out of reach for 2 s from 12 s.
+fn lab_cut_offline() -> (
+    secv_server::sim::fleet::FleetWorld,
+    secv_client::platoon::PlatoonGains,
+    secv_server::platoon::Outage,
+) {
+    let world =
+        secv_server::sim::fleet::fleet_world_of(&scenarios_dir().join("convoy-16-dlc-2kmh.toml"))
+            .unwrap();
+    let gains = secv_client::platoon::PlatoonGains::default();
+    let outage = secv_server::platoon::Outage {
+        vehicles: vec![2, 6, 10, 14],
+        from_tick: 12_000,
+        ticks: 2_000,
+    };
+    (world, gains, outage)
 }
 
 /// Each follower drove the course and its run-out behind the leader.
