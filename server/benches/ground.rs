@@ -15,8 +15,6 @@
 //! `cargo bench -p secv-server --bench ground` (`SECV_GROUND_BENCH_ONLY=1`: the ground variant
 //! alone, for a profiler; `=flat`, `=patches`, `=slow`, `=slow-flat`: those alone)
 
-mod common;
-
 use std::hint::black_box;
 use std::sync::Arc;
 use std::time::Instant;
@@ -209,7 +207,7 @@ fn main() {
         );
         std::process::exit(1);
     }
-    let cpu = common::cpu_model();
+    let cpu = secv_server::serve::rt::cpu_name();
     let out = serde_json::json!({
         "machine": { "cpu": cpu },
         "flat_step_1ms_ns": best_flat,

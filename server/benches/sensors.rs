@@ -5,8 +5,6 @@
 //!
 //! `cargo bench --profile dev -p secv-server --bench sensors`
 
-mod common;
-
 use std::hint::black_box;
 use std::time::Instant;
 
@@ -54,7 +52,7 @@ fn main() {
         }
     }
     let out = serde_json::json!({
-        "machine": { "cpu": common::cpu_model() },
+        "machine": { "cpu": secv_server::serve::rt::cpu_name() },
         "scenario": "sine-with-dwell-mu03, from t = 4.5 s, 2000-tick rounds",
         "tick_without_sensors_ns": best_without,
         "tick_with_sensors_ns": best_with,

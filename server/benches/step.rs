@@ -4,8 +4,6 @@
 //!
 //! `cargo bench -p secv-server --bench step`
 
-mod common;
-
 use std::hint::black_box;
 use std::time::Instant;
 
@@ -176,7 +174,7 @@ fn main() {
             "arbiter_check_and_compose_ns": arbiter_ns,
         })
     };
-    let cpu = common::cpu_model();
+    let cpu = secv_server::serve::rt::cpu_name();
     let out = serde_json::json!({
         "machine": { "cpu": cpu, "cores": std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0) },
         "substeps_per_tick": StepConfig::SECV_1KHZ.substeps,

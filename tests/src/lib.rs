@@ -39,21 +39,7 @@ pub mod bench {
 
     /// CPU model (name, family, model), core count and kernel, as JSON.
     pub fn machine() -> serde_json::Value {
-        // The model name with its family and model numbers (a VM's model name alone does not
-        // tell the first EPYC from a Zen 3).
-        let info = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
-        let field = |name: &str| {
-            info.lines()
-                .find(|l| l.split(':').next().is_some_and(|k| k.trim() == name))
-                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
-                .unwrap_or_default()
-        };
-        let cpu = format!(
-            "{} (family {}, model {})",
-            field("model name"),
-            field("cpu family"),
-            field("model")
-        );
+        let cpu = secv_server::serve::rt::cpu_name();
         let kernel = std::fs::read_to_string("/proc/sys/kernel/osrelease")
             .unwrap_or_default()
             .trim()

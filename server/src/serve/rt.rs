@@ -108,3 +108,23 @@ pub fn on_stop_signal(on_stop: impl FnOnce() + Send + 'static) -> std::io::Resul
     }
     Ok(())
 }
+
+/// The CPU this process runs on, as the benches name it: /proc/cpuinfo's model name with its
+/// family and model numbers, e.g. "AMD EPYC (family 25, model 1)" (a VM's model name alone does
+/// not tell the first-generation EPYC from a Zen 3, whose steps differ twofold). Empty where
+/// there is no /proc/cpuinfo; the model name alone where it gives no family.
+pub fn cpu_name() -> String {
+    let info = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
+    let field = |name: &str| {
+        info.lines()
+            .find(|l| l.split(':').next().is_some_and(|k| k.trim() == name))
+            .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+            .unwrap_or_default()
+    };
+    let (name, family, model) = (field("model name"), field("cpu family"), field("model"));
+    if family.is_empty() {
+        name
+    } else {
+        format!("{name} (family {family}, model {model})")
+    }
+}
