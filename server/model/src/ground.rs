@@ -452,9 +452,9 @@ impl HeightMap {
         for w in 0..WHEELS {
             // The cell's two rows as one slice, so one bounds check: its length is known, so
             // reading its first two samples and its last two needs no other.
-            let cell = &self.heights_m[k[w]..][..nx + 2];
-            (memo.corner[0][w], memo.corner[1][w]) = (cell[0], cell[1]);
-            (memo.corner[2][w], memo.corner[3][w]) = (cell[nx], cell[nx + 1]);
+            let rows = &self.heights_m[k[w]..][..nx + 2];
+            (memo.corner[0][w], memo.corner[1][w]) = (rows[0], rows[1]);
+            (memo.corner[2][w], memo.corner[3][w]) = (rows[nx], rows[nx + 1]);
         }
         memo.cell = *cell;
     }

@@ -226,22 +226,21 @@ pub fn run_heard(
     // answered at.
     let mut heard: Vec<_> = fleet.sims().iter().map(|s| s.state_msg()).collect();
     let mut answered: Vec<Option<u64>> = vec![None; n];
-    // The states of the last `delay_ticks` ticks, oldest first (with no delay, none: the
-    // tick's own are heard).
+    // The states of this tick and the `delay_ticks` before it, oldest first, so that the front
+    // is the one heard (with no delay, none: the tick's own are heard). The oldest row's
+    // buffer is reused for the newest.
     let delay = hearing.delay_ticks as usize;
     let mut past: std::collections::VecDeque<Vec<_>> = std::collections::VecDeque::new();
     for _ in 0..ticks {
         if delay > 0 {
-            past.push_back(
-                fleet
-                    .sims()
-                    .iter()
-                    .map(|s| s.state_msg())
-                    .collect::<Vec<_>>(),
-            );
-            if past.len() > delay + 1 {
-                past.pop_front();
-            }
+            let mut row = if past.len() > delay {
+                past.pop_front().unwrap_or_default()
+            } else {
+                Vec::with_capacity(n)
+            };
+            row.clear();
+            row.extend(fleet.sims().iter().map(|s| s.state_msg()));
+            past.push_back(row);
         }
         if fleet.tick().is_multiple_of(u64::from(hearing.period_ticks)) {
             let now = fleet.tick();
