@@ -10,7 +10,8 @@
 //! cell every 4-5 ticks), and the same pair again at the mobility scenarios' 2 km/h
 //! (`at_2kmh`); the map (1280 × 1280 samples, 13 MB) and the patches cover the whole circle,
 //! and one patch's edge crosses it, so that the wheels meet the map's samples and the patches'
-//! edges all the way round. Prints JSON.
+//! edges all the way round. Beside them, the same map in 1 m cells (`coarse_map...`: the query
+//! and the contact without the fine map's memory). Prints JSON.
 //!
 //! `cargo bench -p secv-server --bench ground` (`SECV_GROUND_BENCH_ONLY=1`: the ground variant
 //! alone, for a profiler; `=flat`, `=patches`, `=slow`, `=slow-flat`: those alone)
@@ -99,6 +100,19 @@ fn main() {
         }),
         ..ground.clone()
     });
+    // The same level map and patches in 1 m cells (27 x 27 samples over the same span, 5.8 KB, in
+    // the first-level cache all the time; a wheel crosses a cell every few hundred ticks): the
+    // query's arithmetic without the fine map's memory traffic and refills.
+    let mut coarse_map = variant(Ground {
+        heightmap: ground.heightmap.as_ref().map(|m| HeightMap {
+            origin_m: m.origin_m,
+            cell_m: 1.0,
+            nx: 27,
+            ny: 27,
+            heights_m: vec![0.0; 27 * 27],
+        }),
+        ..ground.clone()
+    });
     // At the mobility scenarios' speed too: the same vehicles held at 2 km/h by a proportional
     // loop on the drive current (the same few operations for both, outside the step), on the
     // same circle (about 80 s a lap).
@@ -158,7 +172,7 @@ fn main() {
     let mut slow_ratios = Vec::new();
     let (mut best_flat, mut best_ground) = (f64::INFINITY, f64::INFINITY);
     let (mut best_plane, mut best_patches) = (f64::INFINITY, f64::INFINITY);
-    let mut best_map = f64::INFINITY;
+    let (mut best_map, mut best_coarse) = (f64::INFINITY, f64::INFINITY);
     let mut ratios = Vec::new();
     // For a profiler: `SECV_GROUND_BENCH_ONLY=1` steps the ground variant alone, many times,
     // and prints nothing (`=flat`, `=patches`, `=slow`, `=slow-flat`: those alone).
@@ -185,6 +199,7 @@ fn main() {
         best_plane = best_plane.min(round(&mut plane_only));
         best_patches = best_patches.min(round(&mut patches_only));
         best_map = best_map.min(round(&mut bumpy_map));
+        best_coarse = best_coarse.min(round(&mut coarse_map));
         best_flat = best_flat.min(a);
         best_ground = best_ground.min(b);
         ratios.push(b / a);
@@ -218,6 +233,7 @@ fn main() {
         "plane_only_step_1ms_ns": best_plane,
         "patches_only_step_1ms_ns": best_patches,
         "bumpy_map_and_patches_step_1ms_ns": best_map,
+        "coarse_map_and_patches_step_1ms_ns": best_coarse,
         "at_2kmh": {
             "flat_step_1ms_ns": best_slow_flat,
             "ground_step_1ms_ns": best_slow_ground,

@@ -29,24 +29,20 @@ pub struct GroundLanes {
 }
 
 /// What the fast step keeps of the ground under each wheel from one step to the next (its
-/// vehicle's, one for each ground it is put on): the height map's four samples of the cell each
-/// wheel was in, and the friction each wheel had with the box about it in which no patch has an
-/// edge (inside that box every patch holds the wheel or none does, so its friction is the same).
+/// vehicle's, one for each ground it is put on): the friction each wheel had with the box about
+/// it in which no patch has an edge (inside that box every patch holds the wheel or none does,
+/// so its friction is the same), and the constants of the ground's height map.
 ///
-/// A wheel moves 0.6 mm a tick at 2 km/h (4.4 mm at 16 km/h) and stays tens of ticks in a map's
-/// 2 cm cell or a friction box at the first speed, a few at the second; while it does, the step
-/// reads what it kept instead of reading the map's samples again and testing every patch. What
-/// it keeps are the values the query would read, so the answer is the same bits with or without
-/// it. [`GroundMemo::follow`] makes a memo a ground's (it knows the ground by its address); the
-/// vehicle does so once, when it is put on the ground, and the step then trusts it.
+/// A wheel moves 0.6 mm a tick at 2 km/h (4.4 mm at 16 km/h) and stays many ticks in a friction
+/// box; while it does, the step reads what it kept instead of testing every patch. What it keeps
+/// is what the query would find, so the answer is the same bits with or without it. (The map's
+/// samples are read at every call: see `HeightMap::read_corners`.) [`GroundMemo::follow`]
+/// makes a memo a ground's (it knows the ground by its address); the vehicle does so once, when
+/// it is put on the ground, and the step then trusts it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GroundMemo {
     /// The ground it was filled for (its address), 0 for none.
     ground: usize,
-    /// The map's cell of each wheel (the index of its first sample), −1 for none.
-    cell: Lanes,
-    /// Those cells' samples: (i, j), (i + 1, j), (i, j + 1), (i + 1, j + 1).
-    corner: [Lanes; 4],
     /// Each wheel's friction box, open: x from, x to, y from, y to.
     patch_box: [Lanes; 4],
     /// The friction found in it.
@@ -123,8 +119,6 @@ impl Default for GroundMemo {
     fn default() -> Self {
         GroundMemo {
             ground: 0,
-            cell: [-1.0; WHEELS],
-            corner: [[0.0; WHEELS]; 4],
             // Empty boxes, which hold no point.
             patch_box: [
                 [f64::INFINITY; WHEELS],
@@ -376,13 +370,17 @@ pub struct HeightMap {
 impl HeightMap {
     /// Adds the map's height and gradient at eight points to `out`: [`HeightMap::at_checked`]'s
     /// arithmetic in the same order (so the same bits), laid out as three passes over the
-    /// eight points, the cells' places and weights and the gradients' selections in vectors and
-    /// only the four reads per point one at a time.
-    ///
-    /// The four samples of each point's cell are those kept in `memo` while the point stays in
-    /// the cell it was in (see [`GroundMemo`]).
+    /// eight points, the cells' places and weights and the gradients' selections in vectors
+    /// and the four samples of each point's cell read as two pairs (`read_corners`). `memo`
+    /// holds the map's constants.
     #[inline(always)]
-    fn add_lanes(&self, x: &Lanes, y: &Lanes, memo: &mut GroundMemo, out: &mut GroundLanes) {
+    fn add_lanes<const AVX2: bool>(
+        &self,
+        x: &Lanes,
+        y: &Lanes,
+        memo: &GroundMemo,
+        out: &mut GroundLanes,
+    ) {
         let c = memo.map;
         if !c.sampled {
             let h = self.heights_m.first().copied().unwrap_or(0.0);
@@ -391,6 +389,13 @@ impl HeightMap {
             }
             return;
         }
+        // The highest first sample a cell can have with both its rows inside the map: every
+        // cell is clamped to it, so that the samples are read without a check per point (a
+        // map's own cells are below it; this holds whatever the memo says).
+        let Some(top) = self.heights_m.len().checked_sub(self.nx + 2) else {
+            return;
+        };
+        let top = top as f64;
         let inv = c.inv;
         let ([max_x, max_y], [last_i, last_j], row) = (c.max, c.last, c.row);
         // Each point's place in the grid, its cell (the index of its first sample, a whole
@@ -406,18 +411,10 @@ impl HeightMap {
             let i = crate::lanes::min(cx.floor(), last_i);
             let j = crate::lanes::min(cy.floor(), last_j);
             (tx[w], ty[w]) = (cx - i, cy - j);
-            cell[w] = j * row + i;
+            cell[w] = crate::lanes::min(crate::lanes::max(j * row + i, 0.0), top);
         }
-        // The samples are read again, all eight, only when a point has left its cell (a point
-        // not a number is clamped into the last cell, like one beyond the grid's far corner).
-        let mut moved = false;
-        for w in 0..WHEELS {
-            moved |= cell[w] != memo.cell[w];
-        }
-        if moved {
-            self.refill(&cell, memo);
-        }
-        let corner = &memo.corner;
+        let mut corner: [Lanes; 4] = [[0.0; WHEELS]; 4];
+        self.read_corners::<AVX2>(&cell, &mut corner);
         for w in 0..WHEELS {
             let (h00, h10, h01, h11) = (corner[0][w], corner[1][w], corner[2][w], corner[3][w]);
             let h0 = h00 + (h10 - h00) * tx[w];
@@ -434,29 +431,62 @@ impl HeightMap {
         }
     }
 
-    /// Reads the samples of every point's cell into `memo`: all eight, without a branch per
-    /// point (at speed a wheel or two cross a cell's edge most ticks, and a branch each was
-    /// mispredicted as often: 3 % of the step at 16 km/h on the first-generation EPYC). In
-    /// line: a call on the step's path, even one not taken, makes the compiler keep the step's
-    /// vectors in memory around it (20 ns a step there).
+    /// Reads the four samples of each point's cell, (i, j), (i + 1, j), (i, j + 1) and
+    /// (i + 1, j + 1), into lanes of `corner[0..4]`, `cell` each cell's first sample: a whole
+    /// number from 0 to the map's size less a row and two samples (as [`HeightMap::add_lanes`]
+    /// clamps it).
+    ///
+    /// At every call, each cell's two pairs of samples two 128-bit reads, put into lanes in
+    /// registers in the step compiled for AVX2. The memo once kept the samples while every wheel
+    /// stayed in its cell and read all eight again, a lane at a time, when one left (at 86 % of
+    /// the sub-steps at 16 km/h on the ground bench's 2 cm cells); this is the same values, so
+    /// the same bits, and on a Zen 3 EPYC the bench's map with patches at 16 km/h took 330-335
+    /// ns a step against the memo's 356-362, near the same query on a map of 1 m cells that
+    /// stays in the first-level cache (322-329).
     #[inline(always)]
-    fn refill(&self, cell: &Lanes, memo: &mut GroundMemo) {
+    fn read_corners<const AVX2: bool>(&self, cell: &Lanes, corner: &mut [Lanes; 4]) {
         let nx = self.nx;
+        let base = self.heights_m.as_ptr();
         let mut k: [usize; WHEELS] = [0; WHEELS];
         for w in 0..WHEELS {
-            // A cell is a whole number below the map's size (its place is clamped into the
-            // grid, and a NaN place's cell is the last), so below 2³² (a scenario's map holds
-            // at most 2048² samples); the slices below bound it all the same.
+            // A whole number at most the map's length less nx + 2 (and, as a cell's index
+            // held in 32 bits, at most that, were the map ever longer than 2³²).
             k[w] = crate::lanes::whole_to_index(cell[w]);
         }
-        for w in 0..WHEELS {
-            // The cell's two rows as one slice, so one bounds check: its length is known, so
-            // reading its first two samples and its last two needs no other.
-            let rows = &self.heights_m[k[w]..][..nx + 2];
-            (memo.corner[0][w], memo.corner[1][w]) = (rows[0], rows[1]);
-            (memo.corner[2][w], memo.corner[3][w]) = (rows[nx], rows[nx + 1]);
+        #[cfg(target_arch = "x86_64")]
+        if AVX2 {
+            use std::arch::x86_64::*;
+            for half in 0..2 {
+                // SAFETY: every k is at most the map's length less nx + 2 (see above), so the
+                // samples k, k + 1, k + nx and k + nx + 1 are inside it; the vector operations
+                // are AVX's, and `AVX2` is set only in the step compiled for AVX2, which runs
+                // only on a CPU that has it (`StepIsa::detect`).
+                unsafe {
+                    let pair = |w: usize, row: usize| _mm_loadu_pd(base.add(k[4 * half + w] + row));
+                    for r in 0..2 {
+                        let (a, b) = (pair(0, r * nx), pair(1, r * nx));
+                        let (c, d) = (pair(2, r * nx), pair(3, r * nx));
+                        // (a0, a1, c0, c1) and (b0, b1, d0, d1): their low halves interleaved
+                        // are the four cells' first samples in the row, the high the second.
+                        let ac = _mm256_insertf128_pd(_mm256_castpd128_pd256(a), c, 1);
+                        let bd = _mm256_insertf128_pd(_mm256_castpd128_pd256(b), d, 1);
+                        let lanes = corner.as_mut_ptr();
+                        let at = |c: usize| (*lanes.add(2 * r + c)).as_mut_ptr().add(4 * half);
+                        _mm256_storeu_pd(at(0), _mm256_unpacklo_pd(ac, bd));
+                        _mm256_storeu_pd(at(1), _mm256_unpackhi_pd(ac, bd));
+                    }
+                }
+            }
+            return;
         }
-        memo.cell = *cell;
+        for w in 0..WHEELS {
+            // SAFETY: as above, the four samples are inside the map.
+            unsafe {
+                let at = |d: usize| *base.add(k[w] + d);
+                (corner[0][w], corner[1][w]) = (at(0), at(1));
+                (corner[2][w], corner[3][w]) = (at(nx), at(nx + 1));
+            }
+        }
     }
 
     /// Height and gradient at one point, `inv` the cell's inverse. A map of fewer than 2 × 2
@@ -691,21 +721,21 @@ impl Ground {
     pub fn at_lanes(&self, x: &Lanes, y: &Lanes, mu: f64, out: &mut GroundLanes) {
         let mut memo = GroundMemo::default();
         memo.follow(self);
-        self.at_lanes_kept(x, y, mu, &mut memo, out);
+        self.at_lanes_kept::<false>(x, y, mu, &mut memo, out);
     }
 
     /// [`Ground::at_lanes`] for points that move a little from one call to the next, the
-    /// wheels of one vehicle from tick to tick: what `memo` kept of the last call's cells and
-    /// friction boxes is read instead of the map's samples and the patches while each point
-    /// stays in them (the same bits, see [`GroundMemo`]). Inlined, so that it is compiled for
-    /// the instruction set of the step that calls it.
+    /// wheels of one vehicle from tick to tick: what `memo` kept of the last call's friction
+    /// boxes is read instead of the patches while each point stays in its box (the same bits,
+    /// see [`GroundMemo`]). Inlined, so that it is compiled for the instruction set of the step
+    /// that calls it; `AVX2` only in a step compiled for AVX2 (the map's samples are then read
+    /// as vectors, the same values).
     ///
     /// The memo must be this ground's (one [`GroundMemo::follow`] has made so): the step's
     /// vehicle makes it so once, when it is put on the ground. (With another ground's memo the
-    /// answers would be wrong, or the samples' bounds checks would stop the step; never a read
-    /// outside the map.)
+    /// answers would be wrong; never a read outside the map, whose bounds are this ground's.)
     #[inline(always)]
-    pub(crate) fn at_lanes_kept(
+    pub(crate) fn at_lanes_kept<const AVX2: bool>(
         &self,
         x: &Lanes,
         y: &Lanes,
@@ -724,7 +754,7 @@ impl Ground {
             }
         }
         if let Some(m) = &self.heightmap {
-            m.add_lanes(x, y, memo, out);
+            m.add_lanes::<AVX2>(x, y, memo, out);
         }
         if let Some(t) = &self.tracks {
             for w in 0..WHEELS {
@@ -909,12 +939,31 @@ mod tests {
         }
     }
 
-    /// What the memo keeps changes nothing: eight points creeping over a map's cells and across
-    /// patches' edges (some exactly on an edge, one not a number) get the same bits from the
-    /// memo as from a fresh query at every call, and a memo filled on one ground and then used
-    /// on another gives the other's values.
+    /// What the memo keeps changes nothing, nor do the map's vector reads: eight points creeping
+    /// over a map's cells (and past its far edge) and across patches' edges (some exactly on
+    /// an edge, one not a number) get the same bits from the memo, in the scalar step's code
+    /// and in AVX2's where the CPU has it, as from a fresh query at every call, and a memo
+    /// filled on one ground and then used on another gives the other's values.
     #[test]
     fn the_memo_gives_the_fresh_querys_bits() {
+        /// The query as the AVX2 step compiles it.
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2")]
+        fn kept_avx2(
+            g: &Ground,
+            x: &Lanes,
+            y: &Lanes,
+            road: f64,
+            memo: &mut GroundMemo,
+            out: &mut GroundLanes,
+        ) {
+            g.at_lanes_kept::<true>(x, y, road, memo, out);
+        }
+        #[cfg(target_arch = "x86_64")]
+        let avx2 = std::arch::is_x86_feature_detected!("avx2");
+        #[cfg(not(target_arch = "x86_64"))]
+        let avx2 = false;
+        let mut wide_memo = GroundMemo::default();
         let map = |scale: f64| HeightMap {
             origin_m: [-0.5, -0.5],
             cell_m: 0.05,
@@ -965,12 +1014,24 @@ mod tests {
             }
             let g = if k < 1000 { &a } else { &b };
             let road = if k < 1700 { 0.8 } else { 0.7 };
-            let cells = memo.cell;
+            let boxes = memo.patch_box;
             let (mut kept, mut fresh) = (GroundLanes::default(), GroundLanes::default());
             memo.follow(g);
-            g.at_lanes_kept(&x, &y, road, &mut memo, &mut kept);
+            g.at_lanes_kept::<false>(&x, &y, road, &mut memo, &mut kept);
             g.at_lanes(&x, &y, road, &mut fresh);
-            refills += usize::from(cells != memo.cell);
+            refills += usize::from(boxes != memo.patch_box);
+            let mut wide = kept;
+            #[cfg(target_arch = "x86_64")]
+            if avx2 {
+                wide_memo.follow(g);
+                // SAFETY: the CPU has AVX2.
+                unsafe { kept_avx2(g, &x, &y, road, &mut wide_memo, &mut wide) };
+            }
+            assert_eq!(
+                format!("{wide:?}"),
+                format!("{kept:?}"),
+                "{k}: AVX2's query against the scalar's"
+            );
             for w in 0..WHEELS {
                 let p = g.at(x[w], y[w], road);
                 assert_eq!(

@@ -435,7 +435,7 @@ impl Vehicle {
         let step = self.step_cache;
         if self.reference {
             for _ in 0..self.substeps {
-                self.guarded_substep::<true, GROUND_HEIGHTS>(&commands, &step);
+                self.guarded_substep::<true, GROUND_HEIGHTS, false>(&commands, &step);
             }
             return;
         }
@@ -459,9 +459,13 @@ impl Vehicle {
                 (StepIsa::Avx2, _) => unsafe {
                     self.guarded_substep_avx2::<GROUND_HEIGHTS>(&commands, &step)
                 },
-                (_, GROUND_FLAT) => self.guarded_substep::<false, GROUND_FLAT>(&commands, &step),
-                (_, GROUND_PLANE) => self.guarded_substep::<false, GROUND_PLANE>(&commands, &step),
-                (_, _) => self.guarded_substep::<false, GROUND_HEIGHTS>(&commands, &step),
+                (_, GROUND_FLAT) => {
+                    self.guarded_substep::<false, GROUND_FLAT, false>(&commands, &step)
+                }
+                (_, GROUND_PLANE) => {
+                    self.guarded_substep::<false, GROUND_PLANE, false>(&commands, &step)
+                }
+                (_, _) => self.guarded_substep::<false, GROUND_HEIGHTS, false>(&commands, &step),
             }
         }
     }
@@ -482,7 +486,7 @@ impl Vehicle {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     fn guarded_substep_avx2<const GROUND: u8>(&mut self, commands: &Commands, step: &StepCache) {
-        self.guarded_substep::<false, GROUND>(commands, step);
+        self.guarded_substep::<false, GROUND, true>(commands, step);
     }
 
     /// Makes the vehicle step by the readable reference step (`reference.rs`: one wheel at a
@@ -501,7 +505,7 @@ impl Vehicle {
     /// is; else compiled for the `GROUND` kind: the flat plane, a plane, or heights) into the
     /// spare state buffer, which becomes the state only if it is finite.
     #[inline(always)]
-    fn guarded_substep<const REFERENCE: bool, const GROUND: u8>(
+    fn guarded_substep<const REFERENCE: bool, const GROUND: u8, const AVX2: bool>(
         &mut self,
         commands: &Commands,
         step: &StepCache,
@@ -533,7 +537,7 @@ impl Vehicle {
                 (true, Some(g), Some(m)) => Some((g, m)),
                 _ => None,
             };
-            Self::substep::<GROUND>(
+            Self::substep::<GROUND, AVX2>(
                 &self.params,
                 &self.inv,
                 self.mu,
@@ -598,7 +602,7 @@ impl Vehicle {
     /// around the body's Newton-Euler in the middle.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
-    fn substep<const GROUND: u8>(
+    fn substep<const GROUND: u8, const AVX2: bool>(
         p: &Params,
         inv: &Inverses,
         mu: f64,
@@ -724,7 +728,7 @@ impl Vehicle {
                 wy[w] = s.position_m.y + sy * a + cy * b;
             }
             if GROUND == GROUND_HEIGHTS {
-                ground.at_lanes_kept(&wx, &wy, mu, memo, &mut under);
+                ground.at_lanes_kept::<AVX2>(&wx, &wy, mu, memo, &mut under);
             } else {
                 // No heights above the plane: the friction alone.
                 ground.friction_lanes_kept(&wx, &wy, mu, memo, &mut under.mu);
