@@ -906,7 +906,8 @@ const SPIN_ALONE_NS: u32 = 20_000;
 /// in 30 000 ticks); the daemon's fleet spins 0.
 #[inline]
 fn wait_until(spin_ns: u32, done: impl Fn() -> bool) {
-    if spin_ns > 0 {
+    // (Done already: no look at the clock.)
+    if spin_ns > 0 && !done() {
         let start = std::time::Instant::now();
         let mut spins = 0u32;
         while !done() {
@@ -977,6 +978,13 @@ impl Pool {
     /// have finished.
     fn run(&mut self, job: Job) {
         let workers = self.shared.workers;
+        if workers == 1 {
+            // This thread alone: no one to wake or to wait for (a replay's fleet, and any of
+            // one worker; the rendezvous below cost it about 60 ns a tick).
+            // SAFETY: the one part, on this thread.
+            unsafe { part(&job, 0, 1) };
+            return;
+        }
         if self.handles.len() + 1 < workers {
             // A worker did not start: this thread does every part, in order (the same bits).
             for k in 0..workers {
