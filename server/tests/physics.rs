@@ -329,6 +329,104 @@ fn vectorised_and_scalar_steps_give_identical_bits() {
     }
 }
 
+/// The same on a ground with every piece (a grade and a cross slope, a bump and a step, a wavy
+/// height map, a road profile and friction patches whose edges the wheels cross): the ground's
+/// query and general contact have code of their own in each instruction set (the map's samples
+/// are read as vectors in AVX2's).
+#[test]
+fn vectorised_and_scalar_steps_give_identical_bits_on_a_ground() {
+    use secv_server::model::ground::{Feature, Ground, HeightMap, Patch, Span, Tracks};
+    let c = StepConfig::SECV_1KHZ;
+    let n = 200;
+    let ground = std::sync::Arc::new(Ground {
+        slope: [0.05, -0.03],
+        features: vec![
+            Feature::Bump {
+                x_m: 1.5,
+                length_m: 0.4,
+                height_m: 0.02,
+                span: Span::ALL,
+            },
+            Feature::Step {
+                x_m: 2.5,
+                height_m: 0.015,
+                rounding_m: 0.01,
+                wheel_radius_m: 0.1,
+                span: Span {
+                    y_min_m: 0.0,
+                    y_max_m: 5.0,
+                },
+            },
+        ],
+        heightmap: Some(HeightMap {
+            origin_m: [-2.0, -2.0],
+            cell_m: 0.03,
+            nx: n,
+            ny: n,
+            heights_m: (0..n * n)
+                .map(|k| 0.004 * ((k % n) as f64 * 0.4).sin() * ((k / n) as f64 * 0.25).cos())
+                .collect(),
+        }),
+        tracks: Some(Tracks {
+            x0_m: -2.0,
+            dx_m: 0.05,
+            left_m: (0..200).map(|k| 0.002 * (k as f64 * 0.7).sin()).collect(),
+            right_m: (0..200).map(|k| 0.002 * (k as f64 * 0.5).cos()).collect(),
+            blend_m: 0.3,
+        }),
+        patches: vec![
+            Patch {
+                x_min_m: 0.5,
+                x_max_m: 1.2,
+                y_min_m: -5.0,
+                y_max_m: 0.1,
+                mu: 0.3,
+            },
+            Patch {
+                x_min_m: 1.0,
+                x_max_m: 3.0,
+                y_min_m: -0.2,
+                y_max_m: 5.0,
+                mu: 0.5,
+            },
+        ],
+    });
+    let settle = Vehicle::settled(params("secv.toml"), 0.8, c.substeps, c.dt_s(), c.settle_s);
+    let mut scalar = settle.clone();
+    scalar.put_on_ground(ground.clone(), c.dt_s(), 0.2);
+    scalar.use_isa(StepIsa::Scalar);
+    for isa in StepIsa::available() {
+        let mut vector = settle.clone();
+        vector.put_on_ground(ground.clone(), c.dt_s(), 0.2);
+        vector.use_isa(isa);
+        let mut scalar = scalar.clone();
+        // Driven along x across the pieces, steered to and fro, for 4 s (about 2.5 m).
+        for k in 0..4000 {
+            let t = f64::from(k) * c.dt_s();
+            let mut i = Inputs::ZERO;
+            for w in 0..WHEELS {
+                i.drive[w] = secv_server::model::Drive::CurrentA(3.0 + 2.0 * (0.7 * t).sin());
+                i.steer_rad[w] = 0.2 * (1.3 * t).sin() * if w < 4 { 1.0 } else { -0.5 };
+            }
+            vector.step(&i, c.dt_s());
+            scalar.step(&i, c.dt_s());
+            assert_eq!(
+                vector.state(),
+                scalar.state(),
+                "{isa:?}, step {k}: states differ"
+            );
+            assert_eq!(
+                vector.outputs(),
+                scalar.outputs(),
+                "{isa:?}, step {k}: outputs differ"
+            );
+        }
+        let x = vector.state().position_m.x;
+        assert!(x > 1.6, "{isa:?}: the vehicle reached x = {x:.2} m only");
+        assert_eq!(vector.health(), scalar.health());
+    }
+}
+
 fn vector_step_matches_scalar(isa: StepIsa) {
     let c = StepConfig::SECV_1KHZ;
     // Wheels driven hard, half by current and half by torque, with the steering swept to its
