@@ -392,7 +392,8 @@ impl HeightMap {
         // The highest first sample a cell can have with both its rows inside the map: every
         // cell is clamped to it, so that the samples are read without a check per point (a
         // map's own cells are below it; this holds whatever the memo says).
-        let Some(top) = self.heights_m.len().checked_sub(self.nx + 2) else {
+        let Some(top) = (self.nx.checked_add(2)).and_then(|n| self.heights_m.len().checked_sub(n))
+        else {
             return;
         };
         let top = top as f64;
