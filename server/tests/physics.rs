@@ -408,23 +408,26 @@ fn vectorised_and_scalar_steps_give_identical_bits_on_a_ground() {
                 i.drive[w] = secv_server::model::Drive::CurrentA(3.0 + 2.0 * (0.7 * t).sin());
                 i.steer_rad[w] = 0.2 * (1.3 * t).sin() * if w < 4 { 1.0 } else { -0.5 };
             }
-            vector.step(&i, c.dt_s());
-            scalar.step(&i, c.dt_s());
-            assert_eq!(
-                vector.state(),
-                scalar.state(),
-                "{isa:?}, step {k}: states differ"
-            );
-            assert_eq!(
-                vector.outputs(),
-                scalar.outputs(),
-                "{isa:?}, step {k}: outputs differ"
+            step_alike(
+                &mut vector,
+                &mut scalar,
+                &i,
+                c.dt_s(),
+                &format!("{isa:?}, step {k}"),
             );
         }
         let x = vector.state().position_m.x;
         assert!(x > 1.6, "{isa:?}: the vehicle reached x = {x:.2} m only");
         assert_eq!(vector.health(), scalar.health());
     }
+}
+
+/// Steps both vehicles by `inputs` and asserts that their states and outputs are the same.
+fn step_alike(vector: &mut Vehicle, scalar: &mut Vehicle, inputs: &Inputs, dt_s: f64, at: &str) {
+    vector.step(inputs, dt_s);
+    scalar.step(inputs, dt_s);
+    assert_eq!(vector.state(), scalar.state(), "{at}: states differ");
+    assert_eq!(vector.outputs(), scalar.outputs(), "{at}: outputs differ");
 }
 
 fn vector_step_matches_scalar(isa: StepIsa) {
@@ -451,17 +454,12 @@ fn vector_step_matches_scalar(isa: StepIsa) {
                 };
                 i.steer_rad[w] = 0.7 * (2.0 * t).sin() * if w < 4 { 1.0 } else { -0.5 };
             }
-            vector.step(&i, c.dt_s());
-            scalar.step(&i, c.dt_s());
-            assert_eq!(
-                vector.state(),
-                scalar.state(),
-                "{isa:?}, mu {mu}, step {k}: states differ"
-            );
-            assert_eq!(
-                vector.outputs(),
-                scalar.outputs(),
-                "{isa:?}, mu {mu}, step {k}: outputs differ"
+            step_alike(
+                &mut vector,
+                &mut scalar,
+                &i,
+                c.dt_s(),
+                &format!("{isa:?}, mu {mu}, step {k}"),
             );
         }
         assert_eq!(vector.health(), scalar.health());

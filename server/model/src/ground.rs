@@ -441,17 +441,17 @@ impl HeightMap {
     /// registers in the step compiled for AVX2. The memo once kept the samples while every wheel
     /// stayed in its cell and read all eight again, a lane at a time, when one left (at 86 % of
     /// the sub-steps at 16 km/h on the ground bench's 2 cm cells); this is the same values, so
-    /// the same bits, and on a Zen 3 EPYC the bench's map with patches at 16 km/h took 330-335
-    /// ns a step against the memo's 356-362, near the same query on a map of 1 m cells that
-    /// stays in the first-level cache (322-329).
+    /// the same bits, and on a Zen 3 EPYC the bench's map with patches at 16 km/h took 343 ns a
+    /// step against the memo's 366 (medians of eight runs), near the same query on a map of 1 m
+    /// cells that stays in the first-level cache (326).
     #[inline(always)]
     fn read_corners<const AVX2: bool>(&self, cell: &Lanes, corner: &mut [Lanes; 4]) {
         let nx = self.nx;
         let base = self.heights_m.as_ptr();
         let mut k: [usize; WHEELS] = [0; WHEELS];
         for w in 0..WHEELS {
-            // A whole number at most the map's length less nx + 2 (and, as a cell's index
-            // held in 32 bits, at most that, were the map ever longer than 2³²).
+            // A whole number at most the map's length less nx + 2; `whole_to_index` keeps its
+            // low 32 bits, which can only make it smaller.
             k[w] = crate::lanes::whole_to_index(cell[w]);
         }
         #[cfg(target_arch = "x86_64")]
