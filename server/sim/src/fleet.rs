@@ -687,8 +687,8 @@ impl Contacts {
         let prints = &self.prints[self.current];
         for (i, f) in prints.iter().enumerate() {
             let cell = (
-                (f.cg[0] / self.cell_m).floor() as i64,
-                (f.cg[1] / self.cell_m).floor() as i64,
+                floor_i64(f.cg[0] / self.cell_m),
+                floor_i64(f.cg[1] / self.cell_m),
             );
             self.cells[i] = cell;
             self.hashes[i] = Self::hash(self.mask, cell);
@@ -743,6 +743,20 @@ impl Contacts {
                 self.dropped += 1;
             }
         }
+    }
+}
+
+/// `x.floor() as i64` for every `x` (saturating, NaN to 0, as `as` casts), inline: `floor`
+/// is a libm call on the baseline x86-64 this crate is built for (it has no rounding
+/// instruction before SSE4.1), and the grid took two for each vehicle on the tick's one
+/// thread. Truncation toward zero is below `x` only for a negative `x` with a fraction.
+#[inline(always)]
+fn floor_i64(x: f64) -> i64 {
+    let t = x as i64;
+    if (t as f64) > x {
+        t.saturating_sub(1)
+    } else {
+        t
     }
 }
 
@@ -1081,6 +1095,51 @@ impl Drop for Pool {
 mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
+
+    #[test]
+    fn floor_i64_is_floor_as_i64_everywhere() {
+        let edges = [
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            2.5,
+            -2.5,
+            1e-300,
+            -1e-300,
+            4503599627370495.5,
+            -4503599627370495.5,
+            9.3e18,
+            -9.3e18,
+            1e300,
+            -1e300,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+            f64::MAX,
+            f64::MIN,
+            ABSENT_M,
+            -ABSENT_M,
+        ];
+        let mut rng = 0x2545_f491_4f6c_dd1d_u64;
+        let random = (0..100_000).map(|_| {
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            // Any bit pattern, and numbers near the cell sizes' range.
+            let any = f64::from_bits(rng);
+            if rng.is_multiple_of(2) {
+                any
+            } else {
+                (rng as i64 as f64) * 1e-15
+            }
+        });
+        for x in edges.into_iter().chain(random) {
+            assert_eq!(floor_i64(x), x.floor() as i64, "{x:e}");
+        }
+    }
 
     fn momentum(sims: &[Sim]) -> ([f64; 2], f64) {
         let mut p = [0.0; 2];
