@@ -24,7 +24,8 @@
 # SECV_LINK_HZ sets the real-time daemons' --link-hz (default 1000; check: 250),
 # SECV_ZENOHD the router (default: ops/zenohd.sh's).
 # SECV_SERVER, SECV_BENCH and SECV_PLATOON name the binaries (default target/debug/...;
-# SECV_PLATOON=none: no controllers).
+# SECV_PLATOON=none: no controllers). SECV_LAB_PROFILE=release takes them from target/release/
+# and the router from `ops/zenohd.sh release` (ops/bench-hosts.sh builds both).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 N=4
@@ -34,9 +35,11 @@ SCENARIO=scenarios/convoy-16-dlc-2kmh.toml
 # The routers' links to each other under access control (acl): tls or quic.
 LAB_PROTO=${SECV_LAB_PROTO:-tls}
 target=${CARGO_TARGET_DIR:-$PWD/target}
-SERVER=${SECV_SERVER:-$target/debug/secv-server}
-BENCH=${SECV_BENCH:-$target/debug/secv-bench}
-PLATOON=${SECV_PLATOON:-$target/debug/examples/platoon}
+PROFILE=${SECV_LAB_PROFILE:-debug}
+case "$PROFILE" in debug | release) ;; *) echo "ops/hosts.sh: SECV_LAB_PROFILE is debug or release" >&2; exit 2 ;; esac
+SERVER=${SECV_SERVER:-$target/$PROFILE/secv-server}
+BENCH=${SECV_BENCH:-$target/$PROFILE/secv-bench}
+PLATOON=${SECV_PLATOON:-$target/$PROFILE/examples/platoon}
 say() { echo "ops/hosts.sh: $*" >&2; }
 die() {
   say "FAILED: $*"
@@ -107,7 +110,7 @@ cut() {
 # certificates and passwords in OUT/certs).
 routers() {
   local out=$1 zenohd k j proto=tcp cfg
-  zenohd=${SECV_ZENOHD:-$(bash ops/zenohd.sh)}
+  zenohd=${SECV_ZENOHD:-$(bash ops/zenohd.sh "$PROFILE")}
   [ "${2:-}" = acl ] && proto=$LAB_PROTO
   for k in $(seq 1 $N); do
     local connect=()

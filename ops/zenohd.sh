@@ -5,8 +5,10 @@
 # second run, or a scratch copy of the tree, installs nothing. Built in cargo's debug profile at
 # opt-level 1 (5 min 51 s cold on the 2-core VM, against 3 min 16 s at opt-level 0, whose four
 # routers of the lab took 31-44 % of a core each and left the daemons' real time no room); for
-# production, the release build of the same crate is the one to install.
+# production, the release build of the same crate is the one to install: `ops/zenohd.sh release`
+# builds it beside (cargo's release profile; what the lab's benchmark, ops/bench-hosts.sh, runs).
 #   ops/zenohd.sh          install (if missing) and print the router's path
+#   ops/zenohd.sh release  the same for the release build
 set -euo pipefail
 cd "$(dirname "$0")/.."
 fail() {
@@ -16,14 +18,26 @@ fail() {
 version=$(awk '/^name = "zenoh"$/ { getline; gsub(/version = |"/, ""); print; exit }' Cargo.lock)
 [ -n "$version" ] || fail "Cargo.lock pins no zenoh"
 tools=${SECV_TOOLS:-$HOME/.cache/secv/tools}
+case "${1:-debug}" in
+  debug) ;;
+  release) tools=$tools/release ;;
+  *) fail "usage: ops/zenohd.sh [release]" ;;
+esac
 bin=$tools/bin/zenohd
 # What was built, beside the binary: a change of version or of build flags builds it again.
-flavour="zenohd $version dev opt-level 1"
+if [ "${1:-debug}" = release ]; then
+  flavour="zenohd $version release"
+  build=(cargo install --locked --quiet)
+  minutes="about 20 minutes"
+else
+  flavour="zenohd $version dev opt-level 1"
+  build=(env CARGO_PROFILE_DEV_OPT_LEVEL=1 cargo install --locked --debug --quiet)
+  minutes="about 6 minutes"
+fi
 if [ ! -x "$bin" ] || ! "$bin" --version 2>/dev/null | grep -q "zenohd v$version " \
   || [ "$(cat "$tools/zenohd.flavour" 2>/dev/null)" != "$flavour" ]; then
-  echo "ops/zenohd.sh: building zenohd $version into $tools (about 6 minutes)" >&2
-  CARGO_PROFILE_DEV_OPT_LEVEL=1 cargo install --locked --debug --quiet zenohd --version "=$version" \
-    --root "$tools" --force \
+  echo "ops/zenohd.sh: building zenohd $version ($flavour) into $tools ($minutes)" >&2
+  "${build[@]}" zenohd --version "=$version" --root "$tools" --force \
     || fail "cargo install zenohd $version failed: run it by hand to see why (offline?)"
   echo "$flavour" >"$tools/zenohd.flavour"
 fi
