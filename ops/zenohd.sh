@@ -18,22 +18,23 @@ fail() {
 version=$(awk '/^name = "zenoh"$/ { getline; gsub(/version = |"/, ""); print; exit }' Cargo.lock)
 [ -n "$version" ] || fail "Cargo.lock pins no zenoh"
 tools=${SECV_TOOLS:-$HOME/.cache/secv/tools}
-case "${1:-debug}" in
-  debug) ;;
-  release) tools=$tools/release ;;
-  *) fail "usage: ops/zenohd.sh [release]" ;;
-esac
 bin=$tools/bin/zenohd
 # What was built, beside the binary: a change of version or of build flags builds it again.
-if [ "${1:-debug}" = release ]; then
-  flavour="zenohd $version release"
-  build=(cargo install --locked --quiet)
-  minutes="about 20 minutes"
-else
-  flavour="zenohd $version dev opt-level 1"
-  build=(env CARGO_PROFILE_DEV_OPT_LEVEL=1 cargo install --locked --debug --quiet)
-  minutes="about 6 minutes"
-fi
+case "${1:-debug}" in
+  debug)
+    flavour="zenohd $version dev opt-level 1"
+    build=(env CARGO_PROFILE_DEV_OPT_LEVEL=1 cargo install --locked --debug --quiet)
+    minutes="about 6 minutes"
+    ;;
+  release)
+    tools=$tools/release
+    bin=$tools/bin/zenohd
+    flavour="zenohd $version release"
+    build=(cargo install --locked --quiet)
+    minutes="about 20 minutes"
+    ;;
+  *) fail "usage: ops/zenohd.sh [release]" ;;
+esac
 if [ ! -x "$bin" ] || ! "$bin" --version 2>/dev/null | grep -q "zenohd v$version " \
   || [ "$(cat "$tools/zenohd.flavour" 2>/dev/null)" != "$flavour" ]; then
   echo "ops/zenohd.sh: building zenohd $version ($flavour) into $tools ($minutes)" >&2
