@@ -124,7 +124,11 @@ fn vehicle_text_with(from: &str, to: &str) -> Result<VehicleFile, LoadError> {
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join(format!("v{}.toml", from.len() + to.len()));
     std::fs::write(&path, text.replace(from, to)).unwrap();
-    VehicleFile::load(&path)
+    let loaded = VehicleFile::load(&path);
+    // Nothing is left in the machine's temporary folder once the case is read.
+    std::fs::remove_file(&path).unwrap();
+    let _ = std::fs::remove_dir(&dir);
+    loaded
 }
 
 #[test]
