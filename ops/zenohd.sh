@@ -18,7 +18,6 @@ fail() {
 version=$(awk '/^name = "zenoh"$/ { getline; gsub(/version = |"/, ""); print; exit }' Cargo.lock)
 [ -n "$version" ] || fail "Cargo.lock pins no zenoh"
 tools=${SECV_TOOLS:-$HOME/.cache/secv/tools}
-bin=$tools/bin/zenohd
 # What was built, beside the binary: a change of version or of build flags builds it again.
 case "${1:-debug}" in
   debug)
@@ -28,13 +27,13 @@ case "${1:-debug}" in
     ;;
   release)
     tools=$tools/release
-    bin=$tools/bin/zenohd
     flavour="zenohd $version release"
     build=(cargo install --locked --quiet)
     minutes="about 20 minutes"
     ;;
   *) fail "usage: ops/zenohd.sh [release]" ;;
 esac
+bin=$tools/bin/zenohd
 if [ ! -x "$bin" ] || ! "$bin" --version 2>/dev/null | grep -q "zenohd v$version " \
   || [ "$(cat "$tools/zenohd.flavour" 2>/dev/null)" != "$flavour" ]; then
   echo "ops/zenohd.sh: building zenohd $version ($flavour) into $tools ($minutes)" >&2

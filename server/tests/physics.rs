@@ -408,13 +408,9 @@ fn vectorised_and_scalar_steps_give_identical_bits_on_a_ground() {
                 i.drive[w] = secv_server::model::Drive::CurrentA(3.0 + 2.0 * (0.7 * t).sin());
                 i.steer_rad[w] = 0.2 * (1.3 * t).sin() * if w < 4 { 1.0 } else { -0.5 };
             }
-            step_alike(
-                &mut vector,
-                &mut scalar,
-                &i,
-                c.dt_s(),
-                &format!("{isa:?}, step {k}"),
-            );
+            step_alike(&mut vector, &mut scalar, &i, c.dt_s(), || {
+                format!("{isa:?}, step {k}")
+            });
         }
         let x = vector.state().position_m.x;
         assert!(x > 1.6, "{isa:?}: the vehicle reached x = {x:.2} m only");
@@ -422,12 +418,24 @@ fn vectorised_and_scalar_steps_give_identical_bits_on_a_ground() {
     }
 }
 
-/// Steps both vehicles by `inputs` and asserts that their states and outputs are the same.
-fn step_alike(vector: &mut Vehicle, scalar: &mut Vehicle, inputs: &Inputs, dt_s: f64, at: &str) {
+/// Steps both vehicles by `inputs` and asserts that their states and outputs are the same; `at`
+/// names the step in a failure's message (written only then).
+fn step_alike(
+    vector: &mut Vehicle,
+    scalar: &mut Vehicle,
+    inputs: &Inputs,
+    dt_s: f64,
+    at: impl Fn() -> String,
+) {
     vector.step(inputs, dt_s);
     scalar.step(inputs, dt_s);
-    assert_eq!(vector.state(), scalar.state(), "{at}: states differ");
-    assert_eq!(vector.outputs(), scalar.outputs(), "{at}: outputs differ");
+    assert_eq!(vector.state(), scalar.state(), "{}: states differ", at());
+    assert_eq!(
+        vector.outputs(),
+        scalar.outputs(),
+        "{}: outputs differ",
+        at()
+    );
 }
 
 fn vector_step_matches_scalar(isa: StepIsa) {
@@ -454,13 +462,9 @@ fn vector_step_matches_scalar(isa: StepIsa) {
                 };
                 i.steer_rad[w] = 0.7 * (2.0 * t).sin() * if w < 4 { 1.0 } else { -0.5 };
             }
-            step_alike(
-                &mut vector,
-                &mut scalar,
-                &i,
-                c.dt_s(),
-                &format!("{isa:?}, mu {mu}, step {k}"),
-            );
+            step_alike(&mut vector, &mut scalar, &i, c.dt_s(), || {
+                format!("{isa:?}, mu {mu}, step {k}")
+            });
         }
         assert_eq!(vector.health(), scalar.health());
     }
